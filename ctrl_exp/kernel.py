@@ -1,0 +1,176 @@
+"""The compiled hot loop: one learning session, and greedy rollouts. Small and boring on purpose.
+
+Every line here has a plain-Python twin in ``tests/reference.py``; the tests demand equal bits.
+Random draws come from one ``numpy.random.Generator`` per session and only through ``rng.random()``,
+in this fixed order per step:
+  pCTQL: one draw for zeta (RL with probability beta);
+  then the chosen policy: one draw for its epsilon, and one more for a uniform action when it explores.
+A uniform action is ``floor(u * n_actions)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
+REWARDS = {"distance": 0, "gym": 1}
+
+
+@njit(cache=True, inline="always")
+def wrap(theta):
+    return ((theta + math.pi) % (2 * math.pi)) - math.pi
+
+
+@njit(cache=True, inline="always")
+def nearest(values, x):
+    i = np.searchsorted(values, x)
+    if i == 0:
+        return 0
+    if i == values.shape[0]:
+        return values.shape[0] - 1
+    if x - values[i - 1] <= values[i] - x:
+        return i - 1
+    return i
+
+
+@njit(cache=True, inline="always")
+def cell(angles, velocities, theta_w, theta_dot):
+    i = nearest(angles, theta_w)
+    if i == angles.shape[0] - 1:
+        i = 0
+    return i * velocities.shape[0] + nearest(velocities, theta_dot)
+
+
+@njit(cache=True, inline="always")
+def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
+    u = min(max(u, -max_torque), max_torque)
+    new_theta_dot = theta_dot + (3 * g / (2 * l) * math.sin(theta) + 3.0 / (m * l**2) * u) * dt
+    new_theta_dot = min(max(new_theta_dot, -max_speed), max_speed)
+    if integrator == 0:
+        return theta + new_theta_dot * dt, new_theta_dot
+    return theta + theta_dot * dt, new_theta_dot
+
+
+@njit(cache=True, inline="always")
+def argmax_row(q, s):
+    best = 0
+    for a in range(1, q.shape[1]):
+        if q[s, a] > q[s, best]:
+            best = a
+    return best
+
+
+@njit(cache=True, inline="always")
+def argmax_value(q, s):
+    best = q[s, 0]
+    for a in range(1, q.shape[1]):
+        if q[s, a] > best:
+            best = q[s, a]
+    return best
+
+
+@njit(cache=True)
+def train_session(q, angles, velocities, actions, agent, reward, integrator,
+                  m, l, g, dt, max_speed, max_torque, theta0, theta_dot0,
+                  gamma, alpha_scale, eps_rl, eps_c, beta, k_theta, k_theta_dot,
+                  velocity_weight, torque_weight, prize, prize_radius, eta, n_minus, steps, first_episode,
+                  rng, j_out, tutor_out, goal_out, settle_out):
+    """Runs len(j_out) episodes of `steps` on the flat Q-table q (cells x actions), in place, the first
+    being episode `first_episode` of the session (for the learning rate).
+
+    Per episode e it writes J_e, the fraction of steps that used the tutor, the goal flag and the
+    settling step (-1 when the goal is not reached).
+    """
+    n_actions = actions.shape[0]
+    for e in range(j_out.shape[0]):
+        alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
+        theta, theta_dot = theta0, theta_dot0
+        th_w = wrap(theta)
+        s = cell(angles, velocities, th_w, theta_dot)
+        total = 0.0
+        tutor_steps = 0
+        last_out = -1  # last k with ||x_k|| > eta
+        if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
+            last_out = 0
+        for k in range(steps):
+            use_tutor = False
+            if agent == 1:
+                use_tutor = not (argmax_value(q, s) > 0.0)
+            elif agent == 2:
+                use_tutor = not (rng.random() < beta)
+            if use_tutor:
+                tutor_steps += 1
+                if rng.random() < eps_c:
+                    a = int(rng.random() * n_actions)
+                else:
+                    a = nearest(actions, -(k_theta * th_w + k_theta_dot * theta_dot))
+            else:
+                if rng.random() < eps_rl:
+                    a = int(rng.random() * n_actions)
+                else:
+                    a = argmax_row(q, s)
+            u = actions[a]
+            prev_th_w, prev_theta_dot = th_w, theta_dot
+            theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
+            th_w = wrap(theta)
+            norm = math.sqrt(th_w * th_w + theta_dot * theta_dot)
+            if norm > eta:
+                last_out = k + 1
+            if reward == 0:
+                r = (prev_th_w * prev_th_w + velocity_weight * prev_theta_dot * prev_theta_dot) - (
+                    th_w * th_w + velocity_weight * theta_dot * theta_dot)
+                if norm < prize_radius:
+                    r += prize
+            else:
+                r = -(th_w * th_w + velocity_weight * theta_dot * theta_dot + torque_weight * u * u)
+            s_next = cell(angles, velocities, th_w, theta_dot)
+            target = r + gamma * argmax_value(q, s_next)
+            q[s, a] = (1.0 - alpha) * q[s, a] + alpha * target
+            s = s_next
+            total += r
+        j_out[e] = total
+        tutor_out[e] = tutor_steps / steps
+        k_g = last_out + 1
+        goal_out[e] = k_g <= n_minus
+        settle_out[e] = k_g if k_g <= n_minus else -1
+
+
+@njit(cache=True)
+def greedy_rollouts(q, angles, velocities, actions, setups, integrator, g, dt, max_speed, max_torque,
+                    steps, eta, n_minus, k_out, e_out, goal_out, trajectory):
+    """Greedy policy argmax_u Q (no exploration, no tutor) from each set-up row (m, l, theta0, theta_dot0).
+
+    Writes the settling step k_g (-1 if the goal is not reached), the steady-state error e_g (NaN
+    then) and the goal flag. When trajectory has rows, set-up 0's rollout goes there as
+    (theta wrapped, theta_dot, u) per k = 0..steps (u of the last row is NaN).
+    """
+    norms = np.empty(steps + 1)
+    record = trajectory.shape[0] > 0
+    for i in range(setups.shape[0]):
+        m, l, theta, theta_dot = setups[i, 0], setups[i, 1], setups[i, 2], setups[i, 3]
+        th_w = wrap(theta)
+        norms[0] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
+        for k in range(steps):
+            a = argmax_row(q, cell(angles, velocities, th_w, theta_dot))
+            if record and i == 0:
+                trajectory[k, 0], trajectory[k, 1], trajectory[k, 2] = th_w, theta_dot, actions[a]
+            theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque,
+                                    integrator)
+            th_w = wrap(theta)
+            norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
+        if record and i == 0:
+            trajectory[steps, 0], trajectory[steps, 1], trajectory[steps, 2] = th_w, theta_dot, np.nan
+        k_g = steps + 1
+        while k_g > 0 and norms[k_g - 1] <= eta:
+            k_g -= 1
+        if k_g <= n_minus:
+            k_out[i] = k_g
+            e_out[i] = norms[k_g:].mean()
+            goal_out[i] = True
+        else:
+            k_out[i] = -1
+            e_out[i] = np.nan
+            goal_out[i] = False

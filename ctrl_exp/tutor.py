@@ -1,0 +1,71 @@
+"""The control tutor (SPEC 3): a linear feedback ``v(x) = -K x`` on the wrapped state.
+
+K is given (the paper's [5.83, 1.83]) or synthesised on the linearised, discretised pendulum
+``A = [[1, T], [3 g T / (2 l), 1]]``, ``B = [[0], [T / I]]`` (the paper prints A with a typo):
+pole placement on given discrete-time poles, or discrete-time LQR on given weights.
+The tutor policy picks the action nearest to ``v(x)``, or with probability eps_c a uniform one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from .errors import ConfigError, check
+from .plant import Pendulum
+
+METHODS = ("gain", "poles", "lqr")
+
+
+def linearised_model(plant: Pendulum) -> tuple[np.ndarray, np.ndarray]:
+    a = np.array([[1.0, plant.dt], [3 * plant.g * plant.dt / (2 * plant.l), 1.0]])
+    b = np.array([[0.0], [plant.dt / plant.inertia]])
+    return a, b
+
+
+def place(plant: Pendulum, poles) -> np.ndarray:
+    poles = np.asarray(poles, dtype=float)
+    check(poles.shape == (2,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(),
+          "two real discrete-time poles inside the unit circle")
+    check(poles[0] != poles[1], "tutor.poles", poles.tolist(), "two distinct poles (single input)")
+    a, b = linearised_model(plant)
+    return scipy.signal.place_poles(a, b, poles).gain_matrix.ravel()
+
+
+def lqr(plant: Pendulum, q, r) -> np.ndarray:
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    r = np.atleast_2d(np.asarray(r, dtype=float))
+    check(q.shape == (2, 2) and bool(np.all(np.linalg.eigvalsh((q + q.T) / 2) >= 0)), "tutor.q",
+          q.tolist(), "a 2x2 positive semi-definite matrix")
+    check(r.shape == (1, 1) and r[0, 0] > 0, "tutor.r", r.tolist(), "a positive number")
+    a, b = linearised_model(plant)
+    p = scipy.linalg.solve_discrete_are(a, b, q, r)
+    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
+
+
+def gain(plant: Pendulum, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None) -> np.ndarray:
+    """The feedback gain K (length 2) the configuration asks for."""
+    if method == "gain":
+        k = np.asarray(k, dtype=float)
+        check(k.shape == (2,) and bool(np.all(np.isfinite(k))), "tutor.k", np.asarray(k).tolist(),
+              "two finite numbers [k_theta, k_theta_dot]")
+        return k
+    if method == "poles":
+        return place(plant, poles)
+    if method == "lqr":
+        return lqr(plant, q, r)
+    raise ConfigError("tutor.method", method, f"one of {list(METHODS)}")
+
+
+def feedback(k: np.ndarray, theta_wrapped: float, theta_dot: float) -> float:
+    """v(x) = -K x."""
+    return -(k[0] * theta_wrapped + k[1] * theta_dot)
+
+
+def check_eps(name: str, value) -> float:
+    check(isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value < 1, name, value,
+          "a probability in [0, 1)")
+    return float(value)

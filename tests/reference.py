@@ -1,0 +1,100 @@
+"""A plain pure-Python reference of one learning session, read top to bottom.
+
+It shares no code with the compiled kernel (only the grid values as data), and it draws its random
+numbers the same documented way: rng.random() for each decision, floor(u * n) for a uniform action.
+"""
+
+import math
+
+
+def wrap(theta):
+    return ((theta + math.pi) % (2 * math.pi)) - math.pi
+
+
+def nearest(values, x):
+    best = 0
+    for i in range(1, len(values)):
+        if abs(values[i] - x) < abs(values[best] - x):
+            best = i
+    return best
+
+
+def cell(angles, velocities, theta, theta_dot):
+    i = nearest(angles, wrap(theta))
+    if i == len(angles) - 1:  # pi is -pi
+        i = 0
+    return i, nearest(velocities, theta_dot)
+
+
+def argmax(row):
+    return max(range(len(row)), key=lambda a: (row[a], -a))
+
+
+def session(setup, rng):
+    g_, p = setup.grid, setup.plant
+    angles, velocities, actions = list(g_.angles), list(g_.velocities), list(g_.actions)
+    n_a = len(actions)
+    q = {}
+
+    def row(s):
+        return q.setdefault(s, [0.0] * n_a)
+
+    beta = 1.0 - setup.omega / (1.0 - setup.eps_c)
+    eta = setup.eta_fraction * math.hypot(math.pi, p.max_speed)
+    episodes = []
+    for e in range(setup.episodes):
+        alpha = (1.0 + e / setup.alpha_scale) ** -0.5
+        theta, theta_dot = p.theta0, p.theta_dot0
+        states = [(wrap(theta), theta_dot)]
+        total, tutor_steps = 0.0, 0
+        for _ in range(setup.steps):
+            s = cell(angles, velocities, theta, theta_dot)
+            if setup.agent == "ql":
+                tutor = False
+            elif setup.agent == "ctql":
+                tutor = not max(row(s)) > 0
+            else:
+                tutor = not rng.random() < beta
+            if tutor:
+                tutor_steps += 1
+                eps = setup.eps_c
+            else:
+                eps = setup.eps_rl
+            if rng.random() < eps:
+                a = int(rng.random() * n_a)
+            elif tutor:
+                v = -(setup.k[0] * wrap(theta) + setup.k[1] * theta_dot)
+                a = nearest(actions, v)
+            else:
+                a = argmax(row(s))
+            u = actions[a]
+            # Gym's pendulum
+            uc = min(max(u, -p.max_torque), p.max_torque)
+            new_theta_dot = theta_dot + (3 * p.g / (2 * p.l) * math.sin(theta) + 3.0 / (p.m * p.l**2) * uc) * p.dt
+            new_theta_dot = min(max(new_theta_dot, -p.max_speed), p.max_speed)
+            if p.integrator == "semi_implicit":
+                new_theta = theta + new_theta_dot * p.dt
+            else:
+                new_theta = theta + theta_dot * p.dt
+            old_w, old_v = wrap(theta), theta_dot
+            theta, theta_dot = new_theta, new_theta_dot
+            w = wrap(theta)
+            states.append((w, theta_dot))
+            rw = setup.reward
+            if rw.name == "distance":
+                r = (old_w * old_w + rw.velocity_weight * old_v * old_v) - (w * w + rw.velocity_weight * theta_dot * theta_dot)
+                if math.sqrt(w * w + theta_dot * theta_dot) < rw.prize_radius:
+                    r += rw.prize
+            else:
+                r = -(w * w + rw.velocity_weight * theta_dot * theta_dot + rw.torque_weight * u * u)
+            s2 = cell(angles, velocities, theta, theta_dot)
+            target = r + setup.gamma * max(row(s2))
+            row(s)[a] = (1.0 - alpha) * row(s)[a] + alpha * target
+            total += r
+        # goal condition: some k_bar <= n_minus after which every state stays within eta
+        k_bar = len(states)
+        while k_bar > 0 and math.sqrt(states[k_bar - 1][0] ** 2 + states[k_bar - 1][1] ** 2) <= eta:
+            k_bar -= 1
+        goal = k_bar <= setup.n_minus
+        episodes.append((total, tutor_steps / setup.steps, goal, k_bar if goal else -1))
+    return episodes, q

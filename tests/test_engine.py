@@ -1,0 +1,276 @@
+"""The learning engine against independent truth: gymnasium, scipy, a pure-Python reference, hand cases."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from ctrl_exp import kernel
+from ctrl_exp.agents import Reward, Setup, beta_from_omega, session_rng, train
+from ctrl_exp.errors import ConfigError
+from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
+from ctrl_exp.grid import Grid
+from ctrl_exp.plant import Pendulum
+from ctrl_exp.tutor import gain, lqr, place
+
+from . import reference
+
+
+# ---- plant -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_plant_matches_gymnasium_pendulum(seed):
+    env = gym.make("Pendulum-v1").unwrapped
+    env.reset(seed=seed)
+    plant = Pendulum()
+    theta, theta_dot = map(float, env.state)
+    torques = np.random.default_rng(seed).uniform(-3, 3, 300)  # beyond the bound: clipping too
+    for u in torques:
+        env.step(np.array([u]))
+        theta, theta_dot = plant.step(theta, theta_dot, float(u))
+        np.testing.assert_allclose([theta, theta_dot], env.state, rtol=0, atol=1e-12)
+
+
+def test_kernel_step_equals_python_plant():
+    plant = Pendulum()
+    x = (3.0, -7.9)
+    for u in np.linspace(-2.5, 2.5, 11):
+        assert kernel.step(*x, u, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0) == plant.step(*x, u)
+    euler = Pendulum(integrator="euler")
+    assert kernel.step(*x, 1.0, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 1) == euler.step(*x, 1.0)
+    assert euler.step(1.0, 2.0, 0.0)[0] == 1.0 + 2.0 * 0.05  # forward Euler uses the old velocity
+
+
+# ---- grid --------------------------------------------------------------------------------------
+def test_grid_sizes_and_values():
+    g = Grid.paper()
+    assert g.shape == (38, 37, 25)
+    assert len(g.angles) == 39 and g.angles[0] == -math.pi and g.angles[-1] == math.pi
+    np.testing.assert_allclose(g.angles[:8], np.linspace(-math.pi, -math.pi / 9, 8))
+    np.testing.assert_allclose(g.angles[8:15], np.linspace(-math.pi / 9, -math.pi / 36, 8)[1:])
+    np.testing.assert_allclose(g.angles[15:20], np.linspace(-math.pi / 36, 0, 6)[1:])
+    np.testing.assert_allclose(g.angles, -g.angles[::-1])
+    np.testing.assert_allclose(g.velocities[:10], np.linspace(-8, -1, 10))
+    assert g.velocities[18] == 0 and np.allclose(g.velocities[10:19], np.linspace(-1, 0, 10)[1:])
+    expected_u = [-2, -1.775, -1.55, -1.325, -1.1, -0.875, -0.65, -0.425, -0.2, -0.15, -0.1, -0.05, 0]
+    np.testing.assert_allclose(g.actions, expected_u + [-u for u in expected_u[-2::-1]])
+
+
+def test_nearest_cell_at_borders_and_wraparound():
+    g = Grid.paper()
+    a = g.angles
+    mid = (a[3] + a[4]) / 2
+    assert g.angle_cell(mid) == 3  # exact midpoint: the lower value
+    assert g.angle_cell(np.nextafter(mid, 1)) == 4
+    assert g.angle_cell(-math.pi) == 0 and g.angle_cell(math.pi) == 0
+    assert g.angle_cell(math.pi - 1e-9) == 0 and g.angle_cell(-math.pi + 1e-9) == 0
+    assert g.angle_cell(a[-2] - 1e-9) == 37
+    assert g.velocity_cell(-100) == 0 and g.velocity_cell(100) == 36
+    assert g.action_index(0.024) == 12 and g.action_index(0.026) == 13 and g.action_index(9) == 24
+    # the compiled mapping agrees with the Python one everywhere
+    for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
+        for v in (-8.0, -0.55, 0.0, 3.3):
+            assert kernel.cell(g.angles, g.velocities, theta, v) == g.angle_cell(theta) * 37 + g.velocity_cell(v)
+
+
+@pytest.mark.parametrize("bad", [[0, 1, 1, 2], [0, 2, 1], [1.0]])
+def test_grid_must_increase(bad):
+    with pytest.raises(ConfigError, match="grid.velocities"):
+        Grid(Grid.paper().angles, np.array(bad, dtype=float), Grid.paper().actions)
+
+
+# ---- policies and tutor ------------------------------------------------------------------------
+@pytest.mark.parametrize("omega,beta", [(0.001, 0.9990), (0.005, 0.9948), (0.01, 0.9897),
+                                        (0.05, 0.9485), (0.1, 0.8969)])
+def test_beta_omega_table(omega, beta):
+    assert round(beta_from_omega(omega, 0.03), 4) == beta
+    b = beta_from_omega(omega, 0.03)
+    assert math.isclose((1 - b) * (1 - 0.03), omega)
+
+
+def test_pole_placement_gives_paper_gain():
+    k = place(Pendulum(), [0.975, 0.75])
+    np.testing.assert_allclose(np.round(k, 2), [5.83, 1.83])
+    # the closed loop has the requested poles
+    from ctrl_exp.tutor import linearised_model
+    a, b = linearised_model(Pendulum())
+    np.testing.assert_allclose(sorted(np.linalg.eigvals(a - b @ k[None, :]).real), [0.75, 0.975])
+
+
+def test_lqr_gain_stabilises_and_matches_riccati():
+    import scipy.linalg
+    from ctrl_exp.tutor import linearised_model
+    k = lqr(Pendulum(), np.eye(2), [[1.0]])
+    a, b = linearised_model(Pendulum())
+    assert np.all(np.abs(np.linalg.eigvals(a - b @ k[None, :])) < 1)
+    p = scipy.linalg.solve_discrete_are(a, b, np.eye(2), np.eye(1))
+    # optimality: K satisfies the stationarity condition of the Riccati equation
+    np.testing.assert_allclose((1 + b.T @ p @ b) @ k[None, :], b.T @ p @ a)
+
+
+def _tutor_rollout(plant, x0, steps=400):
+    g, k = Grid.paper(), gain(plant)
+    theta, theta_dot = x0
+    norms = []
+    for _ in range(steps):
+        th = ((theta + math.pi) % (2 * math.pi)) - math.pi
+        u = g.actions[g.action_index(-(k[0] * th + k[1] * theta_dot))]
+        theta, theta_dot = plant.step(theta, theta_dot, u)
+        th = ((theta + math.pi) % (2 * math.pi)) - math.pi
+        norms.append(math.hypot(th, theta_dot))
+    return np.array(norms)
+
+
+def test_paper_tutor_cannot_swing_up_but_holds_near_top():
+    eta = 0.05 * math.hypot(math.pi, 8)
+    down = _tutor_rollout(Pendulum(), (math.pi, 0.0))
+    assert down[-100:].min() > eta  # never near the top at the end
+    near = _tutor_rollout(Pendulum(), (0.2, 0.0))
+    assert near[-100:].max() <= eta and near[-1] < 0.05
+    # forward Euler adds energy every step: there the tutor does swing up (SPEC 3)
+    euler = _tutor_rollout(Pendulum(integrator="euler"), (math.pi, 0.0))
+    assert euler[-50:].max() <= eta
+
+
+# ---- sessions: compiled kernel == pure-Python reference ---------------------------------------
+SMALL = dict(episodes=12, steps=60, n_minus=40)
+
+
+@pytest.mark.parametrize("agent", ["ql", "ctql", "pctql"])
+@pytest.mark.parametrize("reward", ["distance", "gym"])
+def test_kernel_equals_reference(agent, reward):
+    setup = Setup(agent=agent, omega=0.2, reward=Reward(reward), **SMALL)
+    fast = train(setup, seed=7, session=3)
+    episodes, q = reference.session(setup, session_rng(7, 3))
+    j, tutor, goal, settle = map(np.array, zip(*episodes))
+    assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
+    assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
+    q_ref = np.zeros(fast.q.shape)
+    for (i, v), row in q.items():
+        q_ref[i, v] = row
+    assert np.array_equal(fast.q, q_ref)
+    assert np.count_nonzero(q_ref) > 0
+
+
+def test_kernel_equals_reference_with_goal_episodes():
+    """Start next to the top so that goal flags and settling steps are exercised, forward Euler too."""
+    for integrator in ("semi_implicit", "euler"):
+        setup = Setup(agent="pctql", omega=0.5, plant=Pendulum(theta0=0.1, integrator=integrator), **SMALL)
+        fast = train(setup, seed=1, session=0)
+        episodes, _ = reference.session(setup, session_rng(1, 0))
+        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+        assert fast.goal.any()
+
+
+def test_chunked_session_equals_one_call():
+    setup = Setup(**SMALL)
+    whole = train(setup, 0, 0)
+    rng, q = session_rng(0, 0), None
+    parts = []
+    for first in range(0, 12, 5):
+        part = train(setup, 0, 0, episodes=min(5, 12 - first), first_episode=first, q=q, rng=rng)
+        q = part.q.reshape(-1, 25)
+        parts.append(part.j)
+    assert np.array_equal(np.concatenate(parts), whole.j) and np.array_equal(part.q, whole.q)
+
+
+def test_seeds_determinism_and_streams():
+    setup = Setup(**SMALL)
+    a, b = train(setup, 5, 0), train(setup, 5, 0)
+    assert np.array_equal(a.j, b.j) and np.array_equal(a.q, b.q)
+    c = train(setup, 5, 1)
+    assert not np.array_equal(a.j, c.j)
+    assert not np.array_equal(session_rng(5, 0).random(4), session_rng(5, 1).random(4))
+
+
+# ---- tutor use rates ---------------------------------------------------------------------------
+def test_tutor_use_by_agent():
+    kw = dict(episodes=30, steps=200, n_minus=100)
+    assert np.all(train(Setup(agent="ctql", reward=Reward("gym"), **kw), 0, 0).tutor_fraction == 1.0)
+    assert np.all(train(Setup(agent="ql", **kw), 0, 0).tutor_fraction == 0.0)
+    s = Setup(agent="pctql", omega=0.1, **kw)
+    rate = train(s, 0, 0).tutor_fraction.mean()
+    n = 30 * 200
+    assert abs(rate - (1 - s.beta)) < 4 * math.sqrt((1 - s.beta) * s.beta / n)
+    # CTQL with the distance reward leaves the tutor as Q grows positive
+    ctql = train(Setup(agent="ctql", **kw), 0, 0).tutor_fraction
+    assert ctql[0] > ctql[-1]
+
+
+# ---- greedy evaluation -------------------------------------------------------------------------
+def test_greedy_rollout_matches_python_and_metrics():
+    from ctrl_exp.metrics import settling_step, steady_state_error
+    setup = Setup(episodes=40, steps=100, n_minus=80, plant=Pendulum(theta0=0.15))
+    g = setup.grid
+    # a Q-table whose greedy policy is the tutor's law at the cell centres: it holds the top
+    q = np.zeros(g.shape)
+    for i, th in enumerate(g.angles[:-1]):
+        for j, v in enumerate(g.velocities):
+            q[i, j, g.action_index(-(5.83 * th + 1.83 * v))] = 1.0
+    design = np.vstack([nominal_setup(setup), robustness_design(5, 0, setup.plant)])
+    k_g, e_g, goal, traj = rollouts(setup, q, design, trajectory=True)
+    p = setup.plant
+    for i, (m, l, th, td) in enumerate(design):
+        plant = Pendulum(m=m, l=l)
+        norms = []
+        for k in range(setup.steps + 1):
+            w = ((th + math.pi) % (2 * math.pi)) - math.pi
+            norms.append(math.hypot(w, td))
+            if k == setup.steps:
+                break
+            a = int(np.argmax(q[g.angle_cell(w), g.velocity_cell(td)]))
+            if i == 0:
+                assert (traj[k, 0], traj[k, 1], traj[k, 2]) == (w, td, g.actions[a])
+            th, td = plant.step(th, td, g.actions[a])
+        kg = settling_step(np.array(norms), setup.eta, setup.n_minus)
+        assert k_g[i] == (-1 if kg is None else kg) and goal[i] == (kg is not None)
+        np.testing.assert_allclose(e_g[i] * p.x_max, steady_state_error(np.array(norms), kg), equal_nan=True)
+    assert goal[0] and not goal.all()  # both branches exercised
+
+
+def test_robustness_design_bounds_and_reproducible():
+    p = Pendulum()
+    d = robustness_design(1000, 3, p)
+    assert d.shape == (1000, 4)
+    assert np.all((d[:, 0] >= 0.95) & (d[:, 0] <= 1.05) & (d[:, 1] >= 0.95) & (d[:, 1] <= 1.05))
+    assert np.all(np.abs(d[:, 2]) <= math.pi) and np.all(np.abs(d[:, 3]) <= 8)
+    # Latin hypercube: one point in each of the 1000 strata of every dimension
+    strata = np.floor((d[:, 3] + 8) / 16 * 1000).astype(int)
+    assert len(set(strata)) == 1000
+    assert np.array_equal(d, robustness_design(1000, 3, p))
+
+
+# ---- bad input ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(agent="sarsa"), "agent"), (dict(omega=0.98), "omega"), (dict(omega=-0.1), "omega"),
+    (dict(eps_c=1.0), "tutor.eps_c"), (dict(eps_rl=-0.1), "agent.eps_rl"), (dict(episodes=0), "episodes"),
+    (dict(steps=-3), "steps"), (dict(steps=100, n_minus=100), "metrics.n_minus"),
+])
+def test_bad_input_names_parameter(kwargs, name):
+    with pytest.raises(ConfigError) as err:
+        Setup(**kwargs)
+    assert str(err.value).startswith(f"{name}=") and "expected" in str(err.value)
+
+
+def test_bad_reward_and_plant():
+    with pytest.raises(ConfigError, match="^reward='sparse'"):
+        Reward("sparse")
+    with pytest.raises(ConfigError, match="^env.m=0"):
+        Pendulum(m=0)
+    with pytest.raises(ConfigError, match="^env.integrator="):
+        Pendulum(integrator="rk4")
+    with pytest.raises(ConfigError, match="^tutor.method="):
+        gain(Pendulum(), method="mpc")
+
+
+def test_gym_env_wraps_plant():
+    from ctrl_exp.gym_env import CtrlPendulumEnv
+    env = CtrlPendulumEnv(reward="gym", steps=5, discrete=True)
+    obs, _ = env.reset(seed=0)
+    assert obs[0] == -math.pi and env.action_space.n == 25
+    for _ in range(5):
+        obs, r, term, trunc, _ = env.step(24)
+        assert r == -(obs[0] ** 2 + 0.1 * obs[1] ** 2 + 0.001 * 4)
+    assert trunc and not term
+    from gymnasium.utils.env_checker import check_env
+    check_env(CtrlPendulumEnv(), skip_render_check=True)
