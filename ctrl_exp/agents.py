@@ -148,7 +148,8 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
     kernel.train_session(
-        q, grid.angles, grid.velocities, grid.actions, kernel.AGENTS[setup.agent],
+        q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
+        grid.actions_lut, kernel.AGENTS[setup.agent],
         kernel.REWARDS[setup.reward.name], p.integrator_code, p.m, p.l, p.g, p.dt, p.max_speed,
         p.max_torque, p.theta0, p.theta_dot0, setup.gamma, setup.alpha_scale, setup.eps_rl, setup.eps_c,
         setup.beta if setup.agent == "pctql" else 1.0, setup.k[0], setup.k[1],

@@ -74,10 +74,22 @@ class Grid:
               "a grid from -pi to pi, both ends included (they are one cell)")
         # the ends must be the exact same angle for the circle mapping
         self.angles[0], self.angles[-1] = -math.pi, math.pi
+        for name in ("angles", "velocities", "actions"):
+            object.__setattr__(self, f"{name}_lut", self.lut(name))
 
     @classmethod
     def paper(cls) -> "Grid":
         return cls(paper_angles(), paper_velocities(), paper_actions())
+
+    def lut(self, name: str) -> np.ndarray:
+        """Bucket table for the kernel's nearest-value search: bucket b covers
+        [lo + b h, lo + (b+1) h) with h a quarter of the smallest gap, and holds an index never past
+        the nearest value of any x in it (one below the nearest of its start, to absorb rounding)."""
+        values = getattr(self, name)
+        lo, hi = values[0], values[-1]
+        n = int(math.ceil(4 * (hi - lo) / np.diff(values).min()))
+        starts = lo + np.arange(n) * ((hi - lo) / n)
+        return np.array([max(nearest_index(values, x) - 1, 0) for x in starts], dtype=np.int64)
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -19,32 +19,34 @@ AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
 REWARDS = {"distance": 0, "gym": 1}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def wrap(theta):
     return ((theta + math.pi) % (2 * math.pi)) - math.pi
 
 
-@njit(cache=True, inline="always")
-def nearest(values, x):
-    i = np.searchsorted(values, x)
-    if i == 0:
-        return 0
-    if i == values.shape[0]:
-        return values.shape[0] - 1
-    if x - values[i - 1] <= values[i] - x:
-        return i - 1
+@njit(cache=True, inline="always", error_model="numpy")
+def nearest(values, lut, lo, inv_h, x):
+    """Nearest value's index (ties: the lower). The bucket table gives a start that is never past the
+    answer; the walk then moves up while the next value is strictly closer."""
+    b = int((x - lo) * inv_h)
+    b = min(max(b, 0), lut.shape[0] - 1)
+    i = lut[b]
+    while i + 1 < values.shape[0] and abs(values[i + 1] - x) < abs(x - values[i]):
+        i += 1
     return i
 
 
-@njit(cache=True, inline="always")
-def cell(angles, velocities, theta_w, theta_dot):
-    i = nearest(angles, theta_w)
+@njit(cache=True, inline="always", error_model="numpy")
+def cell(angles, angle_lut, velocities, velocity_lut, theta_w, theta_dot):
+    i = nearest(angles, angle_lut, -math.pi, angle_lut.shape[0] / (2 * math.pi), theta_w)
     if i == angles.shape[0] - 1:
         i = 0
-    return i * velocities.shape[0] + nearest(velocities, theta_dot)
+    return i * velocities.shape[0] + nearest(velocities, velocity_lut, velocities[0],
+                                             velocity_lut.shape[0] / (velocities[-1] - velocities[0]),
+                                             theta_dot)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
     u = min(max(u, -max_torque), max_torque)
     new_theta_dot = theta_dot + (3 * g / (2 * l) * math.sin(theta) + 3.0 / (m * l**2) * u) * dt
@@ -54,7 +56,7 @@ def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
     return theta + theta_dot * dt, new_theta_dot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def argmax_row(q, s):
     best = 0
     for a in range(1, q.shape[1]):
@@ -63,17 +65,8 @@ def argmax_row(q, s):
     return best
 
 
-@njit(cache=True, inline="always")
-def argmax_value(q, s):
-    best = q[s, 0]
-    for a in range(1, q.shape[1]):
-        if q[s, a] > best:
-            best = q[s, a]
-    return best
-
-
-@njit(cache=True)
-def train_session(q, angles, velocities, actions, agent, reward, integrator,
+@njit(cache=True, error_model="numpy")
+def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, agent, reward, integrator,
                   m, l, g, dt, max_speed, max_torque, theta0, theta_dot0,
                   gamma, alpha_scale, eps_rl, eps_c, beta, k_theta, k_theta_dot,
                   velocity_weight, torque_weight, prize, prize_radius, eta, n_minus, steps, first_episode,
@@ -85,11 +78,15 @@ def train_session(q, angles, velocities, actions, agent, reward, integrator,
     settling step (-1 when the goal is not reached).
     """
     n_actions = actions.shape[0]
+    # best[c] = argmax_u q[c, u] (lowest index on ties), kept up to date so a step costs no row scan
+    best = np.empty(q.shape[0], dtype=np.int64)
+    for c in range(q.shape[0]):
+        best[c] = argmax_row(q, c)
     for e in range(j_out.shape[0]):
         alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
         theta, theta_dot = theta0, theta_dot0
         th_w = wrap(theta)
-        s = cell(angles, velocities, th_w, theta_dot)
+        s = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
         total = 0.0
         tutor_steps = 0
         last_out = -1  # last k with ||x_k|| > eta
@@ -98,7 +95,7 @@ def train_session(q, angles, velocities, actions, agent, reward, integrator,
         for k in range(steps):
             use_tutor = False
             if agent == 1:
-                use_tutor = not (argmax_value(q, s) > 0.0)
+                use_tutor = not (q[s, best[s]] > 0.0)
             elif agent == 2:
                 use_tutor = not (rng.random() < beta)
             if use_tutor:
@@ -106,12 +103,13 @@ def train_session(q, angles, velocities, actions, agent, reward, integrator,
                 if rng.random() < eps_c:
                     a = int(rng.random() * n_actions)
                 else:
-                    a = nearest(actions, -(k_theta * th_w + k_theta_dot * theta_dot))
+                    a = nearest(actions, action_lut, actions[0], action_lut.shape[0] / (actions[-1] - actions[0]),
+                                -(k_theta * th_w + k_theta_dot * theta_dot))
             else:
                 if rng.random() < eps_rl:
                     a = int(rng.random() * n_actions)
                 else:
-                    a = argmax_row(q, s)
+                    a = best[s]
             u = actions[a]
             prev_th_w, prev_theta_dot = th_w, theta_dot
             theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
@@ -126,9 +124,17 @@ def train_session(q, angles, velocities, actions, agent, reward, integrator,
                     r += prize
             else:
                 r = -(th_w * th_w + velocity_weight * theta_dot * theta_dot + torque_weight * u * u)
-            s_next = cell(angles, velocities, th_w, theta_dot)
-            target = r + gamma * argmax_value(q, s_next)
-            q[s, a] = (1.0 - alpha) * q[s, a] + alpha * target
+            s_next = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
+            target = r + gamma * q[s_next, best[s_next]]
+            old = q[s, a]
+            new = (1.0 - alpha) * old + alpha * target
+            q[s, a] = new
+            b = best[s]
+            if a == b:
+                if new < old:
+                    best[s] = argmax_row(q, s)
+            elif new > q[s, b] or (new == q[s, b] and a < b):
+                best[s] = a
             s = s_next
             total += r
         j_out[e] = total
@@ -138,8 +144,8 @@ def train_session(q, angles, velocities, actions, agent, reward, integrator,
         settle_out[e] = k_g if k_g <= n_minus else -1
 
 
-@njit(cache=True)
-def greedy_rollouts(q, angles, velocities, actions, setups, integrator, g, dt, max_speed, max_torque,
+@njit(cache=True, error_model="numpy")
+def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed, max_torque,
                     steps, eta, n_minus, k_out, e_out, goal_out, trajectory):
     """Greedy policy argmax_u Q (no exploration, no tutor) from each set-up row (m, l, theta0, theta_dot0).
 
@@ -154,7 +160,7 @@ def greedy_rollouts(q, angles, velocities, actions, setups, integrator, g, dt, m
         th_w = wrap(theta)
         norms[0] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
         for k in range(steps):
-            a = argmax_row(q, cell(angles, velocities, th_w, theta_dot))
+            a = argmax_row(q, cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot))
             if record and i == 0:
                 trajectory[k, 0], trajectory[k, 1], trajectory[k, 2] = th_w, theta_dot, actions[a]
             theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque,

@@ -70,7 +70,7 @@ def test_nearest_cell_at_borders_and_wraparound():
     # the compiled mapping agrees with the Python one everywhere
     for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
         for v in (-8.0, -0.55, 0.0, 3.3):
-            assert kernel.cell(g.angles, g.velocities, theta, v) == g.angle_cell(theta) * 37 + g.velocity_cell(v)
+            assert kernel.cell(g.angles, g.angles_lut, g.velocities, g.velocities_lut, theta, v) == g.angle_cell(theta) * 37 + g.velocity_cell(v)
 
 
 @pytest.mark.parametrize("bad", [[0, 1, 1, 2], [0, 2, 1], [1.0]])

@@ -1,0 +1,71 @@
+"""Speed of one paper-size session (E = 10000, N = 400, pCTQL, distance reward) against a plain-Python
+Q-learning loop over gymnasium's Pendulum-v1 with the same grid (the way such papers' code is written).
+
+    python benchmarks/bench_session.py [--repeats 5] [--python-episodes 20]
+
+Prints ns per step for both, the medians over repeats, and the ratio. Runs on one core.
+"""
+
+import argparse
+import math
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from ctrl_exp.agents import Setup, train
+from ctrl_exp.grid import Grid
+
+
+def plain_python_ql(episodes: int, steps: int, seed: int = 0) -> float:
+    """Seconds for a textbook tabular Q-learning loop over gymnasium's Pendulum-v1."""
+    g = Grid.paper()
+    env = gym.make("Pendulum-v1", max_episode_steps=steps).unwrapped
+    q = np.zeros(g.shape)
+    rng = np.random.default_rng(seed)
+
+    def obs_cell(obs):
+        theta = math.atan2(obs[1], obs[0])
+        return g.angle_cell(theta), g.velocity_cell(obs[2])
+
+    start = time.perf_counter()
+    for e in range(episodes):
+        alpha = (1 + e / 1000) ** -0.5
+        obs, _ = env.reset(seed=seed + e)
+        env.state = np.array([math.pi, 0.0])
+        obs = env._get_obs()
+        s = obs_cell(obs)
+        for _ in range(steps):
+            a = int(rng.integers(25)) if rng.random() < 0.03 else int(np.argmax(q[s]))
+            obs, r, _, _, _ = env.step(np.array([g.actions[a]]))
+            s2 = obs_cell(obs)
+            q[s][a] = (1 - alpha) * q[s][a] + alpha * (r + 0.97 * q[s2].max())
+            s = s2
+    return time.perf_counter() - start
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--python-episodes", type=int, default=20)
+    args = ap.parse_args()
+    setup = Setup(agent="pctql", omega=0.01, episodes=10000, steps=400)
+    train(Setup(episodes=2, steps=10, n_minus=5), 0, 0)  # load the compiled kernel from the cache
+    fast = []
+    for i in range(args.repeats):
+        t = time.perf_counter()
+        train(setup, 0, i)
+        fast.append(time.perf_counter() - t)
+    slow = [plain_python_ql(args.python_episodes, 400, seed=i) for i in range(max(1, args.repeats // 2))]
+    fast_ns = statistics.median(fast) / (10000 * 400) * 1e9
+    slow_ns = statistics.median(slow) / (args.python_episodes * 400) * 1e9
+    print(f"compiled session (E=10000, N=400, pCTQL, distance): median {statistics.median(fast):.3f} s "
+          f"over {len(fast)} runs = {fast_ns:.1f} ns/step")
+    print(f"plain-Python loop over gymnasium Pendulum-v1: median {slow_ns:.0f} ns/step "
+          f"({args.python_episodes} episodes x 400 steps, {len(slow)} runs)")
+    print(f"speed-up per step: {slow_ns / fast_ns:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
