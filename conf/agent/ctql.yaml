@@ -1,0 +1,3 @@
+# CTQL: the RL policy where max_u Q(x, u) > 0, the tutor elsewhere
+name: ctql
+eps_rl: 0.03

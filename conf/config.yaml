@@ -1,0 +1,50 @@
+# ctrl-exp: one set-up (or a grid of them) of Control-Tutored Q-learning on the pendulum.
+# Defaults reproduce the paper (SPEC 1-6). Every key here is a command-line override.
+defaults:
+  - agent: pctql
+  - reward: distance
+  - env: pendulum
+  - tutor: paper
+  - _self_
+  - experiment: null
+  - override hydra/launcher: cores
+
+omega: 0.01          # pCTQL: probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]
+sessions: 10         # S: independent sessions per set-up
+episodes: 10000      # E: episodes per session
+steps: 400           # N: steps per episode
+seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
+results_dir: outputs/results
+force: false         # recompute set-ups already complete in the store
+jobs: null           # workers for the sessions of this job; null = all cores (1 inside a parallel multirun)
+progress: true
+
+learning:
+  gamma: 0.97
+  alpha_scale: 1000.0   # alpha_e = (1 + e / alpha_scale)^(-1/2)
+
+metrics:
+  eta_fraction: 0.05    # eta = eta_fraction * x_max
+  n_minus: 300
+
+robustness:
+  setups: 1000          # Latin-hypercube set-ups for the control evaluation; 0 switches it off
+  seed: 2022
+  perturbation: 0.05    # m and l within +- this fraction of nominal
+
+discretization:         # null = the paper's non-uniform grid (SPEC 2); else increasing lists
+  angles: null          # from -pi to pi, both included (one cell)
+  velocities: null
+  actions: null
+
+grid: null              # a list of set-ups {agent, reward, omega} for this job (experiment presets)
+cell: null              # run only grid[cell] (presets sweep it so that the launcher spreads the grid)
+
+hydra:
+  run:
+    dir: outputs/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

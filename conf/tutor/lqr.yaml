@@ -1,0 +1,5 @@
+# discrete-time LQR on the linearised model: minimise sum x'Qx + r u^2
+method: lqr
+q: [[1.0, 0.0], [0.0, 1.0]]
+r: 1.0
+eps_c: 0.03

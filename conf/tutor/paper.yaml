@@ -1,0 +1,4 @@
+# the paper's gain: v(x) = -K x with K = [5.83, 1.83]
+method: gain
+k: [5.83, 1.83]
+eps_c: 0.03

@@ -1,0 +1,123 @@
+"""From a composed Hydra config to validated set-ups. Plain Python: no Hydra needed to call it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from .agents import Reward, Setup, check_size
+from .errors import ConfigError, check
+from .grid import Grid
+from .plant import Pendulum
+from .tutor import gain
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+GRID_KEYS = {"agent", "reward", "omega"}
+
+
+@dataclass(frozen=True)
+class Options:
+    sessions: int
+    seed: int
+    robustness_setups: int
+    robustness_seed: int
+    perturbation: float
+
+
+def group_preset(group: str, name) -> dict:
+    path = CONF_DIR / group / f"{name}.yaml"
+    options = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+    check(isinstance(name, str) and path.is_file(), group, name, f"one of {options}")
+    return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+
+
+def _number(name: str, value) -> float:
+    check(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value), name,
+          value, "a finite number")
+    return float(value)
+
+
+def _int(name: str, value, minimum: int) -> int:
+    check(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value,
+          f"an integer >= {minimum}")
+    return value
+
+
+def _grid(d: dict) -> Grid:
+    paper = Grid.paper()
+    arrays = {}
+    for name in ("angles", "velocities", "actions"):
+        values = d.get(name)
+        if values is None:
+            arrays[name] = getattr(paper, name)
+        else:
+            check(isinstance(values, list) and all(isinstance(v, (int, float)) for v in values),
+                  f"discretization.{name}", values, "null (the paper's) or a list of numbers")
+            arrays[name] = np.array(values, dtype=float)
+    try:
+        return Grid(**arrays)
+    except ConfigError as err:
+        raise ConfigError(err.parameter.replace("grid.", "discretization."), err.value, err.allowed) from None
+
+
+def build_setup(c: dict) -> Setup:
+    """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
+    agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
+    plant = Pendulum(**{k: (_number(f"env.{k}", v) if k != "integrator" else v) for k, v in env.items()})
+    known = {"name", "velocity_weight", "torque_weight", "prize", "prize_radius"}
+    extra = set(reward) - known
+    check(not extra, "reward", sorted(extra), f"keys among {sorted(known)}")
+    rw = Reward(**{k: (v if k == "name" else _number(f"reward.{k}", v)) for k, v in reward.items()})
+    method = tutor.get("method", "gain")
+    k = gain(plant, method, k=tutor.get("k", (5.83, 1.83)), poles=tutor.get("poles"), q=tutor.get("q"),
+             r=tutor.get("r"))
+    omega = c["omega"]
+    check(isinstance(omega, (int, float)) and not isinstance(omega, bool), "omega", omega, "a number")
+    return Setup(
+        agent=agent["name"], omega=float(omega), reward=rw, plant=plant, grid=_grid(c.get("discretization") or {}),
+        k=(float(k[0]), float(k[1])), eps_c=_number("tutor.eps_c", tutor["eps_c"]),
+        eps_rl=_number("agent.eps_rl", agent["eps_rl"]), gamma=_number("learning.gamma", c["learning"]["gamma"]),
+        alpha_scale=_number("learning.alpha_scale", c["learning"]["alpha_scale"]),
+        episodes=check_size("episodes", c["episodes"]), steps=check_size("steps", c["steps"]),
+        eta_fraction=_number("metrics.eta_fraction", c["metrics"]["eta_fraction"]),
+        n_minus=_int("metrics.n_minus", c["metrics"]["n_minus"], 0))
+
+
+def setup_configs(cfg: DictConfig | dict) -> list[dict]:
+    """The resolved per-set-up config dicts of a job: the config itself, or its grid (or one grid cell)."""
+    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    c.pop("hydra", None)
+    grid, cell = c.pop("grid", None), c.pop("cell", None)
+    if grid is None:
+        check(cell is None, "cell", cell, "null when no grid is given")
+        return [c]
+    check(isinstance(grid, list) and len(grid) > 0, "grid", grid, "a non-empty list of {agent, reward, omega}")
+    entries = []
+    for i, entry in enumerate(grid):
+        check(isinstance(entry, dict) and set(entry) <= GRID_KEYS, f"grid[{i}]", entry,
+              f"a mapping with keys among {sorted(GRID_KEYS)}")
+        e = dict(c)
+        for group in ("agent", "reward"):
+            if group in entry and entry[group] != c[group]["name"]:
+                e[group] = group_preset(group, entry[group])
+        if "omega" in entry:
+            e["omega"] = entry["omega"]
+        entries.append(e)
+    if cell is not None:
+        check(isinstance(cell, int) and 0 <= cell < len(entries), "cell", cell,
+              f"an index into grid, 0 ... {len(entries) - 1}")
+        return [entries[cell]]
+    return entries
+
+
+def options(c: dict) -> Options:
+    rob = c["robustness"]
+    perturbation = _number("robustness.perturbation", rob["perturbation"])
+    check(0 <= perturbation < 1, "robustness.perturbation", perturbation, "a fraction in [0, 1)")
+    return Options(sessions=check_size("sessions", c["sessions"]), seed=_int("seed", c["seed"], 0),
+                   robustness_setups=_int("robustness.setups", rob["setups"], 0),
+                   robustness_seed=_int("robustness.seed", rob["seed"], 0), perturbation=perturbation)

@@ -1,0 +1,222 @@
+"""Runs the set-ups of one job: train each session, evaluate it, write the set-up to the store.
+
+Data flows one way: config -> engine (agents, evaluation) -> store. The unit of work is one session,
+a pure function of (set-up, seed, session index, robustness design); its numbers do not depend on
+the process, the number of workers or the launcher that runs it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pyarrow as pa
+from tqdm.auto import tqdm
+
+from . import metrics, store
+from .agents import Setup, session_rng, train
+from .config import Options, build_setup, options, setup_configs
+from .evaluation import nominal_setup, robustness_design, rollouts
+
+RUN_ONLY = ("results_dir", "force", "jobs", "progress")  # how a job runs, not what it computes
+PACKAGES = ("ctrl-exp", "numpy", "numba", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf", "joblib",
+            "pyDOE2")
+
+
+@dataclass
+class SessionOutput:
+    session: int
+    j: np.ndarray
+    tutor_fraction: np.ndarray
+    goal: np.ndarray
+    settling: np.ndarray
+    q: np.ndarray
+    control: tuple  # k_g, e_g / x_max, goal over [nominal, design...]
+    trajectory: np.ndarray
+    seconds: float
+
+
+def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progress=None) -> SessionOutput:
+    """Train one session (in chunks when a progress callback is given) and evaluate its greedy policy."""
+    start = time.perf_counter()
+    if progress is None:
+        out = train(setup, seed, session)
+        j, tutor, goal, settle, q = out.j, out.tutor_fraction, out.goal, out.settling, out.q
+    else:
+        rng, q_flat, parts = session_rng(seed, session), None, []
+        chunk = max(1, setup.episodes // 20)
+        for first in range(0, setup.episodes, chunk):
+            n = min(chunk, setup.episodes - first)
+            part = train(setup, seed, session, episodes=n, first_episode=first, q=q_flat, rng=rng)
+            q_flat = part.q.reshape(-1, part.q.shape[-1])
+            parts.append(part)
+            progress(n)
+        j, tutor, goal, settle = (np.concatenate([getattr(p, f) for p in parts])
+                                  for f in ("j", "tutor_fraction", "goal", "settling"))
+        q = parts[-1].q
+    setups = np.vstack([nominal_setup(setup), design])
+    k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
+    return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
+                         time.perf_counter() - start)
+
+
+def _nullable(values: np.ndarray, missing: np.ndarray, type_) -> pa.Array:
+    return pa.array(values, mask=missing, type=type_)
+
+
+def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[str, pa.Table]:
+    e, s = setup.episodes, len(outs)
+    session = np.repeat(np.arange(s, dtype=np.int32), e)
+    settle = np.concatenate([o.settling for o in outs])
+    episodes = pa.table({
+        "agent": pa.array([setup.agent] * (e * s), pa.string()),
+        "reward": pa.array([setup.reward.name] * (e * s), pa.string()),
+        "omega": np.full(e * s, setup.effective_omega), "beta": np.full(e * s, setup.beta),
+        "session": session, "episode": np.tile(np.arange(1, e + 1, dtype=np.int32), s),
+        "J": np.concatenate([o.j for o in outs]),
+        "tutor_fraction": np.concatenate([o.tutor_fraction for o in outs]),
+        "goal": np.concatenate([o.goal for o in outs]),
+        "settling_step": _nullable(settle.astype(np.int32), settle < 0, pa.int32()),
+    })
+    rows = np.vstack([nominal_setup(setup), design])
+    ids = ["nominal"] + [str(i) for i in range(len(design))]
+    n = len(rows)
+    k_g = np.concatenate([o.control[0] for o in outs])
+    control = pa.table({
+        "session": np.repeat(np.arange(s, dtype=np.int32), n),
+        "setup": pa.array(ids * s, pa.string()),
+        "m": np.tile(rows[:, 0], s), "l": np.tile(rows[:, 1], s),
+        "theta0": np.tile(rows[:, 2], s), "theta_dot0": np.tile(rows[:, 3], s),
+        "k_g": _nullable(k_g.astype(np.int32), k_g < 0, pa.int32()),
+        "e_g_over_xmax": _nullable(np.concatenate([o.control[1] for o in outs]), k_g < 0, pa.float64()),
+        "goal": np.concatenate([o.control[2] for o in outs]),
+    })
+    t = setup.steps + 1
+    trajectories = pa.table({
+        "session": np.repeat(np.arange(s, dtype=np.int32), t),
+        "k": np.tile(np.arange(t, dtype=np.int32), s),
+        "theta": np.concatenate([o.trajectory[:, 0] for o in outs]),
+        "theta_dot": np.concatenate([o.trajectory[:, 1] for o in outs]),
+        "u": np.concatenate([o.trajectory[:, 2] for o in outs]),
+    })
+    return {"episodes": episodes, "control": control, "trajectories": trajectories}
+
+
+def _git_commit() -> str:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                             timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "ctrl_exp", "conf"], cwd=root,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (sha + ("+dirty" if dirty else "")) if sha else "unknown"
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def summary_line(setup_dir: Path) -> str:
+    """E_t, J_avg and censored sessions of a stored set-up, read back from the store."""
+    ep = store.read_table(setup_dir, "episodes", ["session", "J", "goal"]).to_pandas()
+    rows = [metrics.learning_metrics(g["J"].to_numpy(), g["goal"].to_numpy()) for _, g in ep.groupby("session")]
+    e_t = np.array([r["E_t"] for r in rows])
+    j = np.array([r["J_avg"] for r in rows])
+    label = store.read_meta(setup_dir)["label"]
+    done = e_t[~np.isnan(e_t)]
+    e_t_text = f"{done.mean():.0f} ± {done.std(ddof=1) if len(done) > 1 else math.nan:.0f}" if len(done) else "n/a"
+    return (f"{label:<26} E_t {e_t_text} ({int(np.isnan(e_t).sum())}/{len(rows)} censored), "
+            f"J_avg {j.mean():.1f} ± {j.std(ddof=1) if len(j) > 1 else math.nan:.1f}  [{setup_dir}]")
+
+
+def _workers(jobs, multirun: bool) -> int:
+    if jobs is None:
+        return 1 if multirun else (os.cpu_count() or 1)
+    if jobs == -1:
+        return os.cpu_count() or 1
+    from .errors import check
+    check(isinstance(jobs, int) and jobs >= 1, "jobs", jobs, "null, -1 or an integer >= 1")
+    return jobs
+
+
+def run(cfg, multirun: bool = False, job_label: str = "") -> list[Path]:
+    """Run every set-up of the job the config describes; returns the set-up folders."""
+    configs = setup_configs(cfg)
+    opts: Options = options(configs[0])
+    setups = [build_setup(c) for c in configs]
+    c0 = configs[0]
+    workers = _workers(c0.get("jobs"), multirun)
+    results_dir = store.prepare(c0["results_dir"])
+    rob = {"setups": opts.robustness_setups, "seed": opts.robustness_seed, "perturbation": opts.perturbation}
+    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, rob)) for s in setups]
+    unique = {k: (s, c) for k, s, c in zip(keys, setups, configs)}  # a grid may name one set-up twice
+    force = bool(c0.get("force", False))
+    todo = [k for k in unique if force or not store.is_complete(results_dir, k)]
+    with store.locked(results_dir, todo):
+        # another job may have completed some of them while this one waited for the lock
+        todo = [k for k in todo if force or not store.is_complete(results_dir, k)]
+        for k in todo:
+            setup, config = unique[k]
+            stored = {key: v for key, v in config.items() if key not in RUN_ONLY}
+            _run_setup(results_dir, k, setup, stored, opts, workers, bool(c0.get("progress", True)), job_label)
+    dirs = [results_dir / k for k in unique]
+    for d in dirs:
+        origin = "computed" if d.name in todo else "stored  "
+        sys.stdout.write(f"{origin} {summary_line(d)}\n")  # one write: lines of parallel jobs stay whole
+        sys.stdout.flush()
+    return dirs
+
+
+def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, workers: int, progress: bool,
+               job_label: str) -> Path:
+    start = time.time()
+    design = robustness_design(opts.robustness_setups, opts.robustness_seed, setup.plant, opts.perturbation)
+    bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
+               desc=f"{job_label}{setup.label} {setup.reward.name}", disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
+    if workers == 1:
+        outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
+    else:
+        outs = []
+        gen = joblib.Parallel(n_jobs=min(workers, opts.sessions), return_as="generator")(
+            joblib.delayed(run_session)(setup, opts.seed, s, design) for s in range(opts.sessions))
+        for out in gen:
+            outs.append(out)
+            bar.update(setup.episodes)
+    bar.close()
+    finished = time.time()
+    meta = {
+        "key": k, "label": setup.label, "agent": setup.agent, "reward": setup.reward.name,
+        "omega": None if setup.agent != "pctql" else setup.omega,
+        "beta": None if math.isnan(setup.beta) else setup.beta, "sessions": opts.sessions,
+        "episodes": setup.episodes, "steps": setup.steps, "seed": opts.seed, "tutor_k": list(setup.k),
+        "x_max": setup.plant.x_max, "eta": setup.eta, "integrator": setup.plant.integrator,
+        "robustness_setups": opts.robustness_setups,
+        "identity": store.identity(setup, opts.sessions, opts.seed,
+                                   {"setups": opts.robustness_setups, "seed": opts.robustness_seed,
+                                    "perturbation": opts.perturbation}),
+        "versions": _versions(), "git_commit": _git_commit(), "host": platform.node(),
+        "started_utc": datetime.fromtimestamp(start, timezone.utc).isoformat(timespec="seconds"),
+        "wall_seconds": round(finished - start, 3),
+        "session_seconds": [round(o.seconds, 4) for o in outs], "workers": workers,
+    }
+    q = np.stack([o.q for o in outs])
+    return store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)

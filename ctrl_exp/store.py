@@ -1,0 +1,163 @@
+"""The results store: one folder per set-up under results_dir, named by a hash of what determines it.
+
+A set-up is written into a hidden temporary folder and renamed into place when complete: a folder
+without the ``.`` prefix is complete, whatever moment a process was killed at. Computing a set-up holds
+a lock file, so that two jobs of a multirun with the same identity compute it once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import socket
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+from .agents import Setup
+from .errors import ConfigError
+
+STORE_VERSION = 1
+TABLES = ("episodes", "control", "trajectories")
+
+
+class StoreError(ConfigError):
+    def __init__(self, path, problem: str):
+        ValueError.__init__(self, f"results store: {path}: {problem}")
+        self.parameter, self.value, self.allowed = "results_dir", str(path), problem
+
+
+def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
+    """Everything that changes a set-up's numbers, and nothing else (omega only for pCTQL, the tutor
+    only where it is used)."""
+    d = {
+        "store_version": STORE_VERSION, "agent": setup.agent, "reward": setup.reward.identity(),
+        "plant": dataclasses.asdict(setup.plant),
+        "grid": {n: getattr(setup.grid, n).tolist() for n in ("angles", "velocities", "actions")},
+        "eps_rl": setup.eps_rl, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
+        "episodes": setup.episodes, "steps": setup.steps, "eta_fraction": setup.eta_fraction,
+        "n_minus": setup.n_minus, "sessions": sessions, "seed": seed, "robustness": robustness,
+    }
+    if setup.agent != "ql":
+        d["tutor"] = {"k": list(setup.k), "eps_c": setup.eps_c}
+    if setup.agent == "pctql":
+        d["omega"] = setup.omega
+    return d
+
+
+def key(setup: Setup, ident: dict) -> str:
+    digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
+    omega = f"-w{setup.omega:g}" if setup.agent == "pctql" else ""
+    return f"{setup.agent}-{setup.reward.name}{omega}-{digest}"
+
+
+def prepare(results_dir) -> Path:
+    """The store folder, created if needed; a one-line error if it cannot be written."""
+    path = Path(results_dir)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{uuid.uuid4().hex}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError("results_dir", str(results_dir), f"a writable directory ({err.strerror})") from None
+    _clean_stale(path)
+    return path
+
+
+def _tmp_name(k: str) -> str:
+    return f".tmp-{k}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def _clean_stale(path: Path) -> None:
+    """Remove temporary folders of dead processes on this host (a killed run leaves them behind)."""
+    host = socket.gethostname()
+    for tmp in path.glob(".tmp-*"):
+        parts = tmp.name.rsplit("-", 3)
+        if len(parts) != 4 or parts[1] != host or not parts[2].isdigit():
+            continue
+        try:
+            os.kill(int(parts[2]), 0)
+        except ProcessLookupError:
+            shutil.rmtree(tmp, ignore_errors=True)
+        except PermissionError:
+            pass
+
+
+def is_complete(results_dir: Path, k: str) -> bool:
+    return (results_dir / k / "meta.json").is_file()
+
+
+@contextlib.contextmanager
+def locked(results_dir: Path, keys: list[str]):
+    """Exclusive locks on the given set-ups, taken in sorted order (no deadlock between jobs)."""
+    lock_dir = results_dir / ".locks"
+    lock_dir.mkdir(exist_ok=True)
+    handles = []
+    try:
+        for k in sorted(set(keys)):
+            f = open(lock_dir / f"{k}.lock", "w")
+            fcntl.flock(f, fcntl.LOCK_EX)
+            handles.append(f)
+        yield
+    finally:
+        for f in handles:
+            fcntl.flock(f, fcntl.LOCK_UN)
+            f.close()
+
+
+def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table], q_tables: np.ndarray,
+                meta: dict) -> Path:
+    """Write a complete set-up atomically; an existing one is replaced only after the new one is whole."""
+    tmp = results_dir / _tmp_name(k)
+    tmp.mkdir()
+    (tmp / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=True))
+    for name, table in tables.items():
+        pq.write_table(table, tmp / f"{name}.parquet", compression="zstd")
+    np.save(tmp / "q_tables.npy", q_tables)
+    (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    final = results_dir / k
+    if final.exists():
+        trash = results_dir / f".old-{k}-{uuid.uuid4().hex[:8]}"
+        os.rename(final, trash)
+        os.rename(tmp, final)
+        shutil.rmtree(trash)
+    else:
+        os.rename(tmp, final)
+    return final
+
+
+def read_table(setup_dir: Path, name: str, columns=None) -> pa.Table:
+    path = Path(setup_dir) / f"{name}.parquet"
+    if not path.is_file():
+        raise StoreError(path, "missing; delete the set-up folder or rerun with force=true")
+    try:
+        return pq.read_table(path, columns=columns)
+    except (pa.ArrowException, OSError) as err:
+        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); "
+                               "delete the set-up folder or rerun with force=true") from None
+
+
+def read_meta(setup_dir: Path) -> dict:
+    path = Path(setup_dir) / "meta.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise StoreError(path, f"unreadable metadata ({err})") from None
+
+
+def list_setups(results_dir) -> list[Path]:
+    path = Path(results_dir)
+    if not path.is_dir():
+        raise ConfigError("results_dir", str(results_dir), "an existing results store folder")
+    return sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")
+                  and (p / "meta.json").is_file())

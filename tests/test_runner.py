@@ -1,0 +1,179 @@
+"""The Hydra runner and the results store, end to end in subprocesses (as users run them)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from hydra import compose, initialize_config_dir
+
+from ctrl_exp.agents import Reward, Setup, train
+from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
+
+from .helpers import ROOT, TINY, cli, store_digest
+
+
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml")))
+def test_every_experiment_preset_composes_and_validates(experiment):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"experiment={experiment}"])
+    configs = setup_configs(cfg)
+    options(configs[0])
+    setups = [build_setup(c) for c in configs]
+    assert setups
+    if experiment == "paper":
+        assert len(setups) == 13 and all((s.episodes, s.steps) == (10000, 400) for s in setups)
+        assert [s.agent for s in setups].count("pctql") == 10 and cfg.sessions == 10
+        assert cfg.robustness.setups == 1000
+
+
+def test_defaults_are_the_paper():
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config")
+        poles = compose(config_name="config", overrides=["tutor=poles"])
+    (c,) = setup_configs(cfg)
+    s = build_setup(c)
+    assert (s.agent, s.omega, s.reward.name, s.episodes, s.steps) == ("pctql", 0.01, "distance", 10000, 400)
+    assert cfg.sessions == 10 and s.k == (5.83, 1.83) and s.plant.integrator == "semi_implicit"
+    assert np.allclose(build_setup(setup_configs(poles)[0]).k, [5.8333, 1.8333], atol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def smoke_store(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("smoke")
+    res = cli(["-m", "experiment=smoke", *TINY, f"results_dir={tmp}/store", f"hydra.sweep.dir={tmp}/sweep"],
+              cwd=tmp)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return tmp / "store", res
+
+
+def test_smoke_multirun_through_joblib(smoke_store):
+    store, res = smoke_store
+    assert "Joblib.Parallel" in res.stderr + res.stdout  # the joblib launcher ran the jobs
+    dirs = sorted(d for d in store.iterdir() if not d.name.startswith("."))
+    assert len(dirs) == 5 and res.stdout.count("computed") == 5
+    d = next(d for d in dirs if d.name.startswith("pctql-distance"))
+    ep = pq.read_table(d / "episodes.parquet").to_pandas()
+    assert list(ep.columns) == ["agent", "reward", "omega", "beta", "session", "episode", "J",
+                                "tutor_fraction", "goal", "settling_step"]
+    assert len(ep) == 2 * 30 and ep.episode.min() == 1 and ep.episode.max() == 30
+    assert (ep.omega == 0.05).all() and np.allclose(ep.beta, 1 - 0.05 / 0.97)
+    # the stored numbers are the engine's numbers for that set-up and session
+    setup = Setup(agent="pctql", omega=0.05, reward=Reward("distance"), episodes=30, steps=50, n_minus=30)
+    again = train(setup, seed=0, session=1)
+    assert np.array_equal(ep[ep.session == 1].J.to_numpy(), again.j)
+    q = np.load(d / "q_tables.npy")
+    assert q.shape == (2, 38, 37, 25) and np.array_equal(q[1], again.q)
+    ctl = pq.read_table(d / "control.parquet").to_pandas()
+    assert len(ctl) == 2 * 6 and (ctl.setup == "nominal").sum() == 2
+    assert list(ctl.columns) == ["session", "setup", "m", "l", "theta0", "theta_dot0", "k_g", "e_g_over_xmax",
+                                 "goal"]
+    assert ctl.loc[~ctl.goal, "k_g"].isna().all()
+    tr = pq.read_table(d / "trajectories.parquet").to_pandas()
+    assert len(tr) == 2 * 51 and tr.theta.iloc[0] == -np.pi and np.isnan(tr.u.iloc[50])
+    meta = (d / "meta.json").read_text()
+    assert '"git_commit"' in meta and '"numba"' in meta and '"wall_seconds"' in meta
+    ql = next(d for d in dirs if d.name.startswith("ql-distance"))
+    assert pq.read_table(ql / "episodes.parquet").to_pandas().omega.isna().all()
+
+
+def test_rerun_skips_and_force_recomputes(smoke_store, tmp_path):
+    store, _ = smoke_store
+    before = store_digest(store)
+    res = cli(["experiment=smoke", *TINY, f"results_dir={store}"], cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.count("stored") == 5 and "computed" not in res.stdout
+    res = cli(["experiment=smoke", "cell=0", *TINY, f"results_dir={store}", "force=true"], cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.count("computed") == 1
+    assert store_digest(store) == before
+
+
+def test_omega_does_not_split_ctql(tmp_path):
+    res = cli(["-m", "agent=ctql,pctql", "omega=0.001,0.01", *TINY, f"results_dir={tmp_path}/s",
+               f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    names = sorted(p.name for p in (tmp_path / "s").iterdir() if not p.name.startswith("."))
+    assert [n.rsplit("-", 1)[0] for n in names] == ["ctql-distance", "pctql-distance-w0.001", "pctql-distance-w0.01"]
+    ctql_lines = [line for line in res.stdout.splitlines() if "CTQL" in line and "pCTQL" not in line]
+    assert len(ctql_lines) == 2 and sum(line.startswith("computed") for line in ctql_lines) == 1
+
+
+def test_one_job_and_two_jobs_give_identical_stores(tmp_path):
+    for jobs in (1, 2):
+        res = cli(["experiment=smoke", *TINY, f"jobs={jobs}", f"results_dir={tmp_path}/j{jobs}"], cwd=tmp_path)
+        assert res.returncode == 0, res.stderr[-2000:]
+    assert store_digest(tmp_path / "j1") == store_digest(tmp_path / "j2")
+
+
+def test_sigkill_midway_then_rerun_equals_uninterrupted(tmp_path):
+    args = ["experiment=smoke", "sessions=2", "episodes=20000", "steps=100", "metrics.n_minus=60",
+            "robustness.setups=5", "progress=false", "jobs=1"]
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", *args, f"results_dir={killed}"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if killed.is_dir() and any(not p.name.startswith(".") for p in killed.iterdir()):
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    visible = [p for p in killed.iterdir() if not p.name.startswith(".")]
+    assert 1 <= len(visible) < 5
+    for d in visible:  # what looks complete is complete
+        assert {f.name for f in d.iterdir()} == {"config.yaml", "episodes.parquet", "control.parquet",
+                                                 "trajectories.parquet", "q_tables.npy", "meta.json"}
+    res = cli([*args, f"results_dir={killed}"], cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.count("computed") == 5 - len(visible)
+    assert not list(killed.glob(".tmp-*"))  # the killed run's temporary folder was cleaned up
+    res = cli([*args, "jobs=2", f"results_dir={tmp_path}/whole"], cwd=tmp_path)
+    assert res.returncode == 0
+    assert store_digest(killed) == store_digest(tmp_path / "whole")
+
+
+def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
+    store, _ = smoke_store
+    res = cli(["-m", "experiment=smoke", "hydra/launcher=local", *TINY, f"results_dir={tmp_path}/store",
+               f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "Submitit" in res.stderr + res.stdout or (tmp_path / "sweep" / ".submitit").is_dir()
+    assert store_digest(tmp_path / "store") == store_digest(store)
+
+
+@pytest.mark.parametrize("args,message", [
+    (["agent=sarsa"], "error: agent=sarsa is not allowed: expected one of ['ctql', 'pctql', 'ql']"),
+    (["reward=sparse"], "error: reward=sparse is not allowed"),
+    (["-m", "omega=0.01,0.99"], "error: omega=0.99 is not allowed: expected a number in [0, 1 - eps_c]"),
+    (["sessions=0"], "error: sessions=0 is not allowed: expected an integer > 0"),
+    (["episodes=-5"], "error: episodes=-5 is not allowed"),
+    (["steps=0"], "error: steps=0 is not allowed"),
+    (["results_dir=/proc/ctrl-exp"], "error: results_dir='/proc/ctrl-exp' is not allowed: expected a writable"),
+    (["experiment=nope"], "error: experiment=nope is not allowed"),
+    (["tutor.eps_c=1.5"], "error: tutor.eps_c=1.5 is not allowed"),
+])
+def test_bad_input_one_line_nonzero_exit(args, message, tmp_path):
+    res = cli([*args, f"hydra.sweep.dir={tmp_path}/sweep", *(["results_dir=" + str(tmp_path / "s")]
+              if not any(a.startswith("results_dir") for a in args) else [])], cwd=tmp_path, timeout=60)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [res.stderr.strip()] and res.stderr.startswith(message), res.stderr
+    assert "Traceback" not in res.stderr + res.stdout
+    assert not (tmp_path / "s").exists() or not any(p for p in (tmp_path / "s").iterdir() if p.name[0] != ".")
+
+
+def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):
+    import shutil
+    store = tmp_path / "store"
+    shutil.copytree(smoke_store[0], store)
+    victim = next(d for d in store.iterdir() if d.name.startswith("ql-distance")) / "episodes.parquet"
+    victim.write_bytes(b"PAR1 this is not parquet")
+    before = store_digest(store)
+    res = cli(["experiment=smoke", *TINY, f"results_dir={store}"], cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    line = res.stderr.strip()
+    assert line.startswith("error: results store: ") and "episodes.parquet" in line and "\n" not in line
+    assert store_digest(store) == before
