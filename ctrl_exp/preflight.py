@@ -55,23 +55,25 @@ def _one_line(err: Exception) -> str:
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
 
 
-def check_jobs(jobs: list[list[str]], config_name: str) -> None:
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
-        for overrides in jobs:
-            cfg = compose(config_name=config_name, overrides=overrides)
-            configs = setup_configs(cfg)
-            options(configs[0])
-            for c in configs:
-                build_setup(c)
-            prepare(configs[0]["results_dir"])
+def validate_run(cfg) -> None:
+    """What the runner would reject, checked without running anything."""
+    configs = setup_configs(cfg)
+    options(configs[0])
+    for c in configs:
+        build_setup(c)
+    prepare(configs[0]["results_dir"])
 
 
-def preflight(args: list[str], config_name: str) -> None:
+def preflight(args: list[str], config_name: str, validate=validate_run) -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid."""
     try:
         jobs = job_overrides(args)
         if jobs is not None:
-            check_jobs(jobs, config_name)
+            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+                for overrides in jobs:
+                    cfg = compose(config_name=config_name, overrides=overrides)
+                    if validate is not None:
+                        validate(cfg)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

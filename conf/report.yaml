@@ -1,0 +1,13 @@
+# python -m ctrl_exp.report: the results store -> reports/<name>.html (+ tables in reports/<name>/)
+results_dir: outputs/results
+report_dir: reports
+name: null       # null = the results folder's name
+select: null     # null = every set-up; else glob patterns on set-up folder names, e.g. [ql-*, pctql-gym-*]
+title: null
+
+hydra:
+  run:
+    dir: outputs/hydra/report-${now:%Y-%m-%d_%H-%M-%S}
+  output_subdir: null
+  job:
+    chdir: false

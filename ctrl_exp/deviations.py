@@ -1,0 +1,20 @@
+"""Where ctrl-exp departs from the paper's text, as SPEC settles it. Shown in every report and the README."""
+
+DEVIATIONS = [
+    "Integrator: Gym's semi-implicit Euler (new velocity updates the angle), which the paper ran; the paper's "
+    "wording (forward Euler) is env.integrator=euler. With forward Euler the tutor alone swings the pendulum up.",
+    "Linearised model: A = [[1, T], [3gT/(2l), 1]]; the paper prints A[0,1] = 1 + T and A[0,0] = 0 (a typo). "
+    "K = [5.83, 1.83] is pole placement on the poles {0.975, 0.750} of this A.",
+    "Reward r^g: -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2) at the new state x_{k+1}; the paper drops the minus "
+    "sign, and Gym itself evaluates the cost at the pre-step state.",
+    "J_avg,t: the mean of J_e over episodes E_t ... E; the paper's factor 1/E_t is a typo.",
+    "E_t: a session whose goal never holds 31 episodes in a row has no E_t; it is counted as censored, "
+    "never replaced by a number.",
+    "Learning rate: alpha_e = (1 + e/1000)^(-1/2) with e the 0-based episode (1.0 at the start, 0.30 at "
+    "e = 10000; the paper says it starts at about 0.7).",
+    "Angle grid: the 8 + 7 + 5 values of each half include -pi and pi, which are one cell: 38 angle cells.",
+    "Randomness: one numpy Generator per session from SeedSequence([seed, session]), the same in every "
+    "set-up (common random numbers); a uniform action is floor(u * 25) of one uniform draw.",
+    "Robustness: the 1000 Latin-hypercube set-ups (pyDOE2) are one fixed design shared by every set-up and "
+    "session; theta0 in [-pi, pi], theta_dot0 in [-8, 8], m and l within +-5%.",
+]
