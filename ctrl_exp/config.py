@@ -27,6 +27,10 @@ class Options:
     robustness_seed: int
     perturbation: float
 
+    @property
+    def robustness(self) -> dict:
+        return {"setups": self.robustness_setups, "seed": self.robustness_seed, "perturbation": self.perturbation}
+
 
 def group_preset(group: str, name) -> dict:
     path = CONF_DIR / group / f"{name}.yaml"

@@ -43,7 +43,8 @@ def rollouts(setup: Setup, q: np.ndarray, setups: np.ndarray, trajectory: bool =
     k_g, e_g, goal = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=np.bool_)
     traj = np.empty((setup.steps + 1, 3) if trajectory else (0, 3))
     kernel.greedy_rollouts(np.ascontiguousarray(q.reshape(-1, grid.shape[2])), grid.angles,
-                           grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions, np.ascontiguousarray(setups, dtype=float),
+                           grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
+                           np.ascontiguousarray(setups, dtype=float),
                            p.integrator_code, p.g, p.dt, p.max_speed, p.max_torque, setup.steps,
                            setup.eta, setup.n_minus, k_g, e_g, goal, traj)
     return k_g, e_g / p.x_max, goal, (traj if trajectory else None)

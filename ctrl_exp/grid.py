@@ -78,7 +78,7 @@ class Grid:
             object.__setattr__(self, f"{name}_lut", self.lut(name))
 
     @classmethod
-    def paper(cls) -> "Grid":
+    def paper(cls) -> Grid:
         return cls(paper_angles(), paper_velocities(), paper_actions())
 
     def lut(self, name: str) -> np.ndarray:

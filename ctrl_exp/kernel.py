@@ -145,7 +145,8 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
 
 
 @njit(cache=True, error_model="numpy")
-def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed, max_torque,
+def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed,
+                    max_torque,
                     steps, eta, n_minus, k_out, e_out, goal_out, trajectory):
     """Greedy policy argmax_u Q (no exploration, no tutor) from each set-up row (m, l, theta0, theta_dot0).
 

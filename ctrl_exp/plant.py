@@ -35,7 +35,7 @@ class Pendulum:
     """
 
     m: float = 1.0
-    l: float = 1.0  # noqa: E741  (the paper's symbol)
+    l: float = 1.0
     g: float = 10.0
     dt: float = 0.05
     max_speed: float = 8.0

@@ -17,7 +17,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import jinja2
@@ -356,7 +356,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                 tables.append({"reward": reward, "metric": m, "rows": part.to_dict("records")})
     versions = setups[0].meta["versions"]
     mixed = sorted({k for sd in setups for k, v in sd.meta["versions"].items() if versions.get(k) != v})
-    built = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    built = datetime.now(UTC).isoformat(timespec="seconds")
     censored = {sd.label + f" ({sd.reward})": int(per_session[per_session.key == sd.key].censored.sum())
                 for sd in setups}
     html = _env().get_template("report.html").render(

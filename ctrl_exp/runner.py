@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
@@ -165,8 +165,7 @@ def run(cfg, multirun: bool = False, job_label: str = "") -> list[Path]:
     c0 = configs[0]
     workers = _workers(c0.get("jobs"), multirun)
     results_dir = store.prepare(c0["results_dir"])
-    rob = {"setups": opts.robustness_setups, "seed": opts.robustness_seed, "perturbation": opts.perturbation}
-    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, rob)) for s in setups]
+    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
     unique = {k: (s, c) for k, s, c in zip(keys, setups, configs)}  # a grid may name one set-up twice
     force = bool(c0.get("force", False))
     todo = [k for k in unique if force or not store.is_complete(results_dir, k)]
@@ -202,21 +201,23 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
             outs.append(out)
             bar.update(setup.episodes)
     bar.close()
-    finished = time.time()
-    meta = {
+    meta = meta_for(setup, k, opts, outs, start, workers)
+    q = np.stack([o.q for o in outs])
+    return store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)
+
+
+def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], start: float, workers: int) -> dict:
+    """What a set-up folder's meta.json says: what was run, with what code, how long it took."""
+    return {
         "key": k, "label": setup.label, "agent": setup.agent, "reward": setup.reward.name,
         "omega": None if setup.agent != "pctql" else setup.omega,
         "beta": None if math.isnan(setup.beta) else setup.beta, "sessions": opts.sessions,
         "episodes": setup.episodes, "steps": setup.steps, "seed": opts.seed, "tutor_k": list(setup.k),
         "x_max": setup.plant.x_max, "eta": setup.eta, "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
-        "identity": store.identity(setup, opts.sessions, opts.seed,
-                                   {"setups": opts.robustness_setups, "seed": opts.robustness_seed,
-                                    "perturbation": opts.perturbation}),
+        "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
         "versions": _versions(), "git_commit": _git_commit(), "host": platform.node(),
-        "started_utc": datetime.fromtimestamp(start, timezone.utc).isoformat(timespec="seconds"),
-        "wall_seconds": round(finished - start, 3),
+        "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),
+        "wall_seconds": round(time.time() - start, 3),
         "session_seconds": [round(o.seconds, 4) for o in outs], "workers": workers,
     }
-    q = np.stack([o.q for o in outs])
-    return store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)

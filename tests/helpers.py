@@ -23,3 +23,36 @@ def store_digest(results_dir) -> dict:
         out[d.name] = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(d.iterdir())
                        if f.name != "meta.json"}
     return out
+
+
+def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
+    """A store written by hand, for tests of the report: each spec is (agent, reward, omega, J, goal)
+    with J and goal arrays of shape (sessions, episodes); the control rollouts reach the goal at
+    k_g = 10 + session with e_g / x_max = 0.01 (session + 1)."""
+    import time as _time
+
+    import numpy as np
+
+    from ctrl_exp import store
+    from ctrl_exp.agents import Reward, Setup
+    from ctrl_exp.config import Options
+    from ctrl_exp.runner import SessionOutput, meta_for, tables
+
+    results_dir = store.prepare(results_dir)
+    for agent, reward, omega, j, goal in specs:
+        j, goal = np.asarray(j, float), np.asarray(goal, bool)
+        s_count = j.shape[0]
+        setup = Setup(agent=agent, omega=omega, reward=Reward(reward), episodes=j.shape[1], steps=steps,
+                      n_minus=steps - 10)
+        opts = Options(sessions=s_count, seed=0, robustness_setups=0, robustness_seed=0, perturbation=0.05)
+        outs = []
+        for s in range(s_count):
+            traj = np.zeros((steps + 1, 3))
+            outs.append(SessionOutput(s, j[s], np.zeros(j.shape[1]), goal[s], np.where(goal[s], 5, -1),
+                                      np.zeros(setup.grid.shape),
+                                      (np.array([10 + s]), np.array([0.01 * (s + 1)]), np.array([True])),
+                                      traj, 0.0))
+        k = store.key(setup, store.identity(setup, s_count, 0, opts.robustness))
+        store.write_setup(results_dir, k, {"agent": agent}, tables(setup, outs, np.empty((0, 4))),
+                          np.stack([o.q for o in outs]), meta_for(setup, k, opts, outs, _time.time(), 1))
+    return results_dir

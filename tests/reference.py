@@ -82,7 +82,8 @@ def session(setup, rng):
             states.append((w, theta_dot))
             rw = setup.reward
             if rw.name == "distance":
-                r = (old_w * old_w + rw.velocity_weight * old_v * old_v) - (w * w + rw.velocity_weight * theta_dot * theta_dot)
+                r = (old_w * old_w + rw.velocity_weight * old_v * old_v) - (
+                    w * w + rw.velocity_weight * theta_dot * theta_dot)
                 if math.sqrt(w * w + theta_dot * theta_dot) < rw.prize_radius:
                     r += rw.prize
             else:

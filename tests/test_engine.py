@@ -70,7 +70,8 @@ def test_nearest_cell_at_borders_and_wraparound():
     # the compiled mapping agrees with the Python one everywhere
     for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
         for v in (-8.0, -0.55, 0.0, 3.3):
-            assert kernel.cell(g.angles, g.angles_lut, g.velocities, g.velocities_lut, theta, v) == g.angle_cell(theta) * 37 + g.velocity_cell(v)
+            fast = kernel.cell(g.angles, g.angles_lut, g.velocities, g.velocities_lut, theta, v)
+            assert fast == g.angle_cell(theta) * 37 + g.velocity_cell(v)
 
 
 @pytest.mark.parametrize("bad", [[0, 1, 1, 2], [0, 2, 1], [1.0]])
@@ -99,6 +100,7 @@ def test_pole_placement_gives_paper_gain():
 
 def test_lqr_gain_stabilises_and_matches_riccati():
     import scipy.linalg
+
     from ctrl_exp.tutor import linearised_model
     k = lqr(Pendulum(), np.eye(2), [[1.0]])
     a, b = linearised_model(Pendulum())

@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -15,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from ctrl_exp.agents import Reward, Setup, train
 from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
 
-from .helpers import ROOT, TINY, cli, store_digest
+from .helpers import TINY, cli, store_digest
 
 
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml")))

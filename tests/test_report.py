@@ -1,0 +1,189 @@
+"""The report against scipy's statistics, hand-built stores and a real browser."""
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.stats
+
+from ctrl_exp import report, stats
+
+from .helpers import TINY, cli, synthetic_store
+
+rng = np.random.default_rng(42)
+S, E = 6, 40
+
+
+def _sessions(level, spread):
+    """J arrays whose per-session means are level + spread * noise, and goal always held."""
+    means = level + spread * rng.standard_normal(S)
+    return means[:, None] + np.zeros((S, E)), np.ones((S, E), bool)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("synthetic")
+    ql = _sessions(100.0, 5.0)
+    clear = _sessions(150.0, 5.0)  # clearly better than QL
+    same = (ql[0] + rng.standard_normal((S, 1)) * 0.5, ql[1])  # indistinguishable from QL
+    censored_goal = np.zeros((S, E), bool)
+    censored_goal[:3, 5:] = True  # three sessions reach E_t = 36, three never do
+    specs = [("ql", "distance", 0.01, *ql), ("pctql", "distance", 0.05, *clear),
+             ("pctql", "distance", 0.1, *same), ("ctql", "distance", 0.01, ql[0] + 1, censored_goal),
+             ("pctql", "gym", 0.01, -ql[0], ql[1])]  # gym: no QL baseline
+    store = synthetic_store(tmp / "store", specs)
+    page = report.build(store, tmp / "reports", name="synthetic")
+    summary = pd.read_csv(tmp / "reports" / "synthetic" / "summary.csv")
+    return store, page, summary, {"ql": ql, "clear": clear, "same": same}
+
+
+def _row(summary, label, metric, reward="distance"):
+    r = summary[(summary.label == label) & (summary.metric == metric) & (summary.reward == reward)]
+    assert len(r) == 1
+    return r.iloc[0]
+
+
+def test_p_values_are_scipy_welch(synthetic):
+    _, _, summary, data = synthetic
+    ql_means = data["ql"][0].mean(axis=1)
+    for label, key in (("pCTQL ω=0.05", "clear"), ("pCTQL ω=0.1", "same")):
+        expected = scipy.stats.ttest_ind(data[key][0].mean(axis=1), ql_means, equal_var=False).pvalue
+        assert np.isclose(_row(summary, label, "J_avg").p_welch, expected, rtol=1e-12)
+    assert _row(summary, "pCTQL ω=0.05", "J_avg").p_welch < 0.05 < _row(summary, "pCTQL ω=0.1", "J_avg").p_welch
+
+
+def test_bold_exactly_where_p_below_005(synthetic):
+    _, page, summary, _ = synthetic
+    html = page.read_text()
+    headline = html.split('<h2 id="tables">')[1].split('<h2 id="figures">')[0]
+    bold_cells = re.findall(r'<td class="sig">([^<]*)', headline)
+    significant = summary[summary.significant & summary.reward.eq("distance")]
+    assert len(bold_cells) == len(significant) > 0
+    assert _row(summary, "pCTQL ω=0.05", "J_avg").significant
+    assert not _row(summary, "pCTQL ω=0.1", "J_avg").significant
+    # the bold J_avg cell of the clear set-up holds its mean
+    mean = _row(summary, "pCTQL ω=0.05", "J_avg")["mean"]
+    assert any(c.strip().startswith(report._fmt(mean)) for c in bold_cells)
+
+
+def test_holm_hedges_and_bootstrap(synthetic):
+    _, _, summary, data = synthetic
+    part = summary[summary.metric == "J_avg"]
+    np.testing.assert_allclose(part.p_holm, stats.holm(part.p_welch.to_numpy()), equal_nan=True)
+    x, y = data["clear"][0].mean(axis=1), data["ql"][0].mean(axis=1)
+    pooled = np.sqrt(((S - 1) * x.var(ddof=1) + (S - 1) * y.var(ddof=1)) / (2 * S - 2))
+    g = (x.mean() - y.mean()) / pooled * (1 - 3 / (4 * 2 * S - 9))
+    assert np.isclose(_row(summary, "pCTQL ω=0.05", "J_avg").hedges_g, g)
+    r = _row(summary, "pCTQL ω=0.05", "J_avg")
+    assert r.ci_low < x.mean() < r.ci_high and np.isclose(r["mean"], x.mean()) and np.isclose(r.sd, x.std(ddof=1))
+
+
+def test_holm_by_hand():
+    np.testing.assert_allclose(stats.holm([0.01, 0.04, 0.03, 0.005]), [0.03, 0.06, 0.06, 0.02])
+    np.testing.assert_allclose(stats.holm([0.5, np.nan, 0.01]), [0.5, np.nan, 0.02])
+
+
+def test_missing_pieces_say_na_and_why(synthetic):
+    _, page, summary, _ = synthetic
+    e_t = _row(summary, "CTQL", "E_t")
+    assert e_t.n_value == 3 and e_t["mean"] == 36 and "3/6 sessions without a value (censored" in e_t.note
+    gym = _row(summary, "pCTQL ω=0.01", "J_avg", reward="gym")
+    assert np.isnan(gym.p_welch) and gym.comparison.startswith("no QL baseline")
+    assert not gym.significant
+    html = page.read_text()
+    assert "n/a: no QL baseline with this reward" in html and "censored" in html
+    # E_t everywhere else is the first episode closing 31 goal episodes in a row
+    assert _row(summary, "QL", "E_t")["mean"] == 31
+
+
+def test_single_session_no_invented_p(tmp_path):
+    j = np.ones((1, E))
+    store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, j, j > 0),
+                                                 ("pctql", "distance", 0.01, j * 2, j > 0)])
+    report.build(store, tmp_path / "reports", name="one")
+    summary = pd.read_csv(tmp_path / "reports" / "one" / "summary.csv")
+    r = _row(summary, "pCTQL ω=0.01", "J_avg")
+    assert np.isnan(r.p_welch) and "single session" in r.note and "fewer than 2 sessions" in r.comparison
+    assert np.isnan(r.sd)
+
+
+def test_report_from_smoke_store_matches_scipy(tmp_path):
+    res = cli(["experiment=smoke", *TINY, f"results_dir={tmp_path}/store"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    res = cli([f"results_dir={tmp_path}/store", f"report_dir={tmp_path}/reports", "name=smoke"],
+              cwd=tmp_path, module="ctrl_exp.report")
+    assert res.returncode == 0, res.stderr[-2000:]
+    summary = pd.read_csv(tmp_path / "reports" / "smoke" / "summary.csv")
+    per = {}
+    for d in (tmp_path / "store").iterdir():
+        if d.name.startswith("."):
+            continue
+        ep = pd.read_parquet(d / "episodes.parquet")
+        per[d.name] = ep.groupby("session").J.mean().to_numpy()
+    base = next(k for k in per if k.startswith("ql-distance"))
+    other = next(k for k in per if k.startswith("pctql-distance"))
+    expected = scipy.stats.ttest_ind(per[other], per[base], equal_var=False).pvalue
+    got = summary[(summary.key == other) & (summary.metric == "J_avg")].p_welch.iloc[0]
+    assert np.isclose(got, expected, rtol=1e-12)
+    index = (tmp_path / "reports" / "index.html").read_text()
+    assert 'href="smoke.html"' in index
+
+
+def test_index_lists_every_report(synthetic, tmp_path):
+    store = synthetic[0]
+    for name in ("first", "second"):
+        report.build(store, tmp_path, name=name, select=["ql-*", "pctql-distance-*"])
+    index = (tmp_path / "index.html").read_text()
+    assert 'href="first.html"' in index and 'href="second.html"' in index
+    info = json.loads((tmp_path / "first" / "report.json").read_text())
+    assert len(info["setups"]) == 3
+
+
+@pytest.mark.parametrize("args,message", [
+    (["results_dir=/nonexistent/store"], "error: results_dir='/nonexistent/store' is not allowed"),
+    (["select=[nothing-*]"], "error: select=['nothing-*'] is not allowed"),
+    (["name=../evil"], "error: name='../evil' is not allowed"),
+    (["bogus=1"], "error: Could not override 'bogus'"),
+])
+def test_report_bad_input(synthetic, args, message, tmp_path):
+    store = synthetic[0]
+    res = cli([f"results_dir={store}", f"report_dir={tmp_path}", *args], cwd=tmp_path, module="ctrl_exp.report")
+    assert res.returncode == 2 and res.stderr.startswith(message), res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def _chromium():
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.mark.skipif(_chromium() is None, reason="Debian's chromium is not installed (.ci/run installs it)")
+def test_report_renders_in_headless_chromium(synthetic, tmp_path):
+    _, page, _, _ = synthetic
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.read_text().replace(
+        "</body>", "<script>window.addEventListener('load', () => { const i = [...document.images]; "
+        "document.title = 'images ' + i.filter(x => x.complete && x.naturalWidth > 0).length + '/' + i.length; "
+        "});</script></body>"))
+    flags = [*CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
+    dom = subprocess.run([_chromium(), *flags, "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()],
+                         capture_output=True, text=True, timeout=120, check=False)
+    title = re.search(r"<title>(.*?)</title>", dom.stdout).group(1)
+    n = page.read_text().count("<img ")
+    assert n >= 5 and title == f"images {n}/{n}", title
+    shot = tmp_path / "shot.png"
+    subprocess.run([_chromium(), *flags, "--window-size=1400,3000", f"--screenshot={shot}", page.as_uri()],
+                   capture_output=True, timeout=120, check=False)
+    from PIL import Image
+    im = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    assert im.shape[0] == 3000 and im.std() > 10  # not a blank page
+    colourful = (np.abs(im[..., 0] - im[..., 2]) > 60).mean()  # the plotted curves and bars
+    assert colourful > 0.001
