@@ -34,7 +34,12 @@ def welch(a, b) -> tuple[float, str | None]:
         return math.nan, "fewer than 2 sessions with a value"
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return math.nan, "no variance in either group"
-    return float(scipy.stats.ttest_ind(a, b, equal_var=False).pvalue), None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        try:
+            return float(scipy.stats.ttest_ind(a, b, equal_var=False).pvalue), None
+        except RuntimeWarning:  # scipy's "precision loss ... nearly identical": its p is not to be trusted
+            return math.nan, "values nearly identical (scipy warns of precision loss)"
 
 
 def holm(p) -> np.ndarray:

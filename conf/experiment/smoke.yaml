@@ -1,18 +1,16 @@
 # @package _global_
-# A tiny grid for trying things out and for tests: seconds, not minutes.
+# A small grid for newcomers and tests: seconds, not minutes, yet long enough for QL to learn a little.
 sessions: 3
-episodes: 60
-steps: 80
-metrics:
-  n_minus: 60
+episodes: 1500
+steps: 400
 robustness:
-  setups: 20
+  setups: 100
 grid:
   - {agent: ql, reward: distance}
   - {agent: ctql, reward: distance}
-  - {agent: pctql, reward: distance, omega: 0.05}
+  - {agent: pctql, reward: distance, omega: 0.01}
   - {agent: ql, reward: gym}
-  - {agent: pctql, reward: gym, omega: 0.05}
+  - {agent: pctql, reward: gym, omega: 0.01}
 hydra:
   sweeper:
     params:
