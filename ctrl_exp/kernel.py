@@ -90,6 +90,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         total = 0.0
         tutor_steps = 0
         last_out = -1  # last k with ||x_k|| > eta
+        d_prev = th_w * th_w + velocity_weight * theta_dot * theta_dot  # distance reward's d(x_k)
         if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
             last_out = 0
         for k in range(steps):
@@ -111,15 +112,15 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                 else:
                     a = best[s]
             u = actions[a]
-            prev_th_w, prev_theta_dot = th_w, theta_dot
             theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
             th_w = wrap(theta)
             norm = math.sqrt(th_w * th_w + theta_dot * theta_dot)
             if norm > eta:
                 last_out = k + 1
             if reward == 0:
-                r = (prev_th_w * prev_th_w + velocity_weight * prev_theta_dot * prev_theta_dot) - (
-                    th_w * th_w + velocity_weight * theta_dot * theta_dot)
+                d = th_w * th_w + velocity_weight * theta_dot * theta_dot
+                r = d_prev - d
+                d_prev = d
                 if norm < prize_radius:
                     r += prize
             else:
