@@ -61,9 +61,9 @@ def test_smoke_multirun_through_joblib(smoke_store):
     assert list(ep.columns) == ["agent", "reward", "omega", "beta", "session", "episode", "J",
                                 "tutor_fraction", "goal", "settling_step"]
     assert len(ep) == 2 * 30 and ep.episode.min() == 1 and ep.episode.max() == 30
-    assert (ep.omega == 0.05).all() and np.allclose(ep.beta, 1 - 0.05 / 0.97)
+    assert (ep.omega == 0.01).all() and np.allclose(ep.beta, 1 - 0.01 / 0.97)
     # the stored numbers are the engine's numbers for that set-up and session
-    setup = Setup(agent="pctql", omega=0.05, reward=Reward("distance"), episodes=30, steps=50, n_minus=30)
+    setup = Setup(agent="pctql", omega=0.01, reward=Reward("distance"), episodes=30, steps=50, n_minus=30)
     again = train(setup, seed=0, session=1)
     assert np.array_equal(ep[ep.session == 1].J.to_numpy(), again.j)
     q = np.load(d / "q_tables.npy")
