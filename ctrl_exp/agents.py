@@ -13,10 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel
-from .errors import check
+from .errors import check, integer, number, positive, probability
 from .grid import Grid
 from .plant import Pendulum
-from .tutor import check_eps
 
 AGENTS = tuple(kernel.AGENTS)
 REWARDS = tuple(kernel.REWARDS)
@@ -29,15 +28,8 @@ def beta_from_omega(omega: float, eps_c: float) -> float:
 
 def check_omega(omega, eps_c: float) -> float:
     hi = 1.0 - eps_c
-    check(isinstance(omega, (int, float)) and not isinstance(omega, bool) and math.isfinite(omega)
-          and 0.0 <= omega <= hi, "omega", omega, f"a number in [0, 1 - eps_c] = [0, {hi:g}]")
+    check(0.0 <= number("omega", omega) <= hi, "omega", omega, f"a number in [0, 1 - eps_c] = [0, {hi:g}]")
     return float(omega)
-
-
-def check_size(name: str, value) -> int:
-    check(isinstance(value, int) and not isinstance(value, bool) and value > 0, name, value,
-          "an integer > 0")
-    return value
 
 
 @dataclass(frozen=True)
@@ -54,6 +46,8 @@ class Reward:
 
     def __post_init__(self):
         check(self.name in REWARDS, "reward", self.name, f"one of {list(REWARDS)}")
+        for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
+            number(f"reward.{name}", getattr(self, name))
 
     def identity(self) -> dict:
         if self.name == "distance":
@@ -84,20 +78,19 @@ class Setup:
 
     def __post_init__(self):
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
-        check_eps("tutor.eps_c", self.eps_c)
-        check_eps("agent.eps_rl", self.eps_rl)
+        probability("tutor.eps_c", self.eps_c)
+        probability("agent.eps_rl", self.eps_rl)
         if self.agent == "pctql":
             check_omega(self.omega, self.eps_c)
-        check(isinstance(self.gamma, (int, float)) and 0 < self.gamma <= 1, "learning.gamma", self.gamma,
-              "a number in (0, 1]")
-        check(isinstance(self.alpha_scale, (int, float)) and self.alpha_scale > 0, "learning.alpha_scale",
-              self.alpha_scale, "a number > 0")
-        check_size("episodes", self.episodes)
-        check_size("steps", self.steps)
-        check(isinstance(self.n_minus, int) and 0 <= self.n_minus < self.steps, "metrics.n_minus",
-              self.n_minus, f"an integer in [0, steps) = [0, {self.steps})")
-        check(isinstance(self.eta_fraction, (int, float)) and self.eta_fraction > 0,
-              "metrics.eta_fraction", self.eta_fraction, "a number > 0")
+        check(0 < number("learning.gamma", self.gamma) <= 1, "learning.gamma", self.gamma, "a number in (0, 1]")
+        positive("learning.alpha_scale", self.alpha_scale)
+        integer("episodes", self.episodes)
+        integer("steps", self.steps)
+        check(integer("metrics.n_minus", self.n_minus, 0) < self.steps, "metrics.n_minus", self.n_minus,
+              f"an integer in [0, steps) = [0, {self.steps})")
+        positive("metrics.eta_fraction", self.eta_fraction)
+        for i in range(2):
+            number("tutor.k", self.k[i])
 
     @property
     def beta(self) -> float:

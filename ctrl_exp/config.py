@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from .agents import Reward, Setup, check_size
-from .errors import ConfigError, check
+from .agents import Reward, Setup
+from .errors import ConfigError, check, integer, number
 from .grid import Grid
 from .plant import Pendulum
 from .tutor import gain
@@ -39,18 +39,6 @@ def group_preset(group: str, name) -> dict:
     return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
 
 
-def _number(name: str, value) -> float:
-    check(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value), name,
-          value, "a finite number")
-    return float(value)
-
-
-def _int(name: str, value, minimum: int) -> int:
-    check(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value,
-          f"an integer >= {minimum}")
-    return value
-
-
 def _grid(d: dict) -> Grid:
     paper = Grid.paper()
     arrays = {}
@@ -71,24 +59,21 @@ def _grid(d: dict) -> Grid:
 def build_setup(c: dict) -> Setup:
     """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
     agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
-    plant = Pendulum(**{k: (_number(f"env.{k}", v) if k != "integrator" else v) for k, v in env.items()})
-    known = {"name", "velocity_weight", "torque_weight", "prize", "prize_radius"}
-    extra = set(reward) - known
-    check(not extra, "reward", sorted(extra), f"keys among {sorted(known)}")
-    rw = Reward(**{k: (v if k == "name" else _number(f"reward.{k}", v)) for k, v in reward.items()})
+    for group, allowed in (("env", {f.name for f in dataclasses.fields(Pendulum)}),
+                           ("reward", {f.name for f in dataclasses.fields(Reward)})):
+        extra = set(c[group]) - allowed
+        check(not extra, group, sorted(extra), f"keys among {sorted(allowed)}")
+    plant = Pendulum(**env)
+    rw = Reward(**reward)
     method = tutor.get("method", "gain")
     k = gain(plant, method, k=tutor.get("k", (5.83, 1.83)), poles=tutor.get("poles"), q=tutor.get("q"),
              r=tutor.get("r"))
-    omega = c["omega"]
-    check(isinstance(omega, (int, float)) and not isinstance(omega, bool), "omega", omega, "a number")
     return Setup(
-        agent=agent["name"], omega=float(omega), reward=rw, plant=plant, grid=_grid(c.get("discretization") or {}),
-        k=(float(k[0]), float(k[1])), eps_c=_number("tutor.eps_c", tutor["eps_c"]),
-        eps_rl=_number("agent.eps_rl", agent["eps_rl"]), gamma=_number("learning.gamma", c["learning"]["gamma"]),
-        alpha_scale=_number("learning.alpha_scale", c["learning"]["alpha_scale"]),
-        episodes=check_size("episodes", c["episodes"]), steps=check_size("steps", c["steps"]),
-        eta_fraction=_number("metrics.eta_fraction", c["metrics"]["eta_fraction"]),
-        n_minus=_int("metrics.n_minus", c["metrics"]["n_minus"], 0))
+        agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
+        grid=_grid(c.get("discretization") or {}), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
+        eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],
+        episodes=c["episodes"], steps=c["steps"], eta_fraction=c["metrics"]["eta_fraction"],
+        n_minus=c["metrics"]["n_minus"])
 
 
 def setup_configs(cfg: DictConfig | dict) -> list[dict]:
@@ -120,8 +105,8 @@ def setup_configs(cfg: DictConfig | dict) -> list[dict]:
 
 def options(c: dict) -> Options:
     rob = c["robustness"]
-    perturbation = _number("robustness.perturbation", rob["perturbation"])
+    perturbation = number("robustness.perturbation", rob["perturbation"])
     check(0 <= perturbation < 1, "robustness.perturbation", perturbation, "a fraction in [0, 1)")
-    return Options(sessions=check_size("sessions", c["sessions"]), seed=_int("seed", c["seed"], 0),
-                   robustness_setups=_int("robustness.setups", rob["setups"], 0),
-                   robustness_seed=_int("robustness.seed", rob["seed"], 0), perturbation=perturbation)
+    return Options(sessions=integer("sessions", c["sessions"]), seed=integer("seed", c["seed"], 0),
+                   robustness_setups=integer("robustness.setups", rob["setups"], 0),
+                   robustness_seed=integer("robustness.seed", rob["seed"], 0), perturbation=perturbation)

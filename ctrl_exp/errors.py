@@ -1,4 +1,9 @@
-"""The one exception type for user mistakes: the CLI prints it on one line and exits non-zero."""
+"""The one exception type for user mistakes, and the checks that raise it.
+
+The CLI prints a ConfigError on one line (parameter, value, what is allowed) and exits with status 2.
+"""
+
+import math
 
 
 class ConfigError(ValueError):
@@ -12,3 +17,31 @@ class ConfigError(ValueError):
 def check(ok: bool, parameter: str, value, allowed: str) -> None:
     if not ok:
         raise ConfigError(parameter, value, allowed)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def number(name: str, value) -> float:
+    """A finite number (an int is welcome)."""
+    check(_is_number(value), name, value, "a finite number")
+    return float(value)
+
+
+def positive(name: str, value) -> float:
+    check(_is_number(value) and value > 0, name, value, "a finite number > 0")
+    return float(value)
+
+
+def probability(name: str, value) -> float:
+    """A probability in [0, 1): the epsilons (1 would never follow the policy)."""
+    check(_is_number(value) and 0 <= value < 1, name, value, "a probability in [0, 1)")
+    return float(value)
+
+
+def integer(name: str, value, minimum: int = 1) -> int:
+    """An integer >= minimum (sizes: > 0)."""
+    allowed = "an integer > 0" if minimum == 1 else f"an integer >= {minimum}"
+    check(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value, allowed)
+    return value

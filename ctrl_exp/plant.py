@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import check
+from .errors import check, number, positive
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 
@@ -46,13 +46,9 @@ class Pendulum:
 
     def __post_init__(self):
         for name in ("m", "l", "g", "dt", "max_speed", "max_torque"):
-            value = getattr(self, name)
-            check(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
-                  f"env.{name}", value, "a finite number > 0")
+            positive(f"env.{name}", getattr(self, name))
         for name in ("theta0", "theta_dot0"):
-            value = getattr(self, name)
-            check(isinstance(value, (int, float)) and math.isfinite(value), f"env.{name}", value,
-                  "a finite number")
+            number(f"env.{name}", getattr(self, name))
         check(self.integrator in INTEGRATORS, "env.integrator", self.integrator,
               f"one of {sorted(INTEGRATORS)}")
 

@@ -39,8 +39,10 @@ class Metric:
     label: str
     better: str  # "lower" or "higher"
     missing: str  # why a session has no value
+    headline: bool = True  # shown in the summary table at the top
 
 
+NO_ROB = "no robustness set-up reaches the goal"
 METRICS = [
     Metric("E_t", "E_t", "lower", "censored: the goal never held 31 episodes in a row"),
     Metric("J_avg", "J_avg", "higher", ""),
@@ -48,8 +50,12 @@ METRICS = [
     Metric("k_g", "k_g nominal", "lower", "greedy policy does not reach the goal"),
     Metric("e_g", "e_g / x_max nominal", "lower", "greedy policy does not reach the goal"),
     Metric("rob_goal", "robustness: share of set-ups reaching the goal", "higher", ""),
-    Metric("rob_k_g", "robustness: mean k_g", "lower", "no robustness set-up reaches the goal"),
-    Metric("rob_e_g", "robustness: mean e_g / x_max", "lower", "no robustness set-up reaches the goal"),
+    Metric("rob_k_g", "robustness: mean k_g", "lower", NO_ROB),
+    Metric("rob_e_g", "robustness: mean e_g / x_max", "lower", NO_ROB),
+    Metric("rob_k_g_sd", "robustness: sd of k_g across set-ups", "lower", "fewer than 2 robustness set-ups "
+           "reach the goal", headline=False),
+    Metric("rob_e_g_sd", "robustness: sd of e_g / x_max across set-ups", "lower", "fewer than 2 robustness "
+           "set-ups reach the goal", headline=False),
 ]
 
 
@@ -113,6 +119,8 @@ def session_metrics(sd: SetupData) -> pd.DataFrame:
             "rob_goal": float(rob.goal.mean()) if len(rob) else math.nan,
             "rob_k_g": float(reached.k_g.mean()) if len(reached) else math.nan,
             "rob_e_g": float(reached.e_g_over_xmax.mean()) if len(reached) else math.nan,
+            "rob_k_g_sd": float(reached.k_g.std(ddof=1)) if len(reached) > 1 else math.nan,
+            "rob_e_g_sd": float(reached.e_g_over_xmax.std(ddof=1)) if len(reached) > 1 else math.nan,
         })
     return pd.DataFrame(rows)
 
@@ -308,6 +316,23 @@ def _env():
     return env
 
 
+def _plants(setups) -> list[str]:
+    """The plants of the report, one line each, from the set-ups' identities."""
+    lines = {}
+    for sd in setups:
+        p = sd.meta["identity"]["plant"]
+        g = sd.meta["identity"]["grid"]
+        paper = (len(g["angles"]) - 1, len(g["velocities"]), len(g["actions"])) == (38, 37, 25)
+        text = (f"m = {p['m']:g} kg, l = {p['l']:g} m, g = {p['g']:g} m/s², T = {p['dt']:g} s, "
+                f"|u| ≤ {p['max_torque']:g}, |θ̇| ≤ {p['max_speed']:g}, x0 = [{p['theta0']:.4g}, {p['theta_dot0']:g}], "
+                f"integrator {p['integrator']}; grid {len(g['angles']) - 1} × {len(g['velocities'])} × "
+                f"{len(g['actions'])}" + (" (the paper's sizes)" if paper else " (custom)"))
+        lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
+    if len(lines) == 1:
+        return [next(iter(lines))]
+    return [f"{text}: {', '.join(who)}" for text, who in lines.items()]
+
+
 def _setup_rows(setups):
     rows = []
     for sd in setups:
@@ -342,7 +367,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     headline = []
     for reward in _rewards(setups):
         part = summary[summary.reward == reward]
-        shown = [m for m in METRICS if m.column in set(part.metric)]
+        shown = [m for m in METRICS if m.headline and m.column in set(part.metric)]
         rows = []
         for sd in (x for x in setups if x.reward == reward):
             cells = part[part.key == sd.key].set_index("metric")
@@ -361,7 +386,8 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                 for sd in setups}
     html = _env().get_template("report.html").render(
         title=title or f"ctrl-exp report: {name}", name=name, built=built, results_dir=str(results_dir),
-        setups=_setup_rows(setups), versions=versions, mixed_versions=mixed, deviations=DEVIATIONS,
+        setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
+        deviations=DEVIATIONS,
         headline=headline, tables=tables, figures=figures, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
         commits=sorted({sd.meta["git_commit"] for sd in setups}))

@@ -8,8 +8,6 @@ The tutor policy picks the action nearest to ``v(x)``, or with probability eps_c
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import scipy.linalg
 import scipy.signal
@@ -63,9 +61,3 @@ def gain(plant: Pendulum, method: str = "gain", k=(5.83, 1.83), poles=None, q=No
 def feedback(k: np.ndarray, theta_wrapped: float, theta_dot: float) -> float:
     """v(x) = -K x."""
     return -(k[0] * theta_wrapped + k[1] * theta_dot)
-
-
-def check_eps(name: str, value) -> float:
-    check(isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value < 1, name, value,
-          "a probability in [0, 1)")
-    return float(value)
