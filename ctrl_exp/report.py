@@ -207,7 +207,10 @@ def fig_curves(setups, column: str, ylabel: str, scale: float = 1.0) -> str:
             mean = wide.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
             spread = wide.std(axis=1, ddof=1).fillna(0).rolling(WINDOW, min_periods=1).mean()
             ax.plot(mean.index, mean, color=colors[sd.key], lw=1.2, label=sd.label)
-            ax.fill_between(mean.index, mean - spread, mean + spread, color=colors[sd.key], alpha=0.18, lw=0)
+            lo, hi = mean - spread, mean + spread
+            if column == "tutor_fraction":  # a share (times scale) cannot leave [0, scale]
+                lo, hi = lo.clip(0, scale), hi.clip(0, scale)
+            ax.fill_between(mean.index, lo, hi, color=colors[sd.key], alpha=0.18, lw=0)
         ax.set_title(f"reward: {reward}")
         ax.set_xlabel("episode")
         ax.set_ylabel(ylabel)

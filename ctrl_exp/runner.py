@@ -157,8 +157,10 @@ def _workers(jobs, multirun: bool) -> int:
     return jobs
 
 
-def run(cfg, multirun: bool = False, job_label: str = "") -> list[Path]:
-    """Run every set-up of the job the config describes; returns the set-up folders."""
+def run(cfg, multirun: bool = False, job: int | None = None) -> list[Path]:
+    """Run every set-up of the job the config describes; returns the set-up folders.
+
+    job: the job's number in a multirun, to label its progress bar and give it a line of its own."""
     configs = setup_configs(cfg)
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
@@ -175,7 +177,7 @@ def run(cfg, multirun: bool = False, job_label: str = "") -> list[Path]:
         for k in todo:
             setup, config = unique[k]
             stored = {key: v for key, v in config.items() if key not in RUN_ONLY}
-            _run_setup(results_dir, k, setup, stored, opts, workers, bool(c0.get("progress", True)), job_label)
+            _run_setup(results_dir, k, setup, stored, opts, workers, bool(c0.get("progress", True)), job)
     dirs = [results_dir / k for k in unique]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "
@@ -185,11 +187,14 @@ def run(cfg, multirun: bool = False, job_label: str = "") -> list[Path]:
 
 
 def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, workers: int, progress: bool,
-               job_label: str) -> Path:
+               job: int | None) -> Path:
     start = time.time()
     design = robustness_design(opts.robustness_setups, opts.robustness_seed, setup.plant, opts.perturbation)
+    # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
+    position = None if job is None else job % (os.cpu_count() or 1)
     bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
-               desc=f"{job_label}{setup.label} {setup.reward.name}", disable=not progress, file=sys.stderr,
+               desc=("" if job is None else f"[job {job}] ") + f"{setup.label} {setup.reward.name}",
+               position=position, leave=job is None, disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     if workers == 1:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
