@@ -194,7 +194,7 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
     position = None if job is None else job % (os.cpu_count() or 1)
     bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
                desc=("" if job is None else f"[job {job}] ") + f"{setup.label} {setup.reward.name}",
-               position=position, leave=job is None, disable=not progress, file=sys.stderr,
+               position=position, disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     if workers == 1:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
