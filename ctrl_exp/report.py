@@ -257,12 +257,14 @@ def fig_robustness(setups) -> str | None:
         return None
     df = pd.concat(frames)
     rewards = _rewards(setups)
+    colors = _colors(setups)
     fig, axes = plt.subplots(len(rewards), 3, figsize=(15, 3.5 * len(rewards)), squeeze=False)
     for r, reward in enumerate(rewards):
         part = df[df.reward == reward]
         labels = [sd.label for sd in setups if sd.reward == reward]
         share = part.groupby("label", sort=False).goal.mean().reindex(labels) * 100
-        axes[r][0].bar(range(len(share)), share.values, color="tab:blue")
+        by_label = {sd.label: colors[sd.key] for sd in setups if sd.reward == reward}
+        axes[r][0].bar(range(len(share)), share.values, color=[by_label[lab] for lab in labels])
         axes[r][0].set_xticks(range(len(share)))
         axes[r][0].set_xticklabels(labels, rotation=40, ha="right", fontsize=8)
         axes[r][0].set_ylabel("% of (set-up, session) reaching the goal")
