@@ -47,23 +47,21 @@ class SessionOutput:
 
 
 def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progress=None) -> SessionOutput:
-    """Train one session (in chunks when a progress callback is given) and evaluate its greedy policy."""
+    """Train one session and evaluate its greedy policy. With a progress callback the session runs in
+    chunks of episodes (same bits: the chunks share the Q-table and the random stream)."""
     start = time.perf_counter()
-    if progress is None:
-        out = train(setup, seed, session)
-        j, tutor, goal, settle, q = out.j, out.tutor_fraction, out.goal, out.settling, out.q
-    else:
-        rng, q_flat, parts = session_rng(seed, session), None, []
-        chunk = max(1, setup.episodes // 20)
-        for first in range(0, setup.episodes, chunk):
-            n = min(chunk, setup.episodes - first)
-            part = train(setup, seed, session, episodes=n, first_episode=first, q=q_flat, rng=rng)
-            q_flat = part.q.reshape(-1, part.q.shape[-1])
-            parts.append(part)
+    rng, q, parts = session_rng(seed, session), None, []
+    chunk = setup.episodes if progress is None else max(1, setup.episodes // 20)
+    for first in range(0, setup.episodes, chunk):
+        n = min(chunk, setup.episodes - first)
+        part = train(setup, seed, session, episodes=n, first_episode=first, q=q, rng=rng)
+        q = part.q.reshape(-1, part.q.shape[-1])
+        parts.append(part)
+        if progress is not None:
             progress(n)
-        j, tutor, goal, settle = (np.concatenate([getattr(p, f) for p in parts])
-                                  for f in ("j", "tutor_fraction", "goal", "settling"))
-        q = parts[-1].q
+    j, tutor, goal, settle = (np.concatenate([getattr(p, f) for p in parts])
+                              for f in ("j", "tutor_fraction", "goal", "settling"))
+    q = parts[-1].q
     setups = np.vstack([nominal_setup(setup), design])
     k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
     return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
