@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .agents import Reward, Setup
 from .errors import ConfigError, check, integer, number
+from .evaluation import check_perturbation
 from .grid import Grid
 from .plant import Pendulum
 from .tutor import gain
@@ -105,8 +106,7 @@ def setup_configs(cfg: DictConfig | dict) -> list[dict]:
 
 def options(c: dict) -> Options:
     rob = c["robustness"]
-    perturbation = number("robustness.perturbation", rob["perturbation"])
-    check(0 <= perturbation < 1, "robustness.perturbation", perturbation, "a fraction in [0, 1)")
+    perturbation = check_perturbation(rob["perturbation"])
     return Options(sessions=integer("sessions", c["sessions"]), seed=integer("seed", c["seed"], 0),
                    robustness_setups=integer("robustness.setups", rob["setups"], 0),
                    robustness_seed=integer("robustness.seed", rob["seed"], 0), perturbation=perturbation)

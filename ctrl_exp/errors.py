@@ -9,9 +9,9 @@ import math
 class ConfigError(ValueError):
     """A parameter has a value the engine cannot accept."""
 
-    def __init__(self, parameter: str, value, allowed: str):
+    def __init__(self, parameter: str, value, allowed: str, message: str | None = None):
         self.parameter, self.value, self.allowed = parameter, value, allowed
-        super().__init__(f"{parameter}={value!r} is not allowed: expected {allowed}")
+        super().__init__(message or f"{parameter}={value!r} is not allowed: expected {allowed}")
 
 
 def check(ok: bool, parameter: str, value, allowed: str) -> None:

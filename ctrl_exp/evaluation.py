@@ -14,14 +14,20 @@ import pyDOE2
 
 from . import kernel
 from .agents import Setup
-from .errors import check
+from .errors import check, integer, number
+
+
+def check_perturbation(value) -> float:
+    check(0 <= number("robustness.perturbation", value) < 1, "robustness.perturbation", value,
+          "a fraction in [0, 1)")
+    return float(value)
 
 
 def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> np.ndarray:
     """n rows (m, l, theta0, theta_dot0): theta0 in [-pi, pi], theta_dot0 in [-max_speed, max_speed],
     m and l within +-perturbation of nominal. Depends only on its arguments."""
-    check(isinstance(n, int) and n >= 0, "robustness.setups", n, "an integer >= 0")
-    check(0 <= perturbation < 1, "robustness.perturbation", perturbation, "a fraction in [0, 1)")
+    integer("robustness.setups", n, 0)
+    check_perturbation(perturbation)
     if n == 0:
         return np.empty((0, 4))
     unit = pyDOE2.lhs(4, samples=n, random_state=seed)

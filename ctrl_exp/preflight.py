@@ -34,8 +34,6 @@ def job_overrides(args: list[str]) -> list[list[str]] | None:
     parsed = OverridesParser.create().parse_overrides(overrides)
     axes = []
     for o in parsed:
-        if o.get_key_element().startswith(("hydra", "+hydra", "~hydra")) or o.key_or_group.startswith("hydra"):
-            continue
         if o.is_sweep_override():
             axes.append([f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()])
         else:
@@ -46,7 +44,9 @@ def job_overrides(args: list[str]) -> list[list[str]] | None:
 def _one_line(err: Exception) -> str:
     if isinstance(err, MissingConfigException) and err.missing_cfg_file:
         group, _, name = err.missing_cfg_file.rpartition("/")
-        options_ = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml")) if group else []
+        # Hydra lists the options it knows (plugins' included) after "Available options in ..."
+        lines = str(err).split("Available options", 1)[-1].splitlines()[1:]
+        options_ = [line.strip() for line in itertools.takewhile(lambda x: x.startswith("\t"), lines)]
         return f"{group}={name} is not allowed: expected one of {options_}"
     text = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
     if not text:

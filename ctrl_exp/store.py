@@ -27,13 +27,13 @@ from .agents import Setup
 from .errors import ConfigError
 
 STORE_VERSION = 1
-TABLES = ("episodes", "control", "trajectories")
 
 
 class StoreError(ConfigError):
+    """A file of the store that cannot be read: named, with what to do about it."""
+
     def __init__(self, path, problem: str):
-        ValueError.__init__(self, f"results store: {path}: {problem}")
-        self.parameter, self.value, self.allowed = "results_dir", str(path), problem
+        super().__init__("results_dir", str(path), problem, message=f"results store: {path}: {problem}")
 
 
 def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
