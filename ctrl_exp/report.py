@@ -235,13 +235,17 @@ def fig_bars(setups, summary: pd.DataFrame, columns: list[str]) -> str:
             for x, (_, row) in zip(xs, part.iterrows()):
                 if np.isnan(row["mean"]):
                     ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize=8)
+                elif row["n_value"] < row["n"]:  # e.g. censored E_t: the bar is over fewer sessions
+                    ax.text(x, row["mean"], f"{row['n_value']}/{row['n']}", ha="center", va="bottom", fontsize=7,
+                            color="#8a4b00")
             ax.set_xticks(xs)
             ax.set_xticklabels(part.label, rotation=40, ha="right", fontsize=8)
             for tick, sig in zip(ax.get_xticklabels(), part.significant):
                 if sig:
                     tick.set_fontweight("bold")
             ax.set_title(f"{part.metric_label.iloc[0] if len(part) else col} ({reward})", fontsize=9)
-    fig.suptitle("mean ± sd over sessions; bold label: Welch p < 0.05 against QL with the same reward", fontsize=10)
+    fig.suptitle("mean ± sd over sessions; bold label: Welch p < 0.05 against QL with the same reward; "
+                 "k/n: only k of n sessions have a value", fontsize=10)
     fig.tight_layout()
     return _png(fig)
 
@@ -352,6 +356,8 @@ def _setup_rows(setups):
 
 
 def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")  # files only: no display needed, none looked for
     results_dir, report_dir = Path(results_dir), Path(report_dir)
     name = name or results_dir.name
     check(bool(name) and all(ch.isalnum() or ch in "-_." for ch in name) and name != "index", "name", name,
@@ -398,10 +404,9 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         commits=sorted({sd.meta["git_commit"] for sd in setups}))
     out_dir = report_dir / name
     out_dir.mkdir(parents=True, exist_ok=True)
-    summary.to_csv(out_dir / "summary.csv", index=False)
-    summary.to_parquet(out_dir / "summary.parquet", index=False)
-    per_session.to_csv(out_dir / "session_metrics.csv", index=False)
-    per_session.to_parquet(out_dir / "session_metrics.parquet", index=False)
+    for table, stem in ((summary, "summary"), (per_session, "session_metrics")):
+        _atomic_write(out_dir / f"{stem}.csv", lambda f, t=table: t.to_csv(f, index=False))
+        _atomic_write(out_dir / f"{stem}.parquet", lambda f, t=table: t.to_parquet(f, index=False))
     page = report_dir / f"{name}.html"
     _atomic_write(page, html)
     info = {"name": name, "built_utc": built, "html": page.name, "results_dir": str(results_dir),
@@ -413,9 +418,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     return page
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def _atomic_write(path: Path, content) -> None:
+    """Write text, or call content(tmp_path), then rename into place: a reader never sees half a file."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
+    if callable(content):
+        content(tmp)
+    else:
+        tmp.write_text(content, encoding="utf-8")
     os.replace(tmp, path)
 
 
