@@ -179,3 +179,19 @@ def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):
     line = res.stderr.strip()
     assert line.startswith("error: results store: ") and "episodes.parquet" in line and "\n" not in line
     assert store_digest(store) == before
+
+
+@pytest.mark.parametrize("launcher,target,n_jobs", [
+    (None, "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", -1),
+    ("slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher", None),
+    ("local", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher", None),
+])
+def test_launcher_configs_compose(launcher, target, n_jobs):
+    overrides = [] if launcher is None else [f"hydra/launcher={launcher}"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    assert cfg.hydra.launcher._target_ == target
+    if n_jobs is not None:
+        assert cfg.hydra.launcher.n_jobs == n_jobs  # the joblib default uses every core
+    if launcher == "slurm":
+        assert cfg.hydra.launcher.timeout_min == 120 and cfg.hydra.launcher.mem_gb == 4
