@@ -276,3 +276,32 @@ def test_gym_env_wraps_plant():
     assert trunc and not term
     from gymnasium.utils.env_checker import check_env
     check_env(CtrlPendulumEnv(), skip_render_check=True)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_bucket_search_equals_plain_nearest_on_random_grids(seed):
+    """The kernel's bucket-table search against a plain scan, on grids of uneven gaps, at values,
+    midpoints (ties: the lower), their float neighbours and outside the range."""
+    r = np.random.default_rng(seed)
+    values = np.cumsum(r.uniform(0.001, 1.0, r.integers(2, 40)) * r.choice([1, 100], 1))
+    values -= values.mean()
+    g = Grid(np.linspace(-math.pi, math.pi, 9), values, Grid.paper().actions)
+    lut, lo, inv_h = g.velocities_lut, values[0], g.velocities_lut.shape[0] / (values[-1] - values[0])
+    mids = (values[:-1] + values[1:]) / 2
+    xs = np.concatenate([values, mids, np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
+                         r.uniform(values[0] - 5, values[-1] + 5, 2000)])
+    for x in xs:
+        assert kernel.nearest(values, lut, lo, inv_h, x) == reference.nearest(list(values), x)
+
+
+def test_kernel_equals_reference_on_a_custom_grid():
+    grid = Grid(np.linspace(-math.pi, math.pi, 13), np.linspace(-8, 8, 9), np.array([-2.0, -0.5, 0.0, 0.7, 2.0]))
+    for agent in ("ql", "ctql", "pctql"):
+        setup = Setup(agent=agent, omega=0.3, grid=grid, **SMALL)
+        fast = train(setup, 2, 1)
+        episodes, q = reference.session(setup, session_rng(2, 1))
+        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+        q_ref = np.zeros(fast.q.shape)
+        for (i, v), row in q.items():
+            q_ref[i, v] = row
+        assert np.array_equal(fast.q, q_ref)
