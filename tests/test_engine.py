@@ -24,11 +24,14 @@ def test_plant_matches_gymnasium_pendulum(seed):
     env.reset(seed=seed)
     plant = Pendulum()
     theta, theta_dot = map(float, env.state)
-    torques = np.random.default_rng(seed).uniform(-3, 3, 300)  # beyond the bound: clipping too
+    fast = (theta, theta_dot)
+    torques = np.random.default_rng(seed).uniform(-3, 3, 500)  # beyond the bound: clipping too
     for u in torques:
         env.step(np.array([u]))
         theta, theta_dot = plant.step(theta, theta_dot, float(u))
-        np.testing.assert_allclose([theta, theta_dot], env.state, rtol=0, atol=1e-12)
+        fast = kernel.step(*fast, float(u), 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0)
+        # the same operations in the same order: the same bits, Python plant and compiled kernel alike
+        assert (theta, theta_dot) == tuple(env.state) == fast
 
 
 def test_kernel_step_equals_python_plant():
