@@ -74,23 +74,45 @@ def prepare(results_dir) -> Path:
     return path
 
 
-def _tmp_name(k: str) -> str:
-    return f".tmp-{k}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+def _host() -> str:
+    return socket.gethostname().replace("-", "_")  # names below are split on "-"
+
+
+def _private_name(kind: str, k: str) -> str:
+    """A hidden folder name that says which set-up, host and process it belongs to."""
+    return f".{kind}-{k}-{_host()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def _dead_owner(folder: Path) -> bool:
+    """True when the folder's process ran on this host and is gone."""
+    parts = folder.name.rsplit("-", 3)
+    if len(parts) != 4 or parts[1] != _host() or not parts[2].isdigit():
+        return False
+    try:
+        os.kill(int(parts[2]), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        pass
+    return False
 
 
 def _clean_stale(path: Path) -> None:
-    """Remove temporary folders of dead processes on this host (a killed run leaves them behind)."""
-    host = socket.gethostname()
+    """Tidy up after processes killed while writing: drop their unfinished set-ups, and put back a
+    complete set-up that a forced recomputation had moved aside but not yet replaced."""
     for tmp in path.glob(".tmp-*"):
-        parts = tmp.name.rsplit("-", 3)
-        if len(parts) != 4 or parts[1] != host or not parts[2].isdigit():
-            continue
-        try:
-            os.kill(int(parts[2]), 0)
-        except ProcessLookupError:
+        if _dead_owner(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
-        except PermissionError:
-            pass
+    for old in path.glob(".old-*"):
+        if _dead_owner(old):
+            final = path / old.name[len(".old-"):].rsplit("-", 3)[0]
+            try:
+                if final.exists():
+                    shutil.rmtree(old)
+                else:
+                    os.rename(old, final)
+            except OSError:  # another process tidied it first
+                pass
 
 
 def is_complete(results_dir: Path, k: str) -> bool:
@@ -118,7 +140,7 @@ def locked(results_dir: Path, keys: list[str]):
 def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table], q_tables: np.ndarray,
                 meta: dict) -> Path:
     """Write a complete set-up atomically; an existing one is replaced only after the new one is whole."""
-    tmp = results_dir / _tmp_name(k)
+    tmp = results_dir / _private_name("tmp", k)
     tmp.mkdir()
     (tmp / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=True))
     for name, table in tables.items():
@@ -127,7 +149,7 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     final = results_dir / k
     if final.exists():
-        trash = results_dir / f".old-{k}-{uuid.uuid4().hex[:8]}"
+        trash = results_dir / _private_name("old", k)
         os.rename(final, trash)
         os.rename(tmp, final)
         shutil.rmtree(trash)

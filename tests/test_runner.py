@@ -195,3 +195,25 @@ def test_launcher_configs_compose(launcher, target, n_jobs):
         assert cfg.hydra.launcher.n_jobs == n_jobs  # the joblib default uses every core
     if launcher == "slurm":
         assert cfg.hydra.launcher.timeout_min == 120 and cfg.hydra.launcher.mem_gb == 4
+
+
+def test_stale_folders_of_dead_processes_are_tidied(smoke_store, tmp_path):
+    """A run killed inside write_setup: its unfinished folder goes, a set-up moved aside comes back."""
+    import shutil
+    import socket
+
+    from ctrl_exp import store as st
+    store = tmp_path / "store"
+    shutil.copytree(smoke_store[0], store)
+    before = {p.name for p in store.iterdir() if not p.name.startswith(".")}
+    victim = sorted(before)[0]
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    host = socket.gethostname().replace("-", "_")
+    os.rename(store / victim, store / f".old-{victim}-{host}-{dead}-abcdef12")  # killed between the renames
+    (store / f".tmp-{victim}-{host}-{dead}-12345678").mkdir()
+    alive = store / f".tmp-{victim}-{host}-{os.getpid()}-87654321"  # a live process's folder stays
+    alive.mkdir()
+    st.prepare(store)
+    assert {p.name for p in store.iterdir() if not p.name.startswith(".")} == before
+    assert sorted(p.name for p in store.glob(".tmp-*")) == [alive.name] and not list(store.glob(".old-*"))
