@@ -4,6 +4,7 @@ report_dir: reports
 name: null       # null = the results folder's name
 select: null     # null = every set-up; else glob patterns on set-up folder names, e.g. [ql-*, pctql-gym-*]
 title: null
+curves: null     # null = every set-up in the learning-curve figures; else glob patterns, e.g. [ql-*, ctql-*, pctql-*-w0.01-*]
 
 hydra:
   run:

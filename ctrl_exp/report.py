@@ -87,12 +87,20 @@ class SetupData:
 
 
 # ---- loading ------------------------------------------------------------------------------------
+def _patterns(patterns) -> list[str]:
+    return [patterns] if isinstance(patterns, str) else list(patterns)
+
+
+def _matches(name: str, patterns) -> bool:
+    """Does a set-up folder name match one of the glob patterns (a string or a list)?"""
+    return any(fnmatch.fnmatch(name, p) for p in _patterns(patterns))
+
+
 def load(results_dir, select=None) -> list[SetupData]:
     dirs = store.list_setups(results_dir)
     if select:
-        patterns = [select] if isinstance(select, str) else list(select)
-        dirs = [d for d in dirs if any(fnmatch.fnmatch(d.name, p) for p in patterns)]
-        check(bool(dirs), "select", patterns, f"patterns matching set-up folders in {results_dir}")
+        dirs = [d for d in dirs if _matches(d.name, select)]
+        check(bool(dirs), "select", _patterns(select), f"patterns matching set-up folders in {results_dir}")
     check(bool(dirs), "results_dir", str(results_dir), "a results store holding at least one complete set-up")
     out = [SetupData(d.name, store.read_meta(d), store.read_table(d, "episodes").to_pandas(),
                      store.read_table(d, "control").to_pandas(), store.read_table(d, "trajectories").to_pandas())
@@ -355,7 +363,10 @@ def _setup_rows(setups):
     return rows
 
 
-def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None) -> Path:
+def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None,
+          curves=None) -> Path:
+    """curves: glob patterns on set-up folder names for the learning-curve figures (None: every set-up;
+    the paper shows QL, CTQL and pCTQL with omega = 0.01 only, for readability)."""
     import matplotlib
     matplotlib.use("Agg")  # files only: no display needed, none looked for
     results_dir, report_dir = Path(results_dir), Path(report_dir)
@@ -366,9 +377,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     per_session = pd.concat([session_metrics(sd) for sd in setups], ignore_index=True)
     summary = summarise(setups, per_session)
     rob = any(sd.meta.get("robustness_setups", 0) > 0 for sd in setups)
+    shown = setups
+    if curves:
+        shown = [sd for sd in setups if _matches(sd.key, curves)]
+        check(bool(shown), "curves", _patterns(curves), "patterns matching at least one selected set-up folder")
     figures = [
-        ("Cumulative reward per episode J_e", fig_curves(setups, "J", "J_e")),
-        ("Steps that used the control tutor", fig_curves(setups, "tutor_fraction", "tutor used [% of steps]", 100)),
+        ("Cumulative reward per episode J_e", fig_curves(shown, "J", "J_e")),
+        ("Steps that used the control tutor", fig_curves(shown, "tutor_fraction", "tutor used [% of steps]", 100)),
         ("Learning metrics (Definition learning_metrics)", fig_bars(setups, summary, ["E_t", "J_avg", "J_avg_t"])),
         ("Control metrics, nominal set-up", fig_bars(setups, summary, ["k_g", "e_g"])),
     ]
@@ -451,7 +466,8 @@ def _main():
     def app(cfg) -> None:
         c = OmegaConf.to_container(cfg, resolve=True)
         try:
-            page = build(c["results_dir"], c["report_dir"], c.get("name"), c.get("select"), c.get("title"))
+            page = build(c["results_dir"], c["report_dir"], c.get("name"), c.get("select"), c.get("title"),
+                         c.get("curves"))
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None

@@ -143,6 +143,17 @@ def test_index_lists_every_report(synthetic, tmp_path):
     assert len(info["setups"]) == 3
 
 
+def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
+    store = synthetic[0]
+    full = report.build(store, tmp_path, name="all").read_text()
+    few = report.build(store, tmp_path, name="few", curves=["ql-*"]).read_text()
+    img = re.compile(r'<img alt="Cumulative reward per episode J_e" src="([^"]+)"')
+    assert img.search(few).group(1) != img.search(full).group(1)  # a different figure ...
+    assert few.count("<img ") == full.count("<img ")  # ... and every other figure still there
+    with pytest.raises(report.ConfigError, match="^curves="):
+        report.build(store, tmp_path, name="none", curves=["nothing-*"])
+
+
 @pytest.mark.parametrize("args,message", [
     (["results_dir=/nonexistent/store"], "error: results_dir='/nonexistent/store' is not allowed"),
     (["select=[nothing-*]"], "error: select=['nothing-*'] is not allowed"),
