@@ -25,7 +25,10 @@ def test_every_experiment_preset_composes_and_validates(experiment):
     options(configs[0])
     setups = [build_setup(c) for c in configs]
     assert setups
+    if experiment == "paper_euler":
+        assert len(setups) == 13 and all(s.plant.integrator == "euler" for s in setups)
     if experiment == "paper":
+        assert all(s.plant.integrator == "semi_implicit" for s in setups)
         assert len(setups) == 13 and all((s.episodes, s.steps) == (10000, 400) for s in setups)
         assert [s.agent for s in setups].count("pctql") == 10 and cfg.sessions == 10
         assert cfg.robustness.setups == 1000
