@@ -164,7 +164,7 @@ def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFram
             if sd.meta["agent"] == "ql" and base is sd:
                 comparison = "baseline"
             elif base is None:
-                comparison = "no QL baseline with this reward and these sizes"
+                comparison = "no QL baseline with this reward and otherwise the same configuration"
             else:
                 y = theirs[m.column].to_numpy(dtype=float)
                 p, why = stats.welch(x, y)

@@ -197,3 +197,15 @@ def test_report_renders_in_headless_chromium(synthetic, tmp_path):
     assert im.shape[0] == 3000 and im.std() > 10  # not a blank page
     colourful = (np.abs(im[..., 0] - im[..., 2]) > 60).mean()  # the plotted curves and bars
     assert colourful > 0.001
+
+
+def test_baseline_must_share_the_configuration(tmp_path):
+    """A QL run with other sizes is no baseline: the comparison says so instead of testing."""
+    ql = np.ones((3, 40)) + np.arange(3)[:, None]
+    other = np.ones((3, 30)) * 5 + np.arange(3)[:, None]
+    store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, ql, ql > 0),
+                                                 ("pctql", "distance", 0.01, other, other > 0)])
+    report.build(store, tmp_path / "reports", name="mixed")
+    summary = pd.read_csv(tmp_path / "reports" / "mixed" / "summary.csv")
+    r = _row(summary, "pCTQL ω=0.01", "J_avg")
+    assert np.isnan(r.p_welch) and "otherwise the same configuration" in r.comparison
