@@ -209,3 +209,14 @@ def test_baseline_must_share_the_configuration(tmp_path):
     summary = pd.read_csv(tmp_path / "reports" / "mixed" / "summary.csv")
     r = _row(summary, "pCTQL ω=0.01", "J_avg")
     assert np.isnan(r.p_welch) and "otherwise the same configuration" in r.comparison
+
+
+def test_report_on_a_corrupt_store_is_one_line(synthetic, tmp_path):
+    store = tmp_path / "store"
+    shutil.copytree(synthetic[0], store)
+    victim = next(d for d in store.iterdir() if d.name.startswith("ql-")) / "control.parquet"
+    victim.write_bytes(b"not parquet at all")
+    res = cli([f"results_dir={store}", f"report_dir={tmp_path}/r"], cwd=tmp_path, module="ctrl_exp.report")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("error: results store: ") and "control.parquet" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
