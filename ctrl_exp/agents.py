@@ -89,8 +89,8 @@ class Setup:
         check(integer("metrics.n_minus", self.n_minus, 0) < self.steps, "metrics.n_minus", self.n_minus,
               f"an integer in [0, steps) = [0, {self.steps})")
         positive("metrics.eta_fraction", self.eta_fraction)
-        for i in range(2):
-            number("tutor.k", self.k[i])
+        for value in self.k:
+            number("tutor.k", value)
 
     @property
     def beta(self) -> float:

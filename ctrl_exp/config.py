@@ -27,6 +27,7 @@ class Options:
     robustness_setups: int
     robustness_seed: int
     perturbation: float
+    jobs: int | None = None  # workers for the sessions of a job; None: decided by the runner
 
     @property
     def robustness(self) -> dict:
@@ -67,8 +68,7 @@ def build_setup(c: dict) -> Setup:
     plant = Pendulum(**env)
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
-    k = gain(plant, method, k=tutor.get("k", (5.83, 1.83)), poles=tutor.get("poles"), q=tutor.get("q"),
-             r=tutor.get("r"))
+    k = gain(plant, method, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     return Setup(
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
         grid=_grid(c.get("discretization") or {}), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
@@ -107,6 +107,10 @@ def setup_configs(cfg: DictConfig | dict) -> list[dict]:
 def options(c: dict) -> Options:
     rob = c["robustness"]
     perturbation = check_perturbation(rob["perturbation"])
+    jobs = c.get("jobs")
+    check(jobs is None or jobs == -1 or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1),
+          "jobs", jobs, "null, -1 or an integer >= 1")
     return Options(sessions=integer("sessions", c["sessions"]), seed=integer("seed", c["seed"], 0),
                    robustness_setups=integer("robustness.setups", rob["setups"], 0),
-                   robustness_seed=integer("robustness.seed", rob["seed"], 0), perturbation=perturbation)
+                   robustness_seed=integer("robustness.seed", rob["seed"], 0), perturbation=perturbation,
+                   jobs=jobs)

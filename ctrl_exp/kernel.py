@@ -25,10 +25,11 @@ def wrap(theta):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def nearest(values, lut, lo, inv_h, x):
-    """Nearest value's index (ties: the lower). The bucket table gives a start that is never past the
-    answer; the walk then moves up while the next value is strictly closer."""
-    b = int((x - lo) * inv_h)
+def nearest(values, lut, x):
+    """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
+    values[0] to values[-1]) gives a start that is never past the answer; the walk then moves up while
+    the next value is strictly closer."""
+    b = int((x - values[0]) * (lut.shape[0] / (values[-1] - values[0])))
     b = min(max(b, 0), lut.shape[0] - 1)
     i = lut[b]
     while i + 1 < values.shape[0] and abs(values[i + 1] - x) < abs(x - values[i]):
@@ -38,12 +39,10 @@ def nearest(values, lut, lo, inv_h, x):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def cell(angles, angle_lut, velocities, velocity_lut, theta_w, theta_dot):
-    i = nearest(angles, angle_lut, -math.pi, angle_lut.shape[0] / (2 * math.pi), theta_w)
+    i = nearest(angles, angle_lut, theta_w)
     if i == angles.shape[0] - 1:
         i = 0
-    return i * velocities.shape[0] + nearest(velocities, velocity_lut, velocities[0],
-                                             velocity_lut.shape[0] / (velocities[-1] - velocities[0]),
-                                             theta_dot)
+    return i * velocities.shape[0] + nearest(velocities, velocity_lut, theta_dot)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -104,8 +103,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                 if rng.random() < eps_c:
                     a = int(rng.random() * n_actions)
                 else:
-                    a = nearest(actions, action_lut, actions[0], action_lut.shape[0] / (actions[-1] - actions[0]),
-                                -(k_theta * th_w + k_theta_dot * theta_dot))
+                    a = nearest(actions, action_lut, -(k_theta * th_w + k_theta_dot * theta_dot))
             else:
                 if rng.random() < eps_rl:
                     a = int(rng.random() * n_actions)

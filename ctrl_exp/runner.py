@@ -145,14 +145,12 @@ def summary_line(setup_dir: Path) -> str:
             f"J_avg {j.mean():.1f} ± {j.std(ddof=1) if len(j) > 1 else math.nan:.1f}  [{setup_dir}]")
 
 
-def _workers(jobs, multirun: bool) -> int:
+def _workers(jobs: int | None, multirun: bool) -> int:
+    """jobs as validated by config.options: None = all cores, or 1 inside a multirun (the launcher is
+    already parallel); -1 = all cores."""
     if jobs is None:
         return 1 if multirun else (os.cpu_count() or 1)
-    if jobs == -1:
-        return os.cpu_count() or 1
-    from .errors import check
-    check(isinstance(jobs, int) and jobs >= 1, "jobs", jobs, "null, -1 or an integer >= 1")
-    return jobs
+    return (os.cpu_count() or 1) if jobs == -1 else jobs
 
 
 def run(cfg, multirun: bool = False, job: int | None = None) -> list[Path]:
@@ -163,7 +161,7 @@ def run(cfg, multirun: bool = False, job: int | None = None) -> list[Path]:
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
     c0 = configs[0]
-    workers = _workers(c0.get("jobs"), multirun)
+    workers = _workers(opts.jobs, multirun)
     results_dir = store.prepare(c0["results_dir"])
     keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
     unique = {k: (s, c) for k, s, c in zip(keys, setups, configs)}  # a grid may name one set-up twice

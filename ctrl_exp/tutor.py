@@ -47,10 +47,10 @@ def lqr(plant: Pendulum, q, r) -> np.ndarray:
 def gain(plant: Pendulum, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None) -> np.ndarray:
     """The feedback gain K (length 2) the configuration asks for."""
     if method == "gain":
-        k = np.asarray(k, dtype=float)
-        check(k.shape == (2,) and bool(np.all(np.isfinite(k))), "tutor.k", np.asarray(k).tolist(),
+        values = np.asarray(k if k is not None else [], dtype=float)
+        check(values.shape == (2,) and bool(np.all(np.isfinite(values))), "tutor.k", k,
               "two finite numbers [k_theta, k_theta_dot]")
-        return k
+        return values
     if method == "poles":
         return place(plant, poles)
     if method == "lqr":

@@ -289,12 +289,11 @@ def test_bucket_search_equals_plain_nearest_on_random_grids(seed):
     values = np.cumsum(r.uniform(0.001, 1.0, r.integers(2, 40)) * r.choice([1, 100], 1))
     values -= values.mean()
     g = Grid(np.linspace(-math.pi, math.pi, 9), values, Grid.paper().actions)
-    lut, lo, inv_h = g.velocities_lut, values[0], g.velocities_lut.shape[0] / (values[-1] - values[0])
     mids = (values[:-1] + values[1:]) / 2
     xs = np.concatenate([values, mids, np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
                          r.uniform(values[0] - 5, values[-1] + 5, 2000)])
     for x in xs:
-        assert kernel.nearest(values, lut, lo, inv_h, x) == reference.nearest(list(values), x)
+        assert kernel.nearest(values, g.velocities_lut, x) == reference.nearest(list(values), x)
 
 
 def test_kernel_equals_reference_on_a_custom_grid():

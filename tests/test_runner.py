@@ -157,6 +157,7 @@ def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
     (["results_dir=/proc/ctrl-exp"], "error: results_dir='/proc/ctrl-exp' is not allowed: expected a writable"),
     (["experiment=nope"], "error: experiment=nope is not allowed"),
     (["tutor.eps_c=1.5"], "error: tutor.eps_c=1.5 is not allowed"),
+    (["jobs=0"], "error: jobs=0 is not allowed: expected null, -1 or an integer >= 1"),
     (["-m", "hydra/launcher=nope"], "error: hydra/launcher=nope is not allowed: expected one of ['basic', 'cores'"),
     (["robustness.perturbation=1.2"], "error: robustness.perturbation=1.2 is not allowed: expected a fraction"),
     (["discretization.actions=[0,-1]"], "error: discretization.actions=[0.0, -1.0] is not allowed"),
