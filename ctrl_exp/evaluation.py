@@ -1,16 +1,18 @@
 """Control evaluation after learning (SPEC 6): greedy rollouts of the learned Q-table.
 
 The nominal set-up starts from the learning initial state on the nominal plant; the robustness set-ups
-are one Latin-hypercube design (pyDOE2) over theta0, theta_dot0, m and l, shared by every set-up and
-session so that their comparison is paired.
+are one Latin-hypercube design over theta0, theta_dot0, m and l, shared by every set-up and session so
+that their comparison is paired. The design comes from pyDOE2 on Python < 3.12 and from pyDOE3, its
+maintained fork, on 3.12+: the same ``lhs(..., random_state=seed)`` gives the same bits in both.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+import warnings
 
 import numpy as np
-import pyDOE2
 
 from . import kernel
 from .agents import Setup
@@ -30,10 +32,27 @@ def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> n
     check_perturbation(perturbation)
     if n == 0:
         return np.empty((0, 4))
-    unit = pyDOE2.lhs(4, samples=n, random_state=seed)
+    unit = _lhs(4, n, seed)
     lo = np.array([plant.m * (1 - perturbation), plant.l * (1 - perturbation), -math.pi, -plant.max_speed])
     hi = np.array([plant.m * (1 + perturbation), plant.l * (1 + perturbation), math.pi, plant.max_speed])
     return lo + unit * (hi - lo)
+
+
+def _lhs(factors: int, samples: int, seed: int) -> np.ndarray:
+    """The classic random Latin hypercube of pyDOE2/pyDOE3, seeded through ``RandomState(seed)``.
+    Imported here, not at module level: the libraries cost half a second and most commands never need them."""
+    if sys.version_info < (3, 12):
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "the imp module is deprecated", DeprecationWarning)
+            import pyDOE2
+        return pyDOE2.lhs(factors, samples=samples, random_state=seed)
+    from pyDOE3 import lhs
+
+    with warnings.catch_warnings():
+        # pyDOE3's seed= draws from a Generator: another design. random_state= keeps pyDOE2's bits.
+        warnings.filterwarnings("ignore", "Passing a seed or integer to random_state is deprecated",
+                                DeprecationWarning)
+        return lhs(factors, samples=samples, random_state=seed)
 
 
 def nominal_setup(setup: Setup) -> np.ndarray:
