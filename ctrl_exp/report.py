@@ -478,5 +478,7 @@ def _main():
     app()
 
 
+main = _main  # the ctrl-exp-report console script
+
 if __name__ == "__main__":
     _main()
