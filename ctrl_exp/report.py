@@ -462,7 +462,8 @@ def _main():
     import hydra
     from omegaconf import OmegaConf
 
-    @hydra.main(version_base="1.3", config_path="../conf", config_name="report")
+    # an absolute path: run as a console script, Hydra would read a relative one as a package
+    @hydra.main(version_base="1.3", config_path=str(Path(__file__).resolve().parents[1] / "conf"), config_name="report")
     def app(cfg) -> None:
         c = OmegaConf.to_container(cfg, resolve=True)
         try:
