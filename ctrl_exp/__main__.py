@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -13,7 +14,8 @@ from .errors import ConfigError
 from .preflight import preflight
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+# an absolute path: run as a console script (ctrl-exp), Hydra would read a relative one as a package
+@hydra.main(version_base="1.3", config_path=str(Path(__file__).resolve().parents[1] / "conf"), config_name="config")
 def main(cfg: DictConfig) -> None:
     from .runner import run
 
