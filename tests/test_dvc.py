@@ -16,6 +16,7 @@ def _run(cmd, cwd, env):
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=300, check=False)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("dvc", path=str(Path(sys.executable).parent)) is None and shutil.which("dvc") is None,
                     reason="dvc is not installed (it is in the test extra)")
 def test_dvc_repro_small_variant_twice(tmp_path):

@@ -111,6 +111,7 @@ def test_one_job_and_two_jobs_give_identical_stores(tmp_path):
     assert store_digest(tmp_path / "j1") == store_digest(tmp_path / "j2")
 
 
+@pytest.mark.slow
 def test_sigkill_midway_then_rerun_equals_uninterrupted(tmp_path):
     args = ["experiment=smoke", "sessions=2", "episodes=20000", "steps=100", "metrics.n_minus=60",
             "robustness.setups=5", "progress=false", "jobs=1"]
@@ -138,6 +139,7 @@ def test_sigkill_midway_then_rerun_equals_uninterrupted(tmp_path):
     assert store_digest(killed) == store_digest(tmp_path / "whole")
 
 
+@pytest.mark.slow
 def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
     store, _ = smoke_store
     res = cli(["-m", "experiment=smoke", "hydra/launcher=local", *TINY, f"results_dir={tmp_path}/store",
