@@ -1,0 +1,20 @@
+"""Shared pytest fixtures and hooks. A fixture moves here once more than one test file uses it; helpers that
+are plain functions (the command line, store digests, synthetic stores) live in ``tests/helpers.py``.
+
+Markers (registered in pyproject.toml, ``--strict-markers``): ``slow`` (DVC, submitit, kill: many seconds each;
+``-m 'not slow'`` deselects them)."""
+
+import sys
+from importlib import metadata
+
+
+def pytest_report_header(config):
+    """The versions that decide the bits, at the top of every run (.ci/run runs more than one Python)."""
+    names = ("numpy", "numba", "llvmlite", "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3")
+    found = []
+    for name in names:
+        try:
+            found.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            found.append(f"{name} not installed")
+    return "ctrl-exp bits: " + ", ".join(found)

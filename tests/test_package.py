@@ -1,0 +1,56 @@
+"""The package on its own: the same robustness design on every Python, console scripts, one version."""
+
+import hashlib
+import subprocess
+import sys
+import sysconfig
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+import ctrl_exp
+from ctrl_exp.evaluation import robustness_design
+from ctrl_exp.plant import Pendulum
+
+from .helpers import ROOT
+
+# The paper's design (1000 set-ups, seed 2022, +-5% on m and l around the nominal m = 1, l = 1, max_speed = 8),
+# rows (m, l, theta0, theta_dot0), computed once with pyDOE2 1.3.0 on Python 3.11. pyDOE3's
+# lhs(..., random_state=seed) on 3.12+ must give the same bits, and so the same stored numbers.
+PAPER_DESIGN_FIRST_ROWS = [
+    (0.9526078354994975, 1.0409491019077828, 1.794747409659295, -6.196844670262471),
+    (0.9877904228233485, 0.9588772784411415, 1.6350802404589873, -6.643966995035372),
+    (0.9520293168332374, 1.026840562305618, 0.8070960772180094, 4.085369019839202),
+    (1.048161124461939, 0.9851051064540576, 1.4018988121787137, -0.6660756970231043),
+    (1.0199094569440519, 1.0300474819762058, -2.8599329617105114, -7.677469264344115),
+]
+PAPER_DESIGN_SHA256 = "3ed584a419344afe9d2477e3033e9010948ffdba4c7ca0d29fae1d25dd55c1df"  # all 1000 rows, <f8
+
+
+def test_paper_robustness_design_is_pinned():
+    d = robustness_design(1000, 2022, Pendulum(m=1.0, l=1.0, max_speed=8.0), perturbation=0.05)
+    assert d.shape == (1000, 4) and d.dtype == np.float64
+    assert [tuple(map(float, row)) for row in d[:5]] == PAPER_DESIGN_FIRST_ROWS  # exact, not approximate
+    assert hashlib.sha256(np.ascontiguousarray(d, dtype="<f8").tobytes()).hexdigest() == PAPER_DESIGN_SHA256
+
+
+def _script(name: str) -> str:
+    path = Path(sysconfig.get_path("scripts")) / name
+    if not path.is_file():
+        path = Path(sys.executable).parent / name
+    assert path.is_file(), f"{name} is not installed: pip install -e '.[test]' again (pyproject declares it)"
+    return str(path)
+
+
+def test_console_scripts_help(tmp_path):
+    for name, expected in (("ctrl-exp", "omega"), ("ctrl-exp-report", "results_dir")):
+        res = subprocess.run([_script(name), "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr[-2000:]
+        assert "== Configuration groups ==" in res.stdout and expected in res.stdout
+
+
+def test_version_in_one_place_and_license():
+    assert metadata.version("ctrl-exp") == ctrl_exp.__version__
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    assert "MIT" in (ROOT / "pyproject.toml").read_text()
