@@ -22,7 +22,7 @@ def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
     try:
-        run(cfg, multirun=multirun, job=hc.job.num if multirun else None)
+        run(cfg, overrides=list(hc.overrides.task), multirun=multirun, job=hc.job.num if multirun else None)
     except ConfigError as err:
         # a user mistake: one line, no traceback, non-zero exit (also from a launcher's worker)
         print(f"error: {err}", file=sys.stderr, flush=True)

@@ -1,8 +1,15 @@
-"""From a composed Hydra config to validated set-ups. Plain Python: no Hydra needed to call it."""
+"""From a composed Hydra config to validated set-ups. Plain Python: no Hydra app needed to call it.
+
+A job is one set-up, or a grid of them (``grid:`` in an experiment preset). Each grid cell is composed
+with Hydra's compose API from the job's own command-line overrides plus the cell's choices, so that
+every override reaches every set-up it applies to, exactly as it would reach a single set-up.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +24,22 @@ from .plant import Pendulum
 from .tutor import gain
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
-GRID_KEYS = {"agent", "reward", "omega"}
+GRID_KEYS = ("agent", "reward", "omega")
+GROUPS = ("agent", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
+
+# every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
+TOP_LEVEL = {"agent", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed", "results_dir",
+             "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid", "cell"}
+SECTIONS = {
+    "agent": ({"name", "eps_rl"}, {"name", "eps_rl"}),
+    "learning": ({"gamma", "alpha_scale"}, {"gamma", "alpha_scale"}),
+    "metrics": ({"eta_fraction", "n_minus"}, {"eta_fraction", "n_minus"}),
+    "robustness": ({"setups", "seed", "perturbation"}, {"setups", "seed", "perturbation"}),
+    "discretization": ({"angles", "velocities", "actions"}, set()),
+    "tutor": ({"method", "k", "poles", "q", "r", "eps_c"}, {"eps_c"}),
+    "env": ({f.name for f in dataclasses.fields(Pendulum)}, set()),
+    "reward": ({f.name for f in dataclasses.fields(Reward)}, {"name"}),
+}
 
 
 @dataclass(frozen=True)
@@ -34,22 +56,46 @@ class Options:
         return {"setups": self.robustness_setups, "seed": self.robustness_seed, "perturbation": self.perturbation}
 
 
-def group_preset(group: str, name) -> dict:
-    path = CONF_DIR / group / f"{name}.yaml"
-    options = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
-    check(isinstance(name, str) and path.is_file(), group, name, f"one of {options}")
-    return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+def _section(c: dict, name: str) -> dict:
+    allowed, required = SECTIONS[name]
+    value = c.get(name)
+    check(isinstance(value, dict), name, value,
+          f"a mapping with keys among {sorted(allowed)} (set its keys, e.g. {name}.{sorted(allowed)[0]}=...)")
+    extra = sorted(set(value) - allowed)
+    check(not extra, f"{name}.{extra[0]}" if extra else name, value.get(extra[0]) if extra else None,
+          f"one of the keys {sorted(allowed)} (is it a typo?)")
+    missing = sorted(required - set(value))
+    check(not missing, f"{name}.{missing[0]}" if missing else name, None, "a value (the key is required)")
+    return value
 
 
-def _grid(d: dict) -> Grid:
+def check_keys(c: dict) -> None:
+    """Refuse unknown or missing keys anywhere in a set-up's config, naming the first one."""
+    extra = sorted(set(c) - TOP_LEVEL)
+    check(not extra, extra[0] if extra else "", c.get(extra[0]) if extra else None,
+          f"a known key: {sorted(TOP_LEVEL)} (is it a typo?)")
+    for name in SECTIONS:
+        if name == "discretization" and c.get(name) is None:
+            continue  # null: the paper's grid
+        _section(c, name)
+    for name in ("results_dir",):
+        value = c.get(name)
+        check(isinstance(value, str) and value.strip() != "", name, value, "a folder path (not empty)")
+    for name in ("force", "progress"):
+        check(isinstance(c.get(name), bool), name, c.get(name), "true or false")
+
+
+def _grid(d: dict | None) -> Grid:
     paper = Grid.paper()
+    d = d or {}
     arrays = {}
     for name in ("angles", "velocities", "actions"):
         values = d.get(name)
         if values is None:
             arrays[name] = getattr(paper, name)
         else:
-            check(isinstance(values, list) and all(isinstance(v, (int, float)) for v in values),
+            check(isinstance(values, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                   for v in values),
                   f"discretization.{name}", values, "null (the paper's) or a list of numbers")
             arrays[name] = np.array(values, dtype=float)
     try:
@@ -60,51 +106,122 @@ def _grid(d: dict) -> Grid:
 
 def build_setup(c: dict) -> Setup:
     """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
+    check_keys(c)
     agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
-    for group, allowed in (("env", {f.name for f in dataclasses.fields(Pendulum)}),
-                           ("reward", {f.name for f in dataclasses.fields(Reward)})):
-        extra = set(c[group]) - allowed
-        check(not extra, group, sorted(extra), f"keys among {sorted(allowed)}")
     plant = Pendulum(**env)
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
     k = gain(plant, method, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     return Setup(
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
-        grid=_grid(c.get("discretization") or {}), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
+        grid=_grid(c.get("discretization")), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
         eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],
         episodes=c["episodes"], steps=c["steps"], eta_fraction=c["metrics"]["eta_fraction"],
         n_minus=c["metrics"]["n_minus"])
 
 
-def setup_configs(cfg: DictConfig | dict) -> list[dict]:
-    """The resolved per-set-up config dicts of a job: the config itself, or its grid (or one grid cell)."""
+# ---- grids of set-ups -------------------------------------------------------------------------------
+def _key_of(override: str) -> str:
+    return override.lstrip("+~").split("=", 1)[0].strip()
+
+
+def is_group_override(override: str) -> bool:
+    key = _key_of(override)
+    return key in GROUPS or key.startswith("hydra/") or (CONF_DIR / key).is_dir()
+
+
+@contextlib.contextmanager
+def composer(config_name: str = "config"):
+    """Hydra's compose, inside the running app (which initialised Hydra) or on its own."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    def _compose(overrides):
+        return compose(config_name=config_name, overrides=list(overrides))
+
+    if GlobalHydra.instance().is_initialized():
+        yield _compose
+    else:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="ctrl_exp"):
+            yield _compose
+
+
+_NOT_IN_STRUCT = re.compile(r"Could not override '([^']+)'")
+
+
+def cell_overrides(entry: dict) -> list[str]:
+    out = []
+    for k in GRID_KEYS:
+        if k in entry:
+            v = entry[k]
+            out.append(f"{k}={v!r}" if isinstance(v, str) and k == "omega" else f"{k}={v}")
+    return out
+
+
+def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, int]) -> dict:
+    """One grid cell: the user's overrides, then the cell's choices. A value override whose key the
+    cell's config does not have (reward.prize on a gym-reward cell) does not apply to that cell."""
+    from hydra.errors import ConfigCompositionException
+
+    active = list(user)
+    while True:
+        try:
+            cfg = compose(active + cell)
+            break
+        except ConfigCompositionException as err:
+            m = _NOT_IN_STRUCT.search(str(err))
+            dropped = [o for o in active if m and not o.startswith("+") and _key_of(o) == m.group(1)]
+            if not dropped:
+                raise
+            active = [o for o in active if o not in dropped]
+    for o in active:
+        applied[o] = applied.get(o, 0) + 1
+    c = OmegaConf.to_container(cfg, resolve=True)
+    c.pop("hydra", None)
+    return c
+
+
+def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
+                  config_name: str = "config") -> list[dict]:
+    """The resolved per-set-up config dicts of a job: the config itself, or its grid (or one grid cell).
+
+    overrides: the job's command-line overrides (Hydra's ``overrides.task``); needed for a grid, whose
+    cells are composed anew from them."""
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     c.pop("hydra", None)
-    grid, cell = c.pop("grid", None), c.pop("cell", None)
+    grid, cell = c.get("grid"), c.get("cell")
     if grid is None:
         check(cell is None, "cell", cell, "null when no grid is given")
         return [c]
     check(isinstance(grid, list) and len(grid) > 0, "grid", grid, "a non-empty list of {agent, reward, omega}")
-    entries = []
     for i, entry in enumerate(grid):
-        check(isinstance(entry, dict) and set(entry) <= GRID_KEYS, f"grid[{i}]", entry,
-              f"a mapping with keys among {sorted(GRID_KEYS)}")
-        e = dict(c)
-        for group in ("agent", "reward"):
-            if group in entry and entry[group] != c[group]["name"]:
-                e[group] = group_preset(group, entry[group])
-        if "omega" in entry:
-            e["omega"] = entry["omega"]
-        entries.append(e)
+        check(isinstance(entry, dict) and bool(entry) and set(entry) <= set(GRID_KEYS), f"grid[{i}]", entry,
+              f"a mapping with keys among {list(GRID_KEYS)}")
     if cell is not None:
-        check(isinstance(cell, int) and 0 <= cell < len(entries), "cell", cell,
-              f"an index into grid, 0 ... {len(entries) - 1}")
-        return [entries[cell]]
-    return entries
+        check(isinstance(cell, int) and not isinstance(cell, bool) and 0 <= cell < len(grid), "cell", cell,
+              f"an index into the grid, 0 ... {len(grid) - 1}")
+    if overrides is None:
+        raise TypeError("setup_configs needs the job's overrides to compose the cells of a grid")
+    user = [o for o in overrides if _key_of(o) not in ("cell", "grid")]
+    set_by_grid = {k for entry in grid for k in entry}
+    for o in user:
+        check(_key_of(o) not in set_by_grid, _key_of(o), o.split("=", 1)[-1],
+              f"no value here: the grid sets {_key_of(o)} per set-up ({', '.join(sorted(set_by_grid))}); "
+              "drop experiment= or this override")
+    chosen = range(len(grid)) if cell is None else [cell]
+    applied: dict[str, int] = {}
+    with composer(config_name) as compose:
+        configs = [_compose_cell(compose, user, cell_overrides(grid[i]), applied) for i in chosen]
+    if cell is None:
+        for o in user:
+            check(applied.get(o, 0) > 0, _key_of(o), o.split("=", 1)[-1], "a key of at least one set-up of the grid")
+    for c_ in configs:
+        c_["grid"], c_["cell"] = None, None
+    return configs
 
 
 def options(c: dict) -> Options:
+    check_keys(c)
     rob = c["robustness"]
     perturbation = check_perturbation(rob["perturbation"])
     jobs = c.get("jobs")

@@ -14,6 +14,9 @@ import numpy as np
 
 from .errors import check
 
+MAX_LUT = 1_000_000  # entries of a nearest-value lookup table (8 MB): bounds memory and set-up time
+MAX_VALUE = 1e9  # grid values beyond this are not a discretisation of a physical quantity
+
 
 def half_grid(breaks: list[float], counts: list[int]) -> np.ndarray:
     """Points from breaks[0] to breaks[-1]: counts[0] in [b0, b1], counts[i] in (b_i, b_i+1] after."""
@@ -50,9 +53,21 @@ def nearest_index(values: np.ndarray, x: float) -> int:
     return i - 1 if x - values[i - 1] <= values[i] - x else i
 
 
+def nearest_indices(values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """nearest_index for every element of x, vectorised (equal results, tested)."""
+    i = np.searchsorted(values, x)
+    lower = np.clip(i - 1, 0, len(values) - 1)
+    upper = np.clip(i, 0, len(values) - 1)
+    pick_lower = (x - values[lower]) <= (values[upper] - x)
+    out = np.where(pick_lower, lower, upper)
+    out = np.where(i == 0, 0, out)
+    return np.where(i == len(values), len(values) - 1, out)
+
+
 def _check_increasing(name: str, values: np.ndarray) -> None:
     check(values.ndim == 1 and len(values) >= 2, name, values.tolist(), "at least 2 values")
-    check(bool(np.all(np.isfinite(values))), name, values.tolist(), "finite values")
+    check(bool(np.all(np.isfinite(values))) and bool(np.all(np.abs(values) <= MAX_VALUE)), name, values.tolist(),
+          f"finite values within +-{MAX_VALUE:g}")
     check(bool(np.all(np.diff(values) > 0)), name, values.tolist(), "strictly increasing values")
 
 
@@ -87,9 +102,14 @@ class Grid:
         the nearest value of any x in it (one below the nearest of its start, to absorb rounding)."""
         values = getattr(self, name)
         lo, hi = values[0], values[-1]
-        n = int(math.ceil(4 * (hi - lo) / np.diff(values).min()))
+        gap = float(np.diff(values).min())
+        size = 4 * (hi - lo) / gap
+        check(math.isfinite(size) and size <= MAX_LUT, f"grid.{name}", values.tolist(),
+              f"values whose smallest gap is at least 4 (max - min) / {MAX_LUT:,} = {4 * (hi - lo) / MAX_LUT:.3g} "
+              f"(this grid's is {gap:.3g}: its lookup table would need {size:.3g} entries)")
+        n = int(math.ceil(size))
         starts = lo + np.arange(n) * ((hi - lo) / n)
-        return np.array([max(nearest_index(values, x) - 1, 0) for x in starts], dtype=np.int64)
+        return np.maximum(nearest_indices(values, starts) - 1, 0).astype(np.int64)
 
     @property
     def shape(self) -> tuple[int, int, int]:

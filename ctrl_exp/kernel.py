@@ -29,6 +29,11 @@ def nearest(values, lut, x):
     """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
     values[0] to values[-1]) gives a start that is never past the answer; the walk then moves up while
     the next value is strictly closer."""
+    # beyond the ends the end is nearest; the distances below would round to equal for huge |x|
+    if x <= values[0]:
+        return 0
+    if x >= values[-1]:
+        return values.shape[0] - 1
     b = int((x - values[0]) * (lut.shape[0] / (values[-1] - values[0])))
     b = min(max(b, 0), lut.shape[0] - 1)
     i = lut[b]

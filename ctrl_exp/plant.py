@@ -18,6 +18,9 @@ from dataclasses import dataclass
 from .errors import check, number, positive
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
+# physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
+RANGES = {"m": (1e-3, 1e3), "l": (1e-2, 1e2), "g": (1e-3, 1e3), "dt": (1e-4, 1.0), "max_speed": (1e-3, 1e3),
+          "max_torque": (1e-3, 1e4)}
 
 
 def wrap_angle(theta: float) -> float:
@@ -45,8 +48,9 @@ class Pendulum:
     integrator: str = "semi_implicit"
 
     def __post_init__(self):
-        for name in ("m", "l", "g", "dt", "max_speed", "max_torque"):
-            positive(f"env.{name}", getattr(self, name))
+        for name, (lo, hi) in RANGES.items():
+            value = positive(f"env.{name}", getattr(self, name))
+            check(lo <= value <= hi, f"env.{name}", value, f"a number in [{lo:g}, {hi:g}]")
         for name in ("theta0", "theta_dot0"):
             number(f"env.{name}", getattr(self, name))
         check(self.integrator in INTEGRATORS, "env.integrator", self.integrator,

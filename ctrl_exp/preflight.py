@@ -1,14 +1,19 @@
 """Check every job of a command line before Hydra launches anything.
 
 A user mistake must end in one line naming the parameter, not in a traceback from a launcher's
-worker after other jobs have started. So the command line's sweeps are expanded here and each job's
-config is composed with Hydra's compose API and validated, in the parent process, in milliseconds.
+worker after other jobs have started. So the command line's sweeps (and the sweeps an experiment
+preset sets in ``hydra.sweeper.params``) are expanded here, and each distinct configuration is
+composed with Hydra's compose API and validated in the parent process. Keys that cannot interact with
+others (seeds, run flags) are checked value by value, so that a long seed sweep costs nothing.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
+import os
 import sys
+from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -16,29 +21,123 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf.errors import OmegaConfBaseException
 
 from .config import CONF_DIR, build_setup, options, setup_configs
-from .errors import ConfigError
+from .errors import ConfigError, check, integer
 from .store import prepare
 
-# flags after which Hydra does not run the app, or reads another config: leave those to Hydra
-_HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-cp",
-              "--config-path", "-cn", "--config-name", "-cd", "--config-dir", "-sc", "--shell-completion",
-              "--resolve", "--version"}
-MAX_CHECKED = 2000
+# flags after which Hydra does not run the app: leave those to Hydra
+_HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
+              "--shell-completion", "--resolve", "--version", "--experimental-rerun"}
+_WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-dir"}
+MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 
 
-def job_overrides(args: list[str]) -> list[list[str]] | None:
-    """The override list of every job the command line asks for; None when Hydra must handle it alone."""
-    if any(a.split("=")[0] in _HANDS_OFF for a in args):
-        return None
-    overrides = [a for a in args if not a.startswith("-")]
-    parsed = OverridesParser.create().parse_overrides(overrides)
+def _bool(name, value):
+    check(isinstance(value, bool), name, value, "true or false")
+
+
+# keys whose values are valid or not on their own: checked per value, not per job of the product
+INDEPENDENT = {"seed": lambda v: integer("seed", v, 0), "robustness.seed": lambda v: integer("robustness.seed", v, 0),
+               "force": lambda v: _bool("force", v), "progress": lambda v: _bool("progress", v)}
+
+# upper bounds that catch a typo in seconds (10,000x the paper's sizes would run for days)
+SIZE_LIMITS = {"sessions": 10_000, "episodes": 10_000_000, "steps": 1_000_000}
+MAX_STEPS_PER_SETUP = 10**11
+NS_PER_STEP = 70  # measured on the reference 2-core machine (README, Benchmarks)
+
+
+class Args:
+    """The command line split into Hydra's flags and the overrides."""
+
+    def __init__(self, args: list[str]):
+        self.hands_off = False
+        self.multirun = False
+        self.config_name = None
+        self.config_dir = None
+        self.overrides: list[str] = []
+        it = iter(args)
+        for a in it:
+            flag, eq, value = a.partition("=")
+            if flag in _HANDS_OFF:
+                self.hands_off = True
+            elif flag in ("-m", "--multirun"):
+                self.multirun = True
+            elif flag in _WITH_VALUE:
+                value = value if eq else next(it, "")
+                if flag in ("-cn", "--config-name"):
+                    self.config_name = value
+                elif flag in ("-cd", "--config-dir"):
+                    self.config_dir = value
+                else:  # --config-path replaces conf/: a different app, leave it to Hydra
+                    self.hands_off = True
+            elif a.startswith("-"):
+                self.hands_off = True  # a flag we do not know: Hydra will say what it makes of it
+            else:
+                self.overrides.append(a)
+
+
+def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[str]]]:
+    """(key, [override per value]) for every key, sweeps expanded; the command line wins over the preset's
+    sweeper params (as in Hydra's basic sweeper)."""
+    parser = OverridesParser.create()
+    parsed = parser.parse_overrides(overrides)
+    seen: dict[str, str] = {}
+    for o in parsed:
+        k = o.get_key_element()
+        if k in seen:
+            raise ConfigError(k, o.input_line, "one value", message=(
+                f"{k.lstrip('+~')} is given twice on the command line ({seen[k]}, {o.input_line}): give it once "
+                "(Hydra would silently keep the later)"))
+        seen[k] = o.input_line
+        if k.startswith("hydra.sweeper.params.") and o.is_sweep_override():
+            inner = k[len("hydra.sweeper.params."):]
+            raise ConfigError(k, o.input_line.split("=", 1)[1],
+                              f"a quoted sweep, e.g. '{k}=\"{o.input_line.split('=', 1)[1]}\"', "
+                              f"or the sweep itself: {inner}={o.input_line.split('=', 1)[1]}")
+    params = dict(sweeper_params or {})
     axes = []
     for o in parsed:
+        k = o.get_key_element()
+        if k.startswith("hydra.sweeper.params."):
+            params[k[len("hydra.sweeper.params."):]] = str(o.value())
+            continue
         if o.is_sweep_override():
-            axes.append([f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()])
+            axes.append((k, [f"{k}={v}" for v in o.sweep_string_iterator()]))
         else:
-            axes.append([o.input_line])
-    return [list(c) for c in itertools.islice(itertools.product(*axes), MAX_CHECKED)]
+            axes.append((k, [o.input_line]))
+    given = {k for k, _ in axes}
+    for key, spec in params.items():
+        if key in given:
+            continue
+        (o,) = parser.parse_overrides([f"{key}={spec}"])
+        values = list(o.sweep_string_iterator()) if o.is_sweep_override() else [str(o.value())]
+        axes.append((key, [f"{key}={v}" for v in values]))
+    return axes
+
+
+def job_overrides(args: list[str], sweeper_params: dict | None = None) -> list[list[str]] | None:
+    """The override list of each distinct configuration the command line asks for (independent keys at
+    their first value); None when Hydra must handle the command line alone."""
+    a = Args(args)
+    if a.hands_off:
+        return None
+    axes = _axes(a.overrides, sweeper_params or {})
+    dependent = [(k, v) for k, v in axes if k not in INDEPENDENT]
+    n = 1
+    for _, values in dependent:
+        n *= len(values)
+    check(n <= MAX_CONFIGS, "sweep", f"{n} distinct configurations",
+          f"at most {MAX_CONFIGS} to check before launching; split the sweep into several commands")
+    first = [v[:1] for k, v in axes if k in INDEPENDENT]
+    return [list(c) + [x[0] for x in first] for c in itertools.product(*(v for _, v in dependent))]
+
+
+def _check_independent(args: list[str], sweeper_params: dict) -> None:
+    parser = OverridesParser.create()
+    for key, values in _axes(Args(args).overrides, sweeper_params):
+        if key in INDEPENDENT:
+            for v in values:
+                (o,) = parser.parse_overrides([v])
+                INDEPENDENT[key](o.value())
 
 
 def _one_line(err: Exception) -> str:
@@ -55,25 +154,87 @@ def _one_line(err: Exception) -> str:
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
 
 
-def validate_run(cfg) -> None:
-    """What the runner would reject, checked without running anything."""
-    configs = setup_configs(cfg)
-    options(configs[0])
-    for c in configs:
-        build_setup(c)
-    prepare(configs[0]["results_dir"])
+def check_sizes(c: dict, n_setups: int) -> str | None:
+    """Refuse sizes that are surely typos; return an estimate line for long runs."""
+    for name, limit in SIZE_LIMITS.items():
+        value = c.get(name)
+        if isinstance(value, int) and not isinstance(value, bool):
+            check(value <= limit, name, value, f"an integer in [1, {limit:,}] (a larger value is surely a typo)")
+    steps = c["sessions"] * c["episodes"] * c["steps"]
+    check(steps <= MAX_STEPS_PER_SETUP, "sessions x episodes x steps", steps,
+          f"at most {MAX_STEPS_PER_SETUP:.0e} learning steps per set-up (days of computing)")
+    seconds = steps * n_setups * NS_PER_STEP * 1e-9 / max(1, os.cpu_count() or 1)
+    if seconds > 600:
+        return (f"note: about {steps * n_setups:.2e} learning steps in {n_setups} set-up(s): "
+                f"roughly {seconds / 3600:.1f} h on 2 cores of the reference machine")
+    return None
 
 
-def preflight(args: list[str], config_name: str, validate=validate_run) -> None:
-    """Exit with one line on stderr (status 2) if any job of the command line is invalid."""
+class Validator:
+    """What the runner would reject, checked without running anything; each distinct config once."""
+
+    def __init__(self):
+        self.seen: set[str] = set()
+        self.results_dirs: set[str] = set()
+        self.notes: list[str] = []
+
+    def __call__(self, cfg, overrides: list[str]) -> None:
+        configs = setup_configs(cfg, overrides)
+        options(configs[0])
+        for c in configs:
+            text = json.dumps({k: v for k, v in c.items() if k not in ("results_dir",)}, sort_keys=True,
+                              default=str)
+            if text in self.seen:
+                continue
+            self.seen.add(text)
+            build_setup(c)
+        note = check_sizes(configs[0], len(configs))
+        if note:
+            self.notes.append(note)
+        self.results_dirs.add(configs[0]["results_dir"])
+
+    def finish(self) -> None:
+        # last: a command refused for another reason must not create the results folder
+        for d in sorted(self.results_dirs):
+            path = Path(d)
+            check(not path.exists() or path.is_dir(), "results_dir", d, "a folder (this is a file)")
+            prepare(d)
+        for note in dict.fromkeys(self.notes):
+            print(note, file=sys.stderr)
+
+
+def preflight(args: list[str], config_name: str, validate="run") -> None:
+    """Exit with one line on stderr (status 2) if any job of the command line is invalid.
+
+    validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report)."""
     try:
-        jobs = job_overrides(args)
-        if jobs is not None:
-            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
-                for overrides in jobs:
-                    cfg = compose(config_name=config_name, overrides=overrides)
-                    if validate is not None:
-                        validate(cfg)
+        a = Args(args)
+        if a.hands_off:
+            return
+        config_dir = CONF_DIR
+        extra = []
+        if a.config_dir:
+            check(Path(a.config_dir).is_dir(), "--config-dir", a.config_dir, "an existing folder")
+            if Path(a.config_dir).resolve() != CONF_DIR.resolve():
+                extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"]
+        name = a.config_name or config_name
+        with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="preflight"):
+            plain = [o.input_line for o in OverridesParser.create().parse_overrides(a.overrides)
+                     if not o.is_sweep_override() and not o.get_key_element().startswith("hydra.sweeper.params.")]
+            base = compose(config_name=name, overrides=extra + plain, return_hydra_config=True) \
+                if a.multirun else None
+            params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
+            params = {k: str(v) for k, v in params.items()}
+            jobs = job_overrides(args, params if a.multirun else None)
+            if a.multirun:
+                _check_independent(args, params)
+            validator = Validator() if validate == "run" else None
+            for overrides in jobs:
+                cfg = compose(config_name=name, overrides=extra + overrides)
+                if validator is not None:
+                    validator(cfg, extra + overrides)
+            if validator is not None:
+                validator.finish()
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

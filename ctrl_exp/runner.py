@@ -26,11 +26,20 @@ from tqdm.auto import tqdm
 from . import metrics, store
 from .agents import Setup, session_rng, train
 from .config import Options, build_setup, options, setup_configs
+from .errors import ConfigError
 from .evaluation import nominal_setup, robustness_design, rollouts
 
-RUN_ONLY = ("results_dir", "force", "jobs", "progress")  # how a job runs, not what it computes
 PACKAGES = ("ctrl-exp", "numpy", "numba", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf", "joblib",
             "pyDOE2")
+
+
+class NonFiniteError(ConfigError):
+    """A session produced NaN or inf: never stored, named with the set-up and the first bad episode."""
+
+    def __init__(self, setup: Setup, session: int, where: str):
+        super().__init__("env", setup.label, "finite dynamics", message=(
+            f"set-up {setup.label} ({setup.reward.name}), session {session}: {where}; nothing was stored. "
+            "The plant's constants or the tutor's gain give dynamics that are not finite numbers"))
 
 
 @dataclass
@@ -62,8 +71,14 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
     j, tutor, goal, settle = (np.concatenate([getattr(p, f) for p in parts])
                               for f in ("j", "tutor_fraction", "goal", "settling"))
     q = parts[-1].q
+    bad = np.flatnonzero(~np.isfinite(j))
+    if len(bad) or not np.isfinite(q).all():
+        where = f"episode {bad[0] + 1} has J = {j[bad[0]]}" if len(bad) else "the Q-table holds NaN or inf"
+        raise NonFiniteError(setup, session, where)
     setups = np.vstack([nominal_setup(setup), design])
     k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
+    if not np.isfinite(traj[:-1]).all() or not np.isfinite(e_g[ok]).all():
+        raise NonFiniteError(setup, session, "a greedy rollout left the finite numbers")
     return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
                          time.perf_counter() - start)
 
@@ -140,9 +155,13 @@ def summary_line(setup_dir: Path) -> str:
     j = np.array([r["J_avg"] for r in rows])
     label = store.read_meta(setup_dir)["label"]
     done = e_t[~np.isnan(e_t)]
-    e_t_text = f"{done.mean():.0f} ± {done.std(ddof=1) if len(done) > 1 else math.nan:.0f}" if len(done) else "n/a"
+
+    def spread(x, digits):
+        return f" ± {x.std(ddof=1):.{digits}f}" if len(x) > 1 else " (1 session: no spread)"
+
+    e_t_text = f"{done.mean():.0f}{spread(done, 0)}" if len(done) else "n/a"
     return (f"{label:<26} E_t {e_t_text} ({int(np.isnan(e_t).sum())}/{len(rows)} censored), "
-            f"J_avg {j.mean():.1f} ± {j.std(ddof=1) if len(j) > 1 else math.nan:.1f}  [{setup_dir}]")
+            f"J_avg {j.mean():.1f}{spread(j, 1)}  [{setup_dir}]")
 
 
 def _workers(jobs: int | None, multirun: bool) -> int:
@@ -153,11 +172,12 @@ def _workers(jobs: int | None, multirun: bool) -> int:
     return (os.cpu_count() or 1) if jobs == -1 else jobs
 
 
-def run(cfg, multirun: bool = False, job: int | None = None) -> list[Path]:
+def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: int | None = None) -> list[Path]:
     """Run every set-up of the job the config describes; returns the set-up folders.
 
+    overrides: the job's command-line overrides (a grid's cells are composed from them);
     job: the job's number in a multirun, to label its progress bar and give it a line of its own."""
-    configs = setup_configs(cfg)
+    configs = setup_configs(cfg, overrides)
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
     c0 = configs[0]
@@ -172,8 +192,9 @@ def run(cfg, multirun: bool = False, job: int | None = None) -> list[Path]:
         todo = [k for k in todo if force or not store.is_complete(results_dir, k)]
         for k in todo:
             setup, config = unique[k]
-            stored = {key: v for key, v in config.items() if key not in RUN_ONLY}
-            _run_setup(results_dir, k, setup, stored, opts, workers, bool(c0.get("progress", True)), job)
+            # config.yaml holds the set-up's identity: the same bytes whichever job computes it
+            ident = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
+            _run_setup(results_dir, k, setup, ident, opts, workers, bool(c0.get("progress", True)), job)
     dirs = [results_dir / k for k in unique]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "

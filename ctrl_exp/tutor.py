@@ -25,6 +25,8 @@ def linearised_model(plant: Pendulum) -> tuple[np.ndarray, np.ndarray]:
 
 
 def place(plant: Pendulum, poles) -> np.ndarray:
+    check(isinstance(poles, (list, tuple)) and all(isinstance(v, (int, float)) for v in poles), "tutor.poles",
+          poles, "two real discrete-time poles inside the unit circle")
     poles = np.asarray(poles, dtype=float)
     check(poles.shape == (2,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(),
           "two real discrete-time poles inside the unit circle")
@@ -34,28 +36,37 @@ def place(plant: Pendulum, poles) -> np.ndarray:
 
 
 def lqr(plant: Pendulum, q, r) -> np.ndarray:
+    for name, value in (("tutor.q", q), ("tutor.r", r)):
+        check(value is not None and not isinstance(value, (str, bool, dict)), name, value, "numbers")
     q = np.atleast_2d(np.asarray(q, dtype=float))
     r = np.atleast_2d(np.asarray(r, dtype=float))
     check(q.shape == (2, 2) and bool(np.all(np.linalg.eigvalsh((q + q.T) / 2) >= 0)), "tutor.q",
           q.tolist(), "a 2x2 positive semi-definite matrix")
-    check(r.shape == (1, 1) and r[0, 0] > 0, "tutor.r", r.tolist(), "a positive number")
+    check(bool(np.all(np.isfinite(q))), "tutor.q", q.tolist(), "a 2x2 matrix of finite numbers")
+    check(r.shape == (1, 1) and bool(np.isfinite(r[0, 0])) and r[0, 0] > 0, "tutor.r", r.tolist(),
+          "a finite number > 0")
     a, b = linearised_model(plant)
-    p = scipy.linalg.solve_discrete_are(a, b, q, r)
+    try:
+        p = scipy.linalg.solve_discrete_are(a, b, q, r)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        raise ConfigError("tutor.q", q.tolist(), f"weights for which the Riccati equation has a solution ({err})")
     return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
 
 
 def gain(plant: Pendulum, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None) -> np.ndarray:
     """The feedback gain K (length 2) the configuration asks for."""
     if method == "gain":
-        values = np.asarray(k if k is not None else [], dtype=float)
+        check(isinstance(k, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                   for v in k), "tutor.k", k, "two finite numbers [k_theta, k_theta_dot]")
+        values = np.asarray(k, dtype=float)
         check(values.shape == (2,) and bool(np.all(np.isfinite(values))), "tutor.k", k,
               "two finite numbers [k_theta, k_theta_dot]")
         return values
-    if method == "poles":
-        return place(plant, poles)
-    if method == "lqr":
-        return lqr(plant, q, r)
-    raise ConfigError("tutor.method", method, f"one of {list(METHODS)}")
+    check(method in METHODS, "tutor.method", method, f"one of {list(METHODS)}")
+    k = place(plant, poles) if method == "poles" else lqr(plant, q, r)
+    check(bool(np.all(np.isfinite(k))), f"tutor.{'poles' if method == 'poles' else 'q'}", k.tolist(),
+          "a synthesis that gives a finite gain")
+    return k
 
 
 def feedback(k: np.ndarray, theta_wrapped: float, theta_dot: float) -> float:

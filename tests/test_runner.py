@@ -21,7 +21,7 @@ from .helpers import TINY, cli, store_digest
 def test_every_experiment_preset_composes_and_validates(experiment):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"experiment={experiment}"])
-    configs = setup_configs(cfg)
+        configs = setup_configs(cfg, [f"experiment={experiment}"])
     options(configs[0])
     setups = [build_setup(c) for c in configs]
     assert setups
@@ -134,7 +134,7 @@ def test_sigkill_midway_then_rerun_equals_uninterrupted(tmp_path):
     res = cli([*args, f"results_dir={killed}"], cwd=tmp_path)
     assert res.returncode == 0 and res.stdout.count("computed") == 5 - len(visible)
     assert not list(killed.glob(".tmp-*"))  # the killed run's temporary folder was cleaned up
-    res = cli([*args, "jobs=2", f"results_dir={tmp_path}/whole"], cwd=tmp_path)
+    res = cli([*[a for a in args if a != "jobs=1"], "jobs=2", f"results_dir={tmp_path}/whole"], cwd=tmp_path)
     assert res.returncode == 0
     assert store_digest(killed) == store_digest(tmp_path / "whole")
 
