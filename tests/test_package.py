@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 import ctrl_exp
-from ctrl_exp.evaluation import robustness_design
+from ctrl_exp.agents import Reward, Setup, train
+from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
 from ctrl_exp.plant import Pendulum
 
 from .helpers import ROOT
@@ -33,6 +34,24 @@ def test_paper_robustness_design_is_pinned():
     assert d.shape == (1000, 4) and d.dtype == np.float64
     assert [tuple(map(float, row)) for row in d[:5]] == PAPER_DESIGN_FIRST_ROWS  # exact, not approximate
     assert hashlib.sha256(np.ascontiguousarray(d, dtype="<f8").tobytes()).hexdigest() == PAPER_DESIGN_SHA256
+
+
+# Small sessions of every agent and their greedy rollouts (nominal + 20 design rows), hashed; computed once on
+# Python 3.11 with constraints.txt. Equal on 3.12 and 3.13 (numpy 2.5.5, scipy 1.18.1, pyDOE3 1.6.2). A change
+# here is a change of the stored numbers: an engine change must then bump store.STORE_VERSION, an upgrade of
+# numpy, numba/llvmlite or pyDOE is one that changes bits (README).
+SMALL_SESSIONS_SHA256 = "2c67b104d7f3b361f0a10d4836c6af11fe20a76d08fa5cf48365f385deaeb5bd"
+
+
+def test_small_sessions_give_the_pinned_bits():
+    h = hashlib.sha256()
+    for agent, reward in (("ql", "distance"), ("ctql", "distance"), ("pctql", "gym")):
+        s = Setup(agent=agent, reward=Reward(reward), omega=0.05, episodes=40, steps=80, n_minus=50)
+        out = train(s, 0, 1)
+        starts = np.vstack([nominal_setup(s), robustness_design(20, 2022, s.plant)])
+        for a in (out.j, out.tutor_fraction, out.goal, out.settling, out.q, *rollouts(s, out.q, starts, True)):
+            h.update(np.ascontiguousarray(a).tobytes())
+    assert h.hexdigest() == SMALL_SESSIONS_SHA256
 
 
 def _script(name: str) -> str:
