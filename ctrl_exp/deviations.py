@@ -1,4 +1,5 @@
-"""Where ctrl-exp departs from the paper's text, as SPEC settles it. Shown in every report and the README."""
+"""Where ctrl-exp departs from the paper's text: the short form of docs/deviations.md (the reasons are there).
+Shown in every report and the README."""
 
 DEVIATIONS = [
     "Integrator: Gym's semi-implicit Euler (new velocity updates the angle), which the paper ran; the paper's "
@@ -15,6 +16,6 @@ DEVIATIONS = [
     "Angle grid: the 8 + 7 + 5 values of each half include -pi and pi, which are one cell: 38 angle cells.",
     "Randomness: one numpy Generator per session from SeedSequence([seed, session]), the same in every "
     "set-up (common random numbers); a uniform action is floor(u * 25) of one uniform draw.",
-    "Robustness: the 1000 Latin-hypercube set-ups (pyDOE2) are one fixed design shared by every set-up and "
-    "session; theta0 in [-pi, pi], theta_dot0 in [-8, 8], m and l within +-5%.",
+    "Robustness: the 1000 Latin-hypercube set-ups (pyDOE2, or pyDOE3 with the same bits) are one fixed design "
+    "shared by every set-up and session; theta0 in [-pi, pi], theta_dot0 in [-8, 8], m and l within +-5%.",
 ]
