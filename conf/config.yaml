@@ -1,5 +1,5 @@
 # ctrl-exp: one set-up (or a grid of them) of Control-Tutored Q-learning on the pendulum.
-# Defaults reproduce the paper (SPEC 1-6). Every key here is a command-line override.
+# Defaults reproduce the paper (docs/model.md). Every key here is a command-line override.
 defaults:
   - agent: pctql
   - reward: distance
@@ -32,7 +32,7 @@ robustness:
   seed: 2022
   perturbation: 0.05    # m and l within +- this fraction of nominal
 
-discretization:         # null = the paper's non-uniform grid (SPEC 2); else increasing lists
+discretization:         # null = the paper's non-uniform grid (docs/model.md#grid); else increasing lists
   angles: null          # from -pi to pi, both included (one cell)
   velocities: null
   actions: null

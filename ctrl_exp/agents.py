@@ -1,4 +1,4 @@
-"""QL, CTQL and pCTQL (SPEC 3-4): what a set-up is, and one learning session of it.
+"""QL, CTQL and pCTQL (docs/model.md#agents): what a set-up is, and one learning session of it.
 
 A session is E episodes of N steps with one Q-table, initialised to 0. Its only source of randomness
 is ``session_rng(seed, session)``: session s gets the same stream in every set-up (common random

@@ -1,4 +1,4 @@
-"""Control evaluation after learning (SPEC 6): greedy rollouts of the learned Q-table.
+"""Control evaluation after learning (docs/model.md#metrics, #robustness): greedy rollouts of the learned Q-table.
 
 The nominal set-up starts from the learning initial state on the nominal plant; the robustness set-ups
 are one Latin-hypercube design over theta0, theta_dot0, m and l, shared by every set-up and session so

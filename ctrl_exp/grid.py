@@ -1,4 +1,4 @@
-"""The non-uniform discretisation of SPEC 2: 38 angle cells, 37 velocities, 25 torques.
+"""The non-uniform discretisation (docs/model.md#grid): 38 angle cells, 37 velocities, 25 torques.
 
 "k values in an interval" means equally spaced points including the closed end(s). A continuous value
 maps to the nearest grid value; at the exact midpoint between two values the lower one wins. Angles are

@@ -3,7 +3,7 @@
 Needs gymnasium (``pip install ctrl-exp[gym]``). Observation: ``[theta, theta_dot]`` with theta wrapped
 to [-pi, pi) (not Gym's cos/sin encoding: the paper's agents see the angle). Action: a torque
 (``Box``), or with ``discrete=True`` an index into the paper's 25 torques. Reward: ``distance`` or
-``gym`` as in the learning engine (SPEC 4). Episodes are truncated after ``steps`` steps.
+``gym`` as in the learning engine (docs/model.md#rewards). Episodes are truncated after ``steps`` steps.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Learning and control metrics (SPEC 6) as small pure functions over arrays.
+"""Learning and control metrics (docs/model.md#metrics) as small pure functions over arrays.
 
 Episodes are 1-based in what users see (E_t), 0-based in arrays.
 """

@@ -1,4 +1,4 @@
-"""The plant: Gym's inverted pendulum (``Pendulum-v1``), SPEC section 1.
+"""The plant: Gym's inverted pendulum (``Pendulum-v1``), docs/model.md#plant.
 
 State ``x = [theta, theta_dot]``: angle in rad (0 = upright, kept unwrapped internally as Gym does,
 wrapped to [-pi, pi) wherever it is observed) and angular velocity in rad/s, clipped to
@@ -66,7 +66,7 @@ class Pendulum:
 
     @property
     def x_max(self) -> float:
-        """Norm of the largest state, ||[pi, max_speed]|| (SPEC 6)."""
+        """Norm of the largest state, ||[pi, max_speed]|| (docs/model.md#metrics)."""
         return math.hypot(math.pi, self.max_speed)
 
     def step(self, theta: float, theta_dot: float, u: float) -> tuple[float, float]:

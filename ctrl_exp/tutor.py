@@ -1,4 +1,4 @@
-"""The control tutor (SPEC 3): a linear feedback ``v(x) = -K x`` on the wrapped state.
+"""The control tutor (docs/model.md#tutor): a linear feedback ``v(x) = -K x`` on the wrapped state.
 
 K is given (the paper's [5.83, 1.83]) or synthesised on the linearised, discretised pendulum
 ``A = [[1, T], [3 g T / (2 l), 1]]``, ``B = [[0], [T / I]]`` (the paper prints A with a typo):

@@ -132,7 +132,7 @@ def test_paper_tutor_cannot_swing_up_but_holds_near_top():
     assert down[-100:].min() > eta  # never near the top at the end
     near = _tutor_rollout(Pendulum(), (0.2, 0.0))
     assert near[-100:].max() <= eta and near[-1] < 0.05
-    # forward Euler adds energy every step: there the tutor does swing up (SPEC 3)
+    # forward Euler adds energy every step: there the tutor does swing up (docs/deviations.md#integrator)
     euler = _tutor_rollout(Pendulum(integrator="euler"), (math.pi, 0.0))
     assert euler[-50:].max() <= eta
 

@@ -1,4 +1,4 @@
-# Gym's Pendulum-v1 (SPEC 1); integrator: semi_implicit (Gym's, default) or euler (the paper's wording)
+# Gym's Pendulum-v1 (docs/model.md#plant); integrator: semi_implicit (Gym's, default) or euler (the paper's wording)
 m: 1.0
 l: 1.0
 g: 10.0

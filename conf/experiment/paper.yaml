@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's grid (SPEC 5): 13 set-ups x S = 10 sessions x E = 10000 episodes x N = 400 steps.
+# The paper's grid (docs/model.md#sizes): 13 set-ups x S = 10 sessions x E = 10000 episodes x N = 400 steps.
 #   python -m ctrl_exp -m experiment=paper   (the launcher spreads the 13 set-ups over the cores)
 #   python -m ctrl_exp experiment=paper      (one process runs them all, sessions over the cores)
 grid:

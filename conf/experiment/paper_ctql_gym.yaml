@@ -1,5 +1,5 @@
 # @package _global_
-# CTQL with the gym reward (SPEC 5): max Q never exceeds 0, so CTQL never leaves the tutor.
+# CTQL with the gym reward (docs/model.md#rewards): max Q never exceeds 0, so CTQL never leaves the tutor.
 defaults:
   - override /agent: ctql
   - override /reward: gym

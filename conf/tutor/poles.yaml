@@ -1,4 +1,4 @@
-# pole placement on the linearised model (SPEC 3); these poles give the paper's K to 2 decimals
+# pole placement on the linearised model (docs/model.md#tutor); these poles give the paper's K to 2 decimals
 method: poles
 poles: [0.975, 0.75]
 eps_c: 0.03
