@@ -1,6 +1,7 @@
 """The package on its own: the same robustness design on every Python, console scripts, one version."""
 
 import hashlib
+import re
 import subprocess
 import sys
 import sysconfig
@@ -73,3 +74,32 @@ def test_version_in_one_place_and_license():
     assert metadata.version("ctrl-exp") == ctrl_exp.__version__
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
     assert "MIT" in (ROOT / "pyproject.toml").read_text()
+
+
+def _repo_files():
+    listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
+                            text=True, check=True).stdout.split()
+    return [ROOT / f for f in listed if (ROOT / f).is_file() and not f.endswith((".npy", ".parquet", ".png"))]
+
+
+def test_nothing_cites_files_outside_the_repository():
+    outside = re.compile(r"\b" + "SP" + r"EC\b|\.\./" + "shared|/work/" + "shared")  # split: this file is searched too
+    hits = [f"{p.relative_to(ROOT)}:{n}" for p in _repo_files()
+            for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1) if outside.search(line)]
+    assert not hits, f"cite docs/ instead: {hits}"
+
+
+def _anchors(page: Path) -> set[str]:
+    """GitHub's heading anchors: lower case, punctuation dropped, spaces to hyphens."""
+    return {re.sub(r"[^\w\- ]", "", m.group(1).strip().lower()).replace(" ", "-")
+            for m in re.finditer(r"^#+ (.+)$", page.read_text(), re.M)}
+
+
+def test_docs_sections_cited_exist():
+    anchors = {name: _anchors(ROOT / "docs" / f"{name}.md") for name in ("model", "deviations")}
+    assert {"plant", "grid", "tutor", "agents", "rewards", "metrics", "robustness"} <= anchors["model"]
+    cited = [(p.relative_to(ROOT), m.group(1), m.group(2)) for p in _repo_files()
+             for m in re.finditer(r"\b(model|deviations)\.md#([\w-]+)", p.read_text(errors="replace"))]
+    assert cited
+    missing = [c for c in cited if c[2] not in anchors[c[1]]]
+    assert not missing, missing
