@@ -1,0 +1,348 @@
+"""The paper's claims (ctrl_exp.claims): each verdict on synthetic per-session metrics built to make the claim
+hold, to make it fail, and with its set-up missing (n/a).
+
+The synthetic frame: every set-up of the paper's grid, 10 sessions, each metric = centre + spread * z with z
+the same symmetric values in a set-up-specific order. Two set-ups with the same centre therefore have the
+same mean and variance (Welch p = 1); a centre moved by several spreads is significant (p << 0.05)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ctrl_exp import claims, stats
+from ctrl_exp.claims import FAILS, HOLDS, NA, ClaimInputs, check_all
+from ctrl_exp.plant import Pendulum
+
+S = 10
+OMEGAS = (0.001, 0.005, 0.01, 0.05, 0.1)
+QL_D, CTQL_D, QL_G = ("ql", "distance", None), ("ctql", "distance", None), ("ql", "gym", None)
+
+
+def P(reward, omega):
+    return ("pctql", reward, omega)
+
+
+PAPER = [QL_D, CTQL_D] + [P("distance", o) for o in OMEGAS] + [QL_G] + [P("gym", o) for o in OMEGAS]
+CENTRE = {"E_t": (1000.0, 100.0), "J_avg": (1000.0, 20.0), "J_avg_t": (1100.0, 20.0), "k_g": (100.0, 10.0),
+          "e_g": (0.004, 0.0005), "rob_goal": (0.95, 0.01), "rob_k_g": (110.0, 10.0)}
+
+
+def key_of(setup):
+    agent, reward, omega = setup
+    return f"{agent}-{reward}" + (f"-w{omega:g}" if omega is not None else "") + "-0123456789ab"
+
+
+def frame(centres=None, rob_shift=None, drop=(), sessions=S, setups=PAPER, censor=None):
+    """centres: {(agent, reward, omega, column): centre}; rob_shift: {setup: mean of rob_e_g - e_g}
+    (default 0, spread 1e-4 around it); censor: {setup: number of sessions with E_t = NaN}."""
+    centres, rob_shift, censor = centres or {}, rob_shift or {}, censor or {}
+    z = np.linspace(-1.5, 1.5, sessions)
+    rows = []
+    for i, setup in enumerate(setups):
+        if setup in drop:
+            continue
+        agent, reward, omega = setup
+        order = np.random.default_rng(i).permutation(sessions)
+        vals = {col: centres.get((*setup, col), c) + sd * z[order] for col, (c, sd) in CENTRE.items()}
+        vals["rob_e_g"] = vals["e_g"] + rob_shift.get(setup, 0.0) + 1e-4 * z[np.random.default_rng(99 + i)
+                                                                             .permutation(sessions)]
+        censored = np.zeros(sessions, bool)
+        censored[:censor.get(setup, 0)] = True
+        vals["E_t"] = np.where(censored, np.nan, vals["E_t"])
+        vals["J_avg_t"] = np.where(censored, np.nan, vals["J_avg_t"])
+        for s in range(sessions):
+            rows.append({"key": key_of(setup), "label": agent, "agent": agent, "reward": reward,
+                         "omega": omega if omega is not None else math.nan, "session": s,
+                         "censored": bool(censored[s]), **{c: float(v[s]) for c, v in vals.items()}})
+    return pd.DataFrame(rows)
+
+
+def verdict(claim_id, inputs):
+    (c,) = [c for c in claims.CLAIMS if c.id == claim_id]
+    return c.check(inputs)
+
+
+def inputs(**kw):
+    return ClaimInputs(frame(**kw))
+
+
+# (claim, what makes it hold, what makes it fail, a set-up whose absence makes it n/a);
+# each of "hold" / "fail" is a dict of frame() arguments
+WELCH_CASES = [
+    ("distance.E_t.ctql", dict(centres={(*CTQL_D, "E_t"): 500}), dict(), CTQL_D),
+    ("distance.E_t.ctql", dict(centres={(*CTQL_D, "E_t"): 500}), dict(centres={(*CTQL_D, "E_t"): 1500}), QL_D),
+    ("distance.E_t.pctql_0.05", dict(centres={(*P("distance", 0.05), "E_t"): 500}), dict(), P("distance", 0.05)),
+    ("distance.E_t.pctql_other", dict(), dict(centres={(*P("distance", 0.1), "E_t"): 2000}), P("distance", 0.001)),
+    ("distance.E_t.pctql_other", dict(), dict(centres={(*P("distance", 0.005), "E_t"): 600}), QL_D),
+    ("distance.J_avg.ctql", dict(centres={(*CTQL_D, "J_avg"): 1100}), dict(centres={(*CTQL_D, "J_avg"): 900}),
+     CTQL_D),
+    ("distance.J_avg.pctql", dict(centres={(*P("distance", o), "J_avg"): 1100 for o in OMEGAS}),
+     dict(centres={(*P("distance", o), "J_avg"): 1100 for o in OMEGAS[1:]}), P("distance", 0.1)),
+    ("gym.E_t.pctql_0.01", dict(), dict(centres={(*P("gym", 0.01), "E_t"): 1500}), QL_G),
+    ("gym.J_avg.pctql_0.01", dict(centres={(*P("gym", 0.01), "J_avg"): 1100}), dict(), P("gym", 0.01)),
+    ("gym.J_avg_t.pctql_0.01", dict(centres={(*P("gym", 0.01), "J_avg_t"): 1200}),
+     dict(centres={(*P("gym", 0.01), "J_avg_t"): 1000}), QL_G),
+    ("distance.k_g.nominal", dict(), dict(centres={(*CTQL_D, "k_g"): 150}), CTQL_D),
+    ("distance.k_g.nominal", dict(), dict(centres={(*P("distance", 0.1), "k_g"): 50}), P("distance", 0.05)),
+    ("gym.k_g.nominal", dict(), dict(centres={(*P("gym", 0.05), "k_g"): 150}), P("gym", 0.05)),
+    ("distance.rob_k_g", dict(), dict(centres={(*P("distance", 0.1), "rob_k_g"): 200}), CTQL_D),
+    ("gym.rob_k_g", dict(), dict(centres={(*P("gym", 0.01), "rob_k_g"): 200}), QL_G),
+    ("distance.e_g.lowest", dict(centres={(*CTQL_D, "e_g"): 0.003}),
+     dict(centres={(*CTQL_D, "e_g"): 0.003, (*P("distance", 0.001), "e_g"): 0.0025}), CTQL_D),
+    ("gym.e_g.lowest", dict(centres={(*P("gym", 0.01), "e_g"): 0.003}), dict(centres={(*QL_G, "e_g"): 0.003}),
+     P("gym", 0.01)),
+    ("distance.best_omega",
+     dict(centres={(*P("distance", 0.01), "E_t"): 800, (*P("distance", 0.01), "J_avg"): 1050}),
+     dict(centres={(*P("distance", 0.005), "E_t"): 800, (*P("distance", 0.005), "J_avg"): 1050}),
+     P("distance", 0.05)),
+    ("distance.rob_e_g.centred", dict(), dict(rob_shift={QL_D: 0.001}), P("distance", 0.01)),
+    ("distance.rob_e_g.centred", dict(), dict(rob_shift={P("distance", 0.05): -0.001}), QL_D),
+    ("gym.rob_e_g.pctql_larger", dict(rob_shift={P("gym", o): 0.001 for o in OMEGAS}), dict(), QL_G),
+    ("gym.rob_e_g.pctql_larger", dict(rob_shift={P("gym", o): 0.001 for o in OMEGAS}),
+     dict(rob_shift={QL_G: 0.001, **{P("gym", o): 0.001 for o in OMEGAS}}), P("gym", 0.005)),
+    ("gym.rob_e_g.pctql_larger", dict(rob_shift={P("gym", o): 0.001 for o in OMEGAS}),
+     dict(rob_shift={P("gym", o): 0.001 for o in OMEGAS[1:]} | {P("gym", 0.001): -0.001}), P("gym", 0.1)),
+]
+
+
+@pytest.mark.parametrize("claim_id, hold, fail, needed", WELCH_CASES,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(WELCH_CASES)])
+def test_claim_holds_fails_and_is_na(claim_id, hold, fail, needed):
+    held = verdict(claim_id, inputs(**hold))
+    assert held.verdict == HOLDS, held
+    failed = verdict(claim_id, inputs(**fail))
+    assert failed.verdict == FAILS, failed
+    missing = verdict(claim_id, inputs(**hold, drop=(needed,)))
+    assert missing.verdict == NA
+    agent, reward, omega = needed
+    who = f"pCTQL ω={omega:g}" if agent == "pctql" else {"ql": "QL", "ctql": "CTQL"}[agent]
+    assert missing.note.startswith("needs ") and f"{who} ({reward})" in missing.note
+
+
+def test_every_claim_has_cases():
+    """No claim of the registry goes untested here."""
+    tested = {c[0] for c in WELCH_CASES} | {"distance.tutor_share.ctql", "tutor.no_swing_up"}
+    assert {c.id for c in claims.CLAIMS} == tested
+
+
+def test_welch_claims_report_the_decisive_p_and_the_numbers():
+    import scipy.stats
+
+    f = frame(centres={(*CTQL_D, "E_t"): 500})
+    v = verdict("distance.E_t.ctql", ClaimInputs(f))
+    x, y = f[f.agent.eq("ctql")].E_t, f[(f.agent == "ql") & (f.reward == "distance")].E_t
+    assert v.p == pytest.approx(scipy.stats.ttest_ind(x, y, equal_var=False).pvalue)
+    assert v.n == S and "CTQL 500" in v.statistic and "QL 1000" in v.statistic
+    # the on-par claim's p is its smallest; the power of what is not significant is in the note
+    centres = {(*P("distance", 0.001), "E_t"): 1010, (*P("distance", 0.005), "E_t"): 1050}
+    f = frame(centres=centres)
+    v = verdict("distance.E_t.pctql_other", ClaimInputs(f))
+    ql = f[(f.agent == "ql") & (f.reward == "distance")].E_t
+    p005 = scipy.stats.ttest_ind(f[f.key == key_of(P("distance", 0.005))].E_t, ql, equal_var=False).pvalue
+    assert v.verdict == HOLDS and 0.05 < p005 < 0.9 and v.p == pytest.approx(p005)
+    assert "80% power" in v.note and "pCTQL ω=0.005" in v.note
+
+
+def test_significant_the_wrong_way_is_said():
+    v = verdict("distance.J_avg.ctql", inputs(centres={(*CTQL_D, "J_avg"): 900}))
+    assert v.verdict == FAILS and "other direction" in v.note and v.p < 0.05
+
+
+def test_censored_sessions_are_counted_and_left_out():
+    # QL has the more censored sessions: leaving them out makes QL look faster, CTQL is lower all the same
+    f = frame(centres={(*CTQL_D, "E_t"): 500}, censor={QL_D: 3, CTQL_D: 1})
+    v = verdict("distance.E_t.ctql", ClaimInputs(f))
+    assert v.verdict == HOLDS and "QL: 3/10 sessions censored" in v.note and v.n == 7
+    # CTQL has them: its uncensored sessions alone could be what makes it look faster
+    f = frame(centres={(*CTQL_D, "E_t"): 500}, censor={CTQL_D: 3})
+    v = verdict("distance.E_t.ctql", ClaimInputs(f))
+    assert v.verdict == NA and "3 censored sessions vs 0 for QL" in v.note and "favours CTQL" in v.note
+    # not faster even though favoured: does not hold
+    f = frame(censor={CTQL_D: 3})
+    assert verdict("distance.E_t.ctql", ClaimInputs(f)).verdict == FAILS
+    # on par, but with different censoring: cannot tell
+    f = frame(censor={P("distance", 0.1): 2})
+    v = verdict("distance.E_t.pctql_other", ClaimInputs(f))
+    assert v.verdict == NA and "favours pCTQL ω=0.1" in v.note
+    # significantly slower although favoured: a robust failure
+    f = frame(centres={(*P("distance", 0.1), "E_t"): 2000}, censor={P("distance", 0.1): 2})
+    assert verdict("distance.E_t.pctql_other", ClaimInputs(f)).verdict == FAILS
+    # every session censored: no test, n/a
+    v = verdict("distance.E_t.ctql", ClaimInputs(frame(censor={CTQL_D: S})))
+    assert v.verdict == NA and "fewer than 2 sessions" in v.note
+
+
+def test_a_failure_decides_over_an_na():
+    """One omega cannot be compared (all censored), another is significantly different: does not hold."""
+    f = frame(centres={(*P("distance", 0.1), "E_t"): 2000}, censor={P("distance", 0.001): S})
+    assert verdict("distance.E_t.pctql_other", ClaimInputs(f)).verdict == FAILS
+    f = frame(censor={P("distance", 0.001): S})
+    assert verdict("distance.E_t.pctql_other", ClaimInputs(f)).verdict == NA
+
+
+def test_several_baselines_are_refused():
+    f = frame()
+    other = f[f.key == key_of(QL_D)].assign(key="ql-distance-other")
+    v = verdict("distance.E_t.ctql", ClaimInputs(pd.concat([f, other])))
+    assert v.verdict == NA and "several set-ups of QL (distance)" in v.note and "one comparable group" in v.note
+
+
+def test_robustness_claims_need_the_robustness_evaluation():
+    f = frame()
+    f.loc[f.key == key_of(CTQL_D), ["rob_goal", "rob_k_g", "rob_e_g"]] = math.nan
+    for cid in ("distance.rob_k_g", "distance.rob_e_g.centred"):
+        v = verdict(cid, ClaimInputs(f))
+        assert v.verdict == NA and "needs the robustness evaluation" in v.note and "CTQL" in v.note, cid
+    assert verdict("gym.rob_k_g", ClaimInputs(f)).verdict == HOLDS
+
+
+def test_rob_e_g_paired_test_is_scipys_ttest_rel():
+    import scipy.stats
+
+    f = frame(rob_shift={P("gym", o): 0.001 for o in OMEGAS} | {P("gym", 0.01): 0.00005})
+    v = verdict("gym.rob_e_g.pctql_larger", ClaimInputs(f))
+    rows = f[f.key == key_of(P("gym", 0.01))]
+    p = scipy.stats.ttest_rel(rows.rob_e_g, rows.e_g).pvalue
+    assert p > 0.05 and v.verdict == FAILS and v.p == pytest.approx(p)
+
+
+def test_best_omega_ties_hold_and_ranks_are_reported():
+    v = verdict("distance.best_omega", inputs())  # every omega the same: all tied first
+    assert v.verdict == HOLDS and "tied with" in v.note
+    v = verdict("distance.best_omega", inputs(centres={(*P("distance", 0.01), "J_avg"): 1050,
+                                                        (*P("distance", 0.005), "E_t"): 800,
+                                                        (*P("distance", 0.005), "J_avg_t"): 1150}))
+    # ranks: omega=0.005 is first in E_t and J_avg_t, second in J_avg; omega=0.01 first in J_avg only
+    assert v.verdict == FAILS and "ω=0.005 1.33" in v.statistic and "ω=0.01 is first in J_avg" in v.note
+
+
+# ---- the tutor share trend --------------------------------------------------------------------------
+def _episodes(shares, episodes=100):
+    """shares: per session, a function of the episode index in [0, 1) -> tutor share."""
+    rows = []
+    for s, f in enumerate(shares):
+        for e in range(episodes):
+            rows.append({"session": s, "episode": e + 1, "J": 0.0, "tutor_fraction": f(e / episodes), "goal": False})
+    return pd.DataFrame(rows)
+
+
+def _with_episodes(ep, sessions=S):
+    return ClaimInputs(frame(sessions=sessions), episodes={key_of(CTQL_D): ep})
+
+
+def test_tutor_share_falls():
+    import scipy.stats
+
+    falling = [lambda t, s=s: 0.8 - (0.3 + 0.02 * s) * t for s in range(S)]
+    v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(falling)))
+    # every session falls: the exact signed-rank p of 10 positive differences is 2 / 2^10
+    assert v.verdict == HOLDS and v.p == pytest.approx(2 / 2**10) and v.n == S
+    rising = [lambda t, s=s: 0.2 + (0.3 + 0.02 * s) * t for s in range(S)]
+    v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(rising)))
+    assert v.verdict == FAILS and "rises" in v.note
+    flat = [lambda t: 0.3] * S
+    assert verdict("distance.tutor_share.ctql", _with_episodes(_episodes(flat))).verdict == FAILS
+    # mixed: first-minus-last differences of both signs; the p is scipy's signed-rank p of them
+    mixed = [lambda t, s=s: 0.5 + (0.1 * s - 0.45) * (t - 0.5) for s in range(S)]
+    v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(mixed)))
+    first = np.array([np.mean([mixed[s](e / 100) for e in range(10)]) for s in range(S)])
+    last = np.array([np.mean([mixed[s](e / 100) for e in range(90, 100)]) for s in range(S)])
+    assert v.verdict == FAILS and v.p == pytest.approx(scipy.stats.wilcoxon(first - last).pvalue)
+    # five sessions can never reach p < 0.05 with this test (2 / 2^5 at best): n/a, said so
+    v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(falling[:5]), sessions=5))
+    assert v.verdict == NA and "cannot reach p < 0.05" in v.note and v.p == pytest.approx(2 / 2**5)
+    v = verdict("distance.tutor_share.ctql", ClaimInputs(frame()))
+    assert v.verdict == NA and "needs the episodes table of CTQL (distance)" in v.note
+    v = verdict("distance.tutor_share.ctql", ClaimInputs(frame(drop=(CTQL_D,))))
+    assert v.verdict == NA and v.note == "needs CTQL (distance)"
+
+
+# ---- the tutor alone ----------------------------------------------------------------------------------
+def test_tutor_alone_cannot_swing_up_with_gyms_integrator():
+    k = (5.83, 1.83)
+    v = verdict("tutor.no_swing_up", ClaimInputs(frame(), plant=Pendulum(), tutor_k=k))
+    assert v.verdict == HOLDS and "goal not reached" in v.statistic
+    # forward Euler adds energy every step: there the same tutor swings up
+    v = verdict("tutor.no_swing_up", ClaimInputs(frame(), plant=Pendulum(integrator="euler"), tutor_k=k))
+    assert v.verdict == FAILS and "settles at k_g" in v.statistic
+    v = verdict("tutor.no_swing_up", ClaimInputs(frame()))
+    assert v.verdict == NA and "plant" in v.note
+
+
+def test_tutor_rollout_follows_the_plant_by_hand():
+    """Step 0 from [pi, 0]: v = -5.83 * (-pi) = 18.3, the nearest torque is 2; then Gym's step by hand."""
+    r = claims.tutor_rollout(Pendulum(), (5.83, 1.83), steps=3, n_minus=2)
+    assert r.torques[0] == 2.0 and len(r.norms) == 4 and r.norms[0] == pytest.approx(math.pi)
+    dt, g, l, m = 0.05, 10.0, 1.0, 1.0
+    theta_dot = 0.0 + (3 * g / (2 * l) * math.sin(math.pi) + 3 / (m * l**2) * 2.0) * dt
+    theta = math.pi + theta_dot * dt
+    wrapped = theta - 2 * math.pi
+    assert r.norms[1] == pytest.approx(math.hypot(wrapped, theta_dot))
+    # near the top the tutor holds the pendulum: the goal is reached, k_g as metrics.settling_step says
+    near = claims.tutor_rollout(Pendulum(), (5.83, 1.83), x0=(0.3, -1.0))
+    assert near.goal and near.k_g > 0 and near.norms[near.k_g:].max() <= near.eta < near.norms[near.k_g - 1]
+    assert near.eta == pytest.approx(0.05 * math.hypot(math.pi, 8))
+
+
+# ---- the table ------------------------------------------------------------------------------------------
+def test_check_all_one_row_per_claim():
+    t = check_all(ClaimInputs(frame(), plant=Pendulum(), tutor_k=(5.83, 1.83)))
+    assert list(t.columns) == ["id", "where", "claim", "verdict", "statistic", "p", "n", "test", "note"]
+    assert list(t.id) == [c.id for c in claims.CLAIMS] and t.id.is_unique
+    assert set(t.verdict) <= {HOLDS, FAILS, NA} and t["where"].str.match(r"Sec\. \d").all()
+    assert t.p.dtype == float and str(t.n.dtype) == "Int64"
+    # what users read names no document outside the repository (split: the repository is searched for it)
+    text = " ".join(t[["where", "claim", "statistic", "test", "note"]].astype(str).to_numpy().ravel())
+    assert "SP" + "EC" not in text and ".tex" not in text and "shared" not in text
+    # an empty store: everything n/a, nothing raises
+    empty = check_all(ClaimInputs(frame().iloc[:0]))
+    assert (empty.verdict == NA).all()
+
+
+def test_from_a_synthetic_store(tmp_path):
+    """ClaimInputs.from_setups and comparable_groups on set-ups read back from a store."""
+    from ctrl_exp import report
+    from tests.helpers import synthetic_store
+
+    rng = np.random.default_rng(0)
+    specs = []
+    for agent, omega, shift in (("ql", 0.01, 0), ("ctql", 0.01, 0), ("pctql", 0.01, 5)):
+        j = rng.normal(100 + shift, 1.0, (3, 40))
+        specs.append((agent, "distance", omega, j, np.ones((3, 40), bool)))
+    synthetic_store(tmp_path / "store", specs)
+    setups = report.load(tmp_path / "store")
+    setups = setups[0] if isinstance(setups, tuple) else setups  # (set-ups, skipped entries) since the split
+    per_session = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    (group,) = claims.comparable_groups(setups)
+    inp = ClaimInputs.from_setups(group, per_session)
+    assert inp.plant == Pendulum() and inp.tutor_k == (5.83, 1.83) and len(inp.episodes) == 3
+    t = check_all(inp).set_index("id")
+    assert t.loc["tutor.no_swing_up", "verdict"] == HOLDS
+    assert t.loc["distance.J_avg.ctql", "verdict"] == FAILS  # same J distribution as QL
+    assert t.loc["distance.J_avg.pctql", "note"].startswith("needs pCTQL ω=0.001 (distance)")
+    assert t.loc["gym.J_avg.pctql_0.01", "note"] == "needs QL (gym), pCTQL ω=0.01 (gym)"
+
+
+def test_robustness_pairs_by_design_row_and_by_session():
+    def control(values):
+        """values[s][i]: k_g of session s at design row i (None: goal not reached); a nominal row first."""
+        rows = []
+        for s, per_row in enumerate(values):
+            rows.append({"session": s, "setup": "nominal", "k_g": 1.0, "e_g_over_xmax": 0.1, "goal": True})
+            for i, k in enumerate(per_row):
+                rows.append({"session": s, "setup": str(i), "k_g": math.nan if k is None else float(k),
+                             "e_g_over_xmax": 0.01 * i, "goal": k is not None})
+        return pd.DataFrame(rows)
+
+    a = control([[10, 20, None], [30, 40, 50]])
+    b = control([[11, None, None], [31, 44, None]])
+    x, y = claims.robustness_pairs(a, b, "k_g", by="setup")
+    np.testing.assert_array_equal(x, [20, 30, 50])
+    np.testing.assert_array_equal(y, [21, 44, np.nan])  # row 2: no session of b reaches the goal
+    x, y = claims.robustness_pairs(a, b, "k_g", by="session")
+    np.testing.assert_array_equal(x, [15, 40])
+    np.testing.assert_array_equal(y, [11, 37.5])
+    r = stats.paired(*claims.robustness_pairs(a, b, "k_g", by="setup"))
+    assert r.n == 2 and r.mean_diff == pytest.approx(((20 - 21) + (30 - 44)) / 2)
