@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,15 +24,48 @@ def main(cfg: DictConfig) -> None:
     multirun = hc.mode == RunMode.MULTIRUN
     try:
         run(cfg, overrides=list(hc.overrides.task), multirun=multirun, job=hc.job.num if multirun else None)
-    except ConfigError as err:
-        # a user mistake: one line, no traceback, non-zero exit (also from a launcher's worker)
-        print(f"error: {err}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+    except Exception as err:
+        if multirun and "SUBMITIT_FOLDER" in os.environ:
+            # inside a submitit (Slurm) task: the user reads the launching process, so one line for it
+            raise _task_failed(cfg, hc.job.num, err) from None
+        if isinstance(err, ConfigError):
+            # a user mistake: one line, no traceback, non-zero exit (also from a launcher's worker)
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            raise SystemExit(2) from None
+        raise
+
+
+def _task_failed(cfg: DictConfig, num: int, err: Exception) -> Exception:
+    """A job that failed inside a submitit task: the traceback goes to the task's log, and the launching
+    process prints one line naming the set-up and that log (Hydra prints a compact exception alone)."""
+    import traceback
+
+    import submitit
+    from hydra.errors import CompactHydraException
+
+    traceback.print_exc()
+    grid, cell = cfg.get("grid"), cfg.get("cell")
+    specs = [grid[cell]] if grid and cell is not None else list(grid or [{}])
+    names = []
+    for spec in specs:  # named as the store names set-up folders: <agent>-<reward>[-w<omega>]
+        agent, reward = spec.get("agent", cfg.agent.name), spec.get("reward", cfg.reward.name)
+        names.append(f"{agent}-{reward}" + (f"-w{spec.get('omega', cfg.omega):g}" if agent == "pctql" else ""))
+    env = submitit.JobEnvironment()
+    what = (str(err).strip().splitlines() or [""])[0]
+    return CompactHydraException(
+        f"error: job {num} (set-up {', '.join(names)}) failed in {env.cluster} task {env.job_id}: "
+        f"{type(err).__name__}: {what}; traceback in {env.paths.stderr}")
 
 
 def cli() -> None:
     preflight(sys.argv[1:], "config")
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
+        print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",
+              file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

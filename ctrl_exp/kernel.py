@@ -10,21 +10,49 @@ A uniform action is ``floor(u * n_actions)``.
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 from numba import njit
+
+
+def _cache_usable() -> bool:
+    """numba caches next to this file, in NUMBA_CACHE_DIR, or in the user's cache folder; where none can be
+    written it raises at import. Then run uncached (slower start, same bits) and say so once."""
+    from numba.misc.appdirs import user_cache_dir
+
+    places = [os.environ.get("NUMBA_CACHE_DIR"), Path(__file__).parent / "__pycache__"]
+    if os.environ.get("HOME") or os.environ.get("XDG_CACHE_HOME"):
+        places.append(user_cache_dir(appname="numba"))
+    for place in filter(None, places):
+        try:
+            Path(place).mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=place):
+                return True
+        except OSError:
+            continue
+    logging.getLogger(__name__).warning(
+        "numba cannot write its cache (%s): the kernel is compiled in every process; set NUMBA_CACHE_DIR to a "
+        "writable folder to avoid that", ", ".join(map(str, filter(None, places))))
+    return False
+
+
+CACHE = _cache_usable()
 
 AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
 REWARDS = {"distance": 0, "gym": 1}
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=CACHE, inline="always", error_model="numpy")
 def wrap(theta):
     return ((theta + math.pi) % (2 * math.pi)) - math.pi
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=CACHE, inline="always", error_model="numpy")
 def nearest(values, lut, x):
     """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
     values[0] to values[-1]) gives a start that is never past the answer; the walk then moves up while
@@ -42,7 +70,7 @@ def nearest(values, lut, x):
     return i
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=CACHE, inline="always", error_model="numpy")
 def cell(angles, angle_lut, velocities, velocity_lut, theta_w, theta_dot):
     i = nearest(angles, angle_lut, theta_w)
     if i == angles.shape[0] - 1:
@@ -50,7 +78,7 @@ def cell(angles, angle_lut, velocities, velocity_lut, theta_w, theta_dot):
     return i * velocities.shape[0] + nearest(velocities, velocity_lut, theta_dot)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=CACHE, inline="always", error_model="numpy")
 def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
     u = min(max(u, -max_torque), max_torque)
     new_theta_dot = theta_dot + (3 * g / (2 * l) * math.sin(theta) + 3.0 / (m * l**2) * u) * dt
@@ -60,7 +88,7 @@ def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
     return theta + theta_dot * dt, new_theta_dot
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=CACHE, inline="always", error_model="numpy")
 def argmax_row(q, s):
     best = 0
     for a in range(1, q.shape[1]):
@@ -69,7 +97,7 @@ def argmax_row(q, s):
     return best
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, agent, reward, integrator,
                   m, l, g, dt, max_speed, max_torque, theta0, theta_dot0,
                   gamma, alpha_scale, eps_rl, eps_c, beta, k_theta, k_theta_dot,
@@ -148,7 +176,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         settle_out[e] = k_g if k_g <= n_minus else -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed,
                     max_torque,
                     steps, eta, n_minus, k_out, e_out, goal_out, trajectory):

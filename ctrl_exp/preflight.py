@@ -88,7 +88,7 @@ def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[st
                 f"{k.lstrip('+~')} is given twice on the command line ({seen[k]}, {o.input_line}): give it once "
                 "(Hydra would silently keep the later)"))
         seen[k] = o.input_line
-        if k.startswith("hydra.sweeper.params.") and o.is_sweep_override():
+        if k.startswith("hydra.sweeper.params.") and o.is_choice_sweep():  # Hydra fails on it with an assert
             inner = k[len("hydra.sweeper.params."):]
             raise ConfigError(k, o.input_line.split("=", 1)[1],
                               f"a quoted sweep, e.g. '{k}=\"{o.input_line.split('=', 1)[1]}\"', "
@@ -98,7 +98,7 @@ def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[st
     for o in parsed:
         k = o.get_key_element()
         if k.startswith("hydra.sweeper.params."):
-            params[k[len("hydra.sweeper.params."):]] = str(o.value())
+            params[k[len("hydra.sweeper.params."):]] = o.input_line.split("=", 1)[1].strip("'\"")
             continue
         if o.is_sweep_override():
             axes.append((k, [f"{k}={v}" for v in o.sweep_string_iterator()]))

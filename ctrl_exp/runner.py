@@ -186,6 +186,8 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
     unique = {k: (s, c) for k, s, c in zip(keys, setups, configs)}  # a grid may name one set-up twice
     force = bool(c0.get("force", False))
+    for k in unique:
+        store.check_slot(results_dir, k, force)
     todo = [k for k in unique if force or not store.is_complete(results_dir, k)]
     with store.locked(results_dir, todo):
         # another job may have completed some of them while this one waited for the lock
@@ -211,7 +213,8 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
     position = None if job is None else job % (os.cpu_count() or 1)
     bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
                desc=("" if job is None else f"[job {job}] ") + f"{setup.label} {setup.reward.name}",
-               position=position, disable=not progress, file=sys.stderr,
+               # None: off when stderr is not a terminal, so bars never glue onto result lines in a log
+               position=position, disable=None if progress else True, file=sys.stderr,
                dynamic_ncols=True)
     if workers == 1:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]

@@ -36,11 +36,13 @@ def welch(a, b) -> tuple[float, str | None]:
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return math.nan, "no variance in either group"
     with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
-        try:
-            return float(scipy.stats.ttest_ind(a, b, equal_var=False).pvalue), None
-        except RuntimeWarning:  # scipy's "precision loss ... nearly identical": its p is not to be trusted
-            return math.nan, "values nearly identical (scipy warns of precision loss)"
+        # scipy warns of precision loss when one group is constant; Welch's denominator then comes from the
+        # other group's variance alone, which is well defined
+        warnings.simplefilter("ignore", RuntimeWarning)
+        p = float(scipy.stats.ttest_ind(a, b, equal_var=False).pvalue)
+    if math.isnan(p):
+        return math.nan, "scipy gives no p-value for these values"
+    return p, None
 
 
 def holm(p) -> np.ndarray:

@@ -70,8 +70,20 @@ def prepare(results_dir) -> Path:
         probe.unlink()
     except OSError as err:
         raise ConfigError("results_dir", str(results_dir), f"a writable directory ({err.strerror})") from None
+    locks = path / ".locks"
+    if locks.exists() and not locks.is_dir():
+        raise StoreError(locks, "a file where the store keeps its lock folder; move it away (it is not ctrl-exp's)")
     _clean_stale(path)
     return path
+
+
+def check_slot(results_dir: Path, k: str, force: bool) -> None:
+    """Refuse to replace what is not a complete set-up of ours: a user's file or folder is never moved."""
+    final = results_dir / k
+    if final.exists() and (not final.is_dir() or not (final / "meta.json").is_file()):
+        what = "a file" if not final.is_dir() else "a folder without meta.json (not a complete set-up)"
+        raise StoreError(final, f"{what} where this set-up goes; move it away (ctrl-exp never moves what it did "
+                                "not write)")
 
 
 def _host() -> str:
@@ -169,12 +181,16 @@ def read_table(setup_dir: Path, name: str, columns=None) -> pa.Table:
                                "delete the set-up folder or rerun with force=true") from None
 
 
-def read_meta(setup_dir: Path) -> dict:
+def read_meta(setup_dir: Path, required=("label",)) -> dict:
     path = Path(setup_dir) / "meta.json"
     try:
-        return json.loads(path.read_text())
+        meta = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise StoreError(path, f"unreadable metadata ({err})") from None
+    missing = [k for k in required if not isinstance(meta, dict) or k not in meta]
+    if missing:
+        raise StoreError(path, f"lacks the keys {missing}; delete the set-up folder or rerun it with force=true")
+    return meta
 
 
 def list_setups(results_dir) -> list[Path]:

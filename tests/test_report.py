@@ -162,7 +162,8 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
 ])
 def test_report_bad_input(synthetic, args, message, tmp_path):
     store = synthetic[0]
-    res = cli([f"results_dir={store}", f"report_dir={tmp_path}", *args], cwd=tmp_path, module="ctrl_exp.report")
+    base = [] if any(a.startswith("results_dir=") for a in args) else [f"results_dir={store}"]
+    res = cli([*base, f"report_dir={tmp_path}", *args], cwd=tmp_path, module="ctrl_exp.report")
     assert res.returncode == 2 and res.stderr.startswith(message), res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 

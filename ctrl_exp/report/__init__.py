@@ -1,0 +1,214 @@
+"""``python -m ctrl_exp.report``: the results store -> one self-contained statistical HTML report.
+
+load (store -> set-ups) -> analysis (per-session metrics, comparisons with QL; DataFrames) -> figures
+(frames -> PNG) -> html (the page, its tables, the index). The page's bytes depend on the store and the
+code only: no build time, no absolute timestamps in the figures.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from .. import stats
+from ..deviations import DEVIATIONS
+from ..errors import ConfigError, check
+from . import figures as fg
+from .analysis import METRICS, session_metrics, summarise
+from .html import atomic_write, env, fmt, prepare_dir, write_index
+from .load import SetupData, load, matches, patterns
+
+_fmt = fmt  # the name the tests and older callers use
+
+# caption, function of (shown set-ups for curves, all set-ups, summary); None: the figure does not apply
+FIGURES = [
+    ("Cumulative reward per episode J_e", lambda shown, s, summ: fg.curves(shown, s, "J", "J_e")),
+    ("Steps that used the control tutor",
+     lambda shown, s, summ: fg.curves(shown, s, "tutor_fraction", "tutor used [% of steps]", 100)),
+    ("Learning metrics", lambda shown, s, summ: fg.points(s, summ, ["E_t", "J_avg", "J_avg_t"])),
+    ("Control metrics, nominal set-up", lambda shown, s, summ: fg.points(s, summ, ["k_g", "e_g"])),
+    ("Control metrics over the robustness set-ups", lambda shown, s, summ: fg.robustness(s)),
+    ("Nominal trajectories", lambda shown, s, summ: fg.trajectories(s)),
+]
+
+
+def _plants(setups) -> list[str]:
+    """The plants of the report, one line each, from the set-ups' identities."""
+    lines = {}
+    for sd in setups:
+        p = sd.meta["identity"]["plant"]
+        g = sd.meta["identity"]["grid"]
+        paper = (len(g["angles"]) - 1, len(g["velocities"]), len(g["actions"])) == (38, 37, 25)
+        text = (f"m = {p['m']:g} kg, l = {p['l']:g} m, g = {p['g']:g} m/s², T = {p['dt']:g} s, "
+                f"|u| ≤ {p['max_torque']:g} N m, |θ̇| ≤ {p['max_speed']:g} rad/s, "
+                f"x0 = [{p['theta0']:.4g}, {p['theta_dot0']:g}], integrator {p['integrator']}; grid "
+                f"{len(g['angles']) - 1} × {len(g['velocities'])} × {len(g['actions'])}"
+                + (" (the paper's sizes)" if paper else " (custom)"))
+        lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
+    if len(lines) == 1:
+        return [next(iter(lines))]
+    return [f"{text}: {', '.join(who)}" for text, who in lines.items()]
+
+
+def _setup_rows(setups):
+    rows = []
+    for sd in setups:
+        m = sd.meta
+        rows.append({"label": sd.label, "reward": sd.reward, "key": sd.key, "sessions": m["sessions"],
+                     "episodes": m["episodes"], "steps": m["steps"], "seed": m["seed"],
+                     "integrator": m["integrator"], "k": ", ".join(f"{v:.4g}" for v in m["tutor_k"]),
+                     "beta": fmt(m["beta"], 4) if m["beta"] is not None else "n/a (state rule)",
+                     "robustness": m["robustness_setups"], "commit": str(m["git_commit"])[:12]})
+    return rows
+
+
+def deviations(setups) -> list[str]:
+    """The deviations block, its numbers taken from this report's runs."""
+    rob = sorted({json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True) for sd in setups})
+    out = []
+    for d in DEVIATIONS:
+        if d.startswith("Robustness:"):
+            parts = []
+            for r in map(json.loads, rob):
+                if r.get("setups", 0) == 0:
+                    parts.append("no robustness evaluation (robustness.setups = 0)")
+                    continue
+                plant = setups[0].meta["identity"]["plant"]
+                parts.append(f"{r['setups']} Latin-hypercube set-ups (seed {r['seed']}), one fixed design shared by "
+                             f"every set-up and session; θ0 in [-π, π], θ̇0 in [-{plant['max_speed']:g}, "
+                             f"{plant['max_speed']:g}], m and l within ±{100 * r['perturbation']:g}% of nominal")
+            d = "Robustness: " + "; ".join(parts) + "."
+        out.append(d)
+    return out
+
+
+def _notices(setups, summary, skipped) -> list[str]:
+    """What a reader must know before the tables, said once at the top."""
+    out = []
+    for name, why in skipped:
+        out.append(f"Skipped store entry {name}: {why}.")
+    for reward in fg.rewards(setups):
+        mine = [sd for sd in setups if sd.reward == reward]
+        if not any(sd.meta["agent"] == "ql" for sd in mine):
+            out.append(f"No QL baseline with the {reward} reward in this store, so no set-up of it is tested. Add "
+                       f"it with the same overrides as the others plus agent=ql reward={reward}, e.g. "
+                       f"python -m ctrl_exp agent=ql reward={reward} results_dir=<this store>.")
+        elif summary[(summary.reward == reward) & summary.comparison.str.startswith("no QL")].shape[0]:
+            who = sorted({r.label for r in summary[(summary.reward == reward)
+                                                   & summary.comparison.str.startswith("no QL")].itertuples()})
+            out.append(f"Not tested ({reward}): {', '.join(who)}: no QL set-up shares their configuration "
+                       "(sizes, seed, plant, grid, learning constants).")
+        sizes = sorted({sd.sizes for sd in mine})
+        if len(sizes) > 1:
+            out.append(f"Set-ups with the {reward} reward differ in sizes ({'; '.join(sizes)}): only set-ups of "
+                       "identical configuration are compared, and curves of different lengths share an axis.")
+    return out
+
+
+def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None,
+          curves=None) -> Path:
+    """curves: glob patterns on set-up folder names for the learning-curve figures (None: every set-up;
+    the paper shows QL, CTQL and pCTQL with omega = 0.01 only, for readability)."""
+    import matplotlib
+    matplotlib.use("Agg")  # files only: no display needed, none looked for
+    results_dir, report_dir = Path(results_dir), Path(report_dir)
+    if name is None:
+        name = results_dir.resolve().name
+        check(bool(name) and name[0] != "." and all(ch.isalnum() or ch in "-_." for ch in name) and name != "index",
+              "name", None, f"a report name: none was given and the store folder's name {name!r} cannot be one")
+    check(isinstance(name, str) and bool(name) and name[0] != "." and name != "index"
+          and all(ch.isalnum() or ch in "-_." for ch in name), "name", name,
+          "letters, digits, '-', '_' or '.', not starting with '.', and not 'index'")
+    check(title is None or isinstance(title, str), "title", title, "null or a text")
+    for key, value in (("curves", curves),):
+        check(value is None or isinstance(value, str) or (isinstance(value, list)
+                                                          and all(isinstance(v, str) for v in value)),
+              key, value, "null, a glob pattern or a list of glob patterns")
+    setups, skipped = load(results_dir, select)
+    for entry, why in skipped:
+        print(f"warning: skipped {results_dir / entry}: {why}", file=sys.stderr)
+    per_session = pd.concat([session_metrics(sd) for sd in setups], ignore_index=True)
+    summary = summarise(setups, per_session)
+    shown = setups
+    if curves:
+        shown = [sd for sd in setups if matches(sd.key, curves)]
+        check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
+    figures = [(caption, src) for caption, f in FIGURES if (src := f(shown, setups, summary)) is not None]
+    headline = []
+    for reward in fg.rewards(setups):
+        part = summary[summary.reward == reward]
+        metrics_ = [m for m in METRICS if m.headline and m.column in set(part.metric)]
+        rows = []
+        for sd in (x for x in setups if x.reward == reward):
+            cells = part[part.key == sd.key].set_index("metric")
+            rows.append({"label": sd.label, "cells": [cells.loc[m.column].to_dict() for m in metrics_]})
+        headline.append({"reward": reward, "metrics": metrics_, "rows": rows})
+    tables = []
+    for reward in fg.rewards(setups):
+        for m in METRICS:
+            part = summary[(summary.reward == reward) & (summary.metric == m.column)]
+            if len(part):
+                tables.append({"reward": reward, "metric": m, "rows": part.to_dict("records")})
+    versions = setups[0].meta["versions"]
+    mixed = sorted({k for sd in setups for k, v in sd.meta["versions"].items() if versions.get(k) != v})
+    censored = {sd.label + f" ({sd.reward})": int(per_session[per_session.key == sd.key].censored.sum())
+                for sd in setups}
+    html = env().get_template("report.html").render(
+        title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
+        setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
+        deviations=deviations(setups), notices=_notices(setups, summary, skipped),
+        headline=headline, tables=tables, figures=figures, censored=censored, alpha=stats.ALPHA,
+        x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
+        n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],
+        commits=sorted({str(sd.meta["git_commit"]) for sd in setups}))
+    prepare_dir(report_dir)
+    out_dir = prepare_dir(report_dir / name)
+    for table, stem in ((summary, "summary"), (per_session, "session_metrics")):
+        atomic_write(out_dir / f"{stem}.csv", lambda f, t=table: t.to_csv(f, index=False))
+        atomic_write(out_dir / f"{stem}.parquet", lambda f, t=table: t.to_parquet(f, index=False))
+    page = report_dir / f"{name}.html"
+    atomic_write(page, html)
+    info = {"name": name, "html": page.name, "results_dir": str(results_dir),
+            "setups": [sd.label + f" ({sd.reward})" for sd in setups],
+            "sizes": sorted({sd.sizes for sd in setups})}
+    atomic_write(out_dir / "report.json", json.dumps(info, indent=2))
+    write_index(report_dir)
+    return page
+
+
+def main():
+    import hydra
+    from omegaconf import OmegaConf
+
+    from ..preflight import preflight
+
+    conf = str(Path(__file__).resolve().parents[2] / "conf")
+
+    @hydra.main(version_base="1.3", config_path=conf, config_name="report")
+    def app(cfg) -> None:
+        c = OmegaConf.to_container(cfg, resolve=True)
+        try:
+            check(isinstance(c.get("results_dir"), str) and c["results_dir"] != "", "results_dir",
+                  c.get("results_dir"), "a results store folder")
+            check(isinstance(c.get("report_dir"), str) and c["report_dir"] != "", "report_dir",
+                  c.get("report_dir"), "a folder for the reports")
+            page = build(c["results_dir"], c["report_dir"], c.get("name"), c.get("select"), c.get("title"),
+                         c.get("curves"))
+        except ConfigError as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            raise SystemExit(2) from None
+        print(f"report: {page}\nindex:  {page.parent / 'index.html'}")
+
+    preflight(sys.argv[1:], "report", validate=None)
+    try:
+        app()
+    except KeyboardInterrupt:
+        print("interrupted: nothing half-written is left (files are renamed into place when whole)",
+              file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+__all__ = ["build", "main", "load", "SetupData", "ConfigError", "write_index"]

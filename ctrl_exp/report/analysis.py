@@ -1,0 +1,116 @@
+"""Per-session metrics and the comparison with QL: DataFrame in, DataFrame out.
+
+A new metric is one entry of METRICS and one column of ``session_metrics``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .. import metrics, stats
+from .load import SetupData
+
+
+@dataclass(frozen=True)
+class Metric:
+    column: str
+    label: str
+    better: str  # "lower" or "higher"
+    missing: str  # why a session has no value
+    headline: bool = True  # shown in the summary table at the top
+    unit: str = ""  # for axis labels
+
+
+NO_ROB = "no robustness set-up reaches the goal"
+METRICS = [
+    Metric("E_t", "E_t", "lower", "censored: the goal never held 31 episodes in a row", unit="episode"),
+    Metric("J_avg", "J_avg", "higher", "", unit="reward per episode"),
+    Metric("J_avg_t", "J_avg,t", "higher", "no E_t (censored)", unit="reward per episode"),
+    Metric("k_g", "k_g nominal", "lower", "greedy policy does not reach the goal", unit="steps"),
+    Metric("e_g", "e_g / x_max nominal", "lower", "greedy policy does not reach the goal", unit="fraction of x_max"),
+    Metric("rob_goal", "robustness: share of set-ups reaching the goal", "higher", "", unit="share"),
+    Metric("rob_k_g", "robustness: mean k_g", "lower", NO_ROB, unit="steps"),
+    Metric("rob_e_g", "robustness: mean e_g / x_max", "lower", NO_ROB, unit="fraction of x_max"),
+    Metric("rob_k_g_sd", "robustness: sd of k_g across set-ups", "lower", "fewer than 2 robustness set-ups "
+           "reach the goal", headline=False, unit="steps"),
+    Metric("rob_e_g_sd", "robustness: sd of e_g / x_max across set-ups", "lower", "fewer than 2 robustness "
+           "set-ups reach the goal", headline=False, unit="fraction of x_max"),
+]
+METRIC = {m.column: m for m in METRICS}
+
+
+def session_metrics(sd: SetupData) -> pd.DataFrame:
+    rows = []
+    ctl = sd.control
+    for s, ep in sd.episodes.groupby("session", sort=True):
+        lm = metrics.learning_metrics(ep["J"].to_numpy(), ep["goal"].to_numpy())
+        c = ctl[ctl.session == s]
+        nominal = c[c.setup == "nominal"].iloc[0]
+        rob = c[c.setup != "nominal"]
+        reached = rob[rob.goal]
+        rows.append({
+            "key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "reward": sd.reward,
+            "omega": sd.meta.get("omega"), "session": int(s), "J_avg": lm["J_avg"], "E_t": lm["E_t"],
+            "censored": lm["censored"], "J_avg_t": lm["J_avg_t"],
+            "k_g": float(nominal.k_g) if nominal.goal else math.nan,
+            "e_g": float(nominal.e_g_over_xmax) if nominal.goal else math.nan,
+            "rob_goal": float(rob.goal.mean()) if len(rob) else math.nan,
+            "rob_k_g": float(reached.k_g.mean()) if len(reached) else math.nan,
+            "rob_e_g": float(reached.e_g_over_xmax.mean()) if len(reached) else math.nan,
+            "rob_k_g_sd": float(reached.k_g.std(ddof=1)) if len(reached) > 1 else math.nan,
+            "rob_e_g_sd": float(reached.e_g_over_xmax.std(ddof=1)) if len(reached) > 1 else math.nan,
+        })
+    return pd.DataFrame(rows)
+
+
+def baseline_of(sd: SetupData, setups: list[SetupData]) -> SetupData | None:
+    for other in setups:
+        if other.meta["agent"] == "ql" and other.reward == sd.reward and other.comparable == sd.comparable:
+            return other
+    return None
+
+
+def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFrame:
+    """One row per (set-up, metric): mean, sd, 95% bootstrap CI, Welch p against QL, Holm p, Hedges' g."""
+    rows = []
+    has_rob = any(sd.meta.get("robustness_setups", 0) > 0 for sd in setups)
+    for sd in setups:
+        mine = per_session[per_session.key == sd.key]
+        base = baseline_of(sd, setups)
+        theirs = per_session[per_session.key == base.key] if base is not None else None
+        for m in METRICS:
+            if m.column.startswith("rob_") and not has_rob:
+                continue
+            x = mine[m.column].to_numpy(dtype=float)
+            mean, sd_ = stats.mean_sd(x)
+            lo, hi = stats.bootstrap_ci(x)
+            n_value, n = int((~np.isnan(x)).sum()), len(x)
+            notes = []
+            if n_value < n and m.missing:
+                notes.append(f"{n - n_value}/{n} sessions without a value ({m.missing})")
+            if n == 1:
+                notes.append("single session: no variance")
+            p, g = math.nan, math.nan
+            if sd.meta["agent"] == "ql" and base is sd:
+                comparison = "baseline"
+            elif base is None:
+                comparison = "no QL baseline with this reward and otherwise the same configuration"
+            else:
+                y = theirs[m.column].to_numpy(dtype=float)
+                p, why = stats.welch(x, y)
+                g = stats.hedges_g(x, y)
+                comparison = why or ""
+            rows.append({"key": sd.key, "label": sd.label, "reward": sd.reward, "metric": m.column,
+                         "metric_label": m.label, "n": n, "n_value": n_value, "mean": mean, "sd": sd_,
+                         "ci_low": lo, "ci_high": hi, "p_welch": p, "hedges_g": g, "comparison": comparison,
+                         "note": "; ".join(notes)})
+    out = pd.DataFrame(rows)
+    out["p_holm"] = np.nan
+    for _, idx in out.groupby("metric").groups.items():
+        out.loc[idx, "p_holm"] = stats.holm(out.loc[idx, "p_welch"].to_numpy())
+    out["significant"] = out["p_welch"] < stats.ALPHA
+    return out

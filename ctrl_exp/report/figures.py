@@ -1,0 +1,187 @@
+"""The report's figures: set-ups and tidy frames in, a PNG (as a data URL) out.
+
+A new figure is one function here and one line in ``FIGURES`` (ctrl_exp/report_pkg/__init__.py).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+
+import numpy as np
+import pandas as pd
+
+from .analysis import METRIC
+from .load import REWARD_ORDER
+
+WINDOW = 100  # trailing moving average of the learning curves
+LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 7, "frameon": False}
+STATE_LABELS = {"theta": r"$\theta$ [rad]", "theta_dot": r"$\dot{\theta}$ [rad/s]", "u": "u [N m]"}
+
+
+def png(fig) -> str:
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    # no timestamps in the file: the same store gives the same bytes
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def colors(setups) -> dict:
+    """One colour per set-up (never shared), the same in every panel and figure."""
+    import seaborn as sns
+    n = len(setups)
+    palette = sns.color_palette("tab10", 10) if n <= 10 else sns.color_palette("tab20", 20) if n <= 20 \
+        else sns.color_palette("husl", n)
+    return {sd.key: palette[i] for i, sd in enumerate(setups)}
+
+
+def rewards(setups) -> list[str]:
+    return sorted({sd.reward for sd in setups}, key=lambda r: REWARD_ORDER.get(r, 9))
+
+
+def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> str:
+    import matplotlib.pyplot as plt
+    rw = rewards(setups)
+    col = colors(all_setups)
+    fig, axes = plt.subplots(1, len(rw), figsize=(7.5 * len(rw), 3.8), squeeze=False)
+    for ax, reward in zip(axes[0], rw):
+        mine = [s for s in setups if s.reward == reward]
+        for sd in mine:
+            wide = sd.episodes.pivot(index="episode", columns="session", values=column) * scale
+            mean = wide.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
+            spread = wide.std(axis=1, ddof=1).fillna(0).rolling(WINDOW, min_periods=1).mean()
+            ax.plot(mean.index, mean, color=col[sd.key], lw=1.2, label=sd.label)
+            lo, hi = mean - spread, mean + spread
+            if column == "tutor_fraction":  # a share (times scale) cannot leave [0, scale]
+                lo, hi = lo.clip(0, scale), hi.clip(0, scale)
+            ax.fill_between(mean.index, lo, hi, color=col[sd.key], alpha=0.15, lw=0)
+        lengths = sorted({sd.meta["episodes"] for sd in mine})
+        title = f"reward: {reward}"
+        if len(lengths) > 1:
+            title += f"  (warning: set-ups of different lengths E = {', '.join(map(str, lengths))})"
+        ax.set_title(title, fontsize=9, color="#8a4b00" if len(lengths) > 1 else "black")
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
+        ax.legend(**LEGEND)
+    fig.suptitle(f"{ylabel}: moving average over {WINDOW} episodes of the mean over sessions, ± 1 sd across "
+                 "sessions", fontsize=10)
+    fig.tight_layout()
+    return png(fig)
+
+
+def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
+    """Mean over sessions with its 95% bootstrap interval, on an axis fitted to the data (metrics can be
+    negative: bars from 0 would hide every difference); QL's mean as a dashed line."""
+    import matplotlib.pyplot as plt
+    rw = rewards(setups)
+    col = colors(setups)
+    fig, axes = plt.subplots(len(rw), len(columns), figsize=(4.6 * len(columns), 3.6 * len(rw)),
+                             squeeze=False)
+    for r, reward in enumerate(rw):
+        for c, metric in enumerate(columns):
+            ax = axes[r][c]
+            m = METRIC[metric]
+            part = summary[(summary.reward == reward) & (summary.metric == metric)].reset_index(drop=True)
+            ax.set_title(f"{m.label} ({reward}), {m.better} is better", fontsize=9)
+            if part["mean"].isna().all():
+                ax.text(0.5, 0.5, f"no session has a value\n({m.missing or 'n/a'})", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="#8a4b00")
+                ax.set_axis_off()
+                continue
+            xs = np.arange(len(part))
+            for x, row in part.iterrows():
+                if np.isnan(row["mean"]):
+                    continue
+                lo = row["ci_low"] if not np.isnan(row["ci_low"]) else row["mean"]
+                hi = row["ci_high"] if not np.isnan(row["ci_high"]) else row["mean"]
+                ax.errorbar([x], [row["mean"]], yerr=[[row["mean"] - lo], [hi - row["mean"]]], fmt="o",
+                            color=col[row["key"]], capsize=3, ms=5)
+                if row["comparison"] == "baseline":
+                    ax.axhline(row["mean"], color="#999", ls="--", lw=0.8, zorder=0)
+            ticks = []
+            for _, row in part.iterrows():
+                t = row["label"]
+                if np.isnan(row["mean"]):
+                    t += " (no value)"
+                elif row["n_value"] < row["n"]:
+                    t += f" ({row['n_value']}/{row['n']})"
+                ticks.append(t)
+            ax.set_xticks(xs)
+            ax.set_xticklabels(ticks, rotation=40, ha="right", fontsize=8)
+            for tick, sig in zip(ax.get_xticklabels(), part.significant):
+                if sig:
+                    tick.set_fontweight("bold")
+            ax.set_xlim(-0.6, len(part) - 0.4)
+            ax.set_ylabel(f"{m.label} [{m.unit}]" if m.unit else m.label, fontsize=8)
+            ax.margins(y=0.15)
+    fig.suptitle("mean over sessions with its 95% bootstrap interval; dashed: QL; bold label: Welch p < 0.05 "
+                 "against QL; (k/n): only k of n sessions have a value", fontsize=10)
+    fig.tight_layout()
+    return png(fig)
+
+
+def robustness(setups) -> str | None:
+    import matplotlib.pyplot as plt
+    frames = []
+    for sd in setups:
+        rob = sd.control[sd.control.setup != "nominal"]
+        if len(rob):
+            frames.append(rob.assign(label=sd.label, reward=sd.reward, key=sd.key))
+    if not frames:
+        return None
+    df = pd.concat(frames)
+    rw = rewards(setups)
+    col = colors(setups)
+    fig, axes = plt.subplots(len(rw), 3, figsize=(15, 3.8 * len(rw)), squeeze=False)
+    for r, reward in enumerate(rw):
+        part = df[df.reward == reward]
+        mine = [sd for sd in setups if sd.reward == reward]
+        labels = [sd.label for sd in mine]
+        share = part.groupby("key", sort=False).goal.mean().reindex([sd.key for sd in mine]) * 100
+        ax = axes[r][0]
+        ax.bar(range(len(share)), share.values, color=[col[sd.key] for sd in mine])
+        ax.set_xticks(range(len(share)))
+        ax.set_xticklabels(labels, rotation=40, ha="right", fontsize=8)
+        ax.set_ylim(0, 100)
+        ax.set_ylabel("(set-up, session) pairs reaching the goal [%]", fontsize=8)
+        ax.set_title(f"robustness: goal reached ({reward})", fontsize=9)
+        for ax, column, name in ((axes[r][1], "k_g", "k_g [steps]"), (axes[r][2], "e_g_over_xmax", "e_g / x_max")):
+            data = [part[(part.key == sd.key) & part.goal][column].dropna().to_numpy(dtype=float) for sd in mine]
+            if not any(len(d) for d in data):
+                ax.text(0.5, 0.5, "no robustness set-up reaches the goal", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="#8a4b00")
+                ax.set_axis_off()
+                continue
+            shown = [d if len(d) else np.array([np.nan]) for d in data]
+            ax.boxplot(shown, tick_labels=labels, showfliers=False)
+            ax.tick_params(axis="x", rotation=40, labelsize=8)
+            ax.set_ylabel(name, fontsize=8)
+            ax.set_title(f"robustness: {name} where the goal is reached ({reward})", fontsize=9)
+    fig.tight_layout()
+    return png(fig)
+
+
+def trajectories(setups, state: list[str] | None = None) -> str:
+    """Small multiples: one row per set-up, one column per state variable and the input."""
+    import matplotlib.pyplot as plt
+    state = state or ["theta", "theta_dot"]
+    columns = [*state, "u"]
+    col = colors(setups)
+    fig, axes = plt.subplots(len(setups), len(columns), figsize=(4.2 * len(columns), 1.35 * len(setups) + 0.8),
+                             squeeze=False, sharex=True)
+    for r, sd in enumerate(setups):
+        tr = sd.trajectories[sd.trajectories.session == 0]
+        for c, name in enumerate(columns):
+            ax = axes[r][c]
+            ax.plot(tr.k, tr[name], color=col[sd.key], lw=1)
+            ax.tick_params(labelsize=7)
+            if r == 0:
+                ax.set_title(STATE_LABELS.get(name, name), fontsize=9)
+        axes[r][0].set_ylabel(f"{sd.label}\n({sd.reward})", fontsize=7, rotation=0, ha="right", va="center")
+    for c in range(len(columns)):
+        axes[-1][c].set_xlabel("step k")
+    fig.suptitle("nominal greedy rollout of session 0's learned policy", fontsize=10)
+    fig.tight_layout()
+    return png(fig)

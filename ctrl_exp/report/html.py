@@ -1,0 +1,104 @@
+"""Writing the report: the page, its tables beside it, and the index of every report in a folder.
+
+Everything written goes through a temporary file renamed into place, so a reader (or a killed build)
+never leaves half a file; temporary files of dead builds are removed by the next build.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import jinja2
+
+from ..errors import ConfigError
+
+TMP_SUFFIX = ".tmp"
+
+
+def fmt(x, digits=3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    if abs(x) >= 1000 or x == int(x) and abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.{digits}g}"
+
+
+def p_text(p) -> str:
+    if p is None or math.isnan(p):
+        return "n/a"
+    return "< 1e-4" if p < 1e-4 else f"{p:.4f}"
+
+
+def env() -> jinja2.Environment:
+    e = jinja2.Environment(loader=jinja2.PackageLoader("ctrl_exp", "templates"),
+                           autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
+    e.filters["fmt"] = fmt
+    e.filters["p"] = p_text
+    e.filters["peq"] = lambda p: p_text(p) if p_text(p).startswith(("<", "n/a")) else "= " + p_text(p)
+    return e
+
+
+def _tmp_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
+
+
+def atomic_write(path: Path, content) -> None:
+    """Write text, or call content(tmp_path), then rename into place: a reader never sees half a file."""
+    tmp = _tmp_name(path)
+    try:
+        if callable(content):
+            content(tmp)
+        else:
+            tmp.write_text(content, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise ConfigError("report_dir", str(path.parent), f"a writable folder with free space ({err.strerror})") \
+            from None
+
+
+def clean_stale(folder: Path) -> None:
+    """Remove temporary files left by builds that were killed (their process is gone)."""
+    if not folder.is_dir():
+        return
+    for tmp in folder.glob(f".*{TMP_SUFFIX}"):
+        pid = tmp.name[: -len(TMP_SUFFIX)].rsplit(".", 1)[-1]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+        except PermissionError:
+            pass
+
+
+def prepare_dir(path: Path) -> Path:
+    if path.exists() and not path.is_dir():
+        raise ConfigError("report_dir", str(path), "a folder (this is a file)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError("report_dir", str(path), f"a folder that can be created ({err.strerror})") from None
+    if not os.access(path, os.W_OK):
+        raise ConfigError("report_dir", str(path), "a writable folder")
+    clean_stale(path)
+    return path
+
+
+def write_index(report_dir: Path) -> Path:
+    reports = []
+    for f in sorted(Path(report_dir).glob("*/report.json")):
+        try:
+            info = json.loads(f.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(info, dict) and (Path(report_dir) / str(info.get("html", ""))).is_file():
+            reports.append(info)
+    reports.sort(key=lambda r: str(r.get("name")))
+    page = Path(report_dir) / "index.html"
+    atomic_write(page, env().get_template("index.html").render(reports=reports))
+    return page

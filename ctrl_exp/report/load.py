@@ -1,0 +1,135 @@
+"""The results store -> the set-ups a report shows (and the folders it could not show, with why)."""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from .. import store
+from ..errors import ConfigError, check
+from ..store import StoreError
+
+REWARD_ORDER = {"distance": 0, "gym": 1}
+AGENT_ORDER = {"ql": 0, "ctql": 1, "pctql": 2}
+META_KEYS = ("key", "label", "agent", "reward", "sessions", "episodes", "steps", "seed", "tutor_k", "x_max", "eta",
+             "integrator", "robustness_setups", "identity", "versions", "git_commit", "beta", "omega")
+COLUMNS = {"episodes": ("session", "episode", "J", "tutor_fraction", "goal"),
+           "control": ("session", "setup", "k_g", "e_g_over_xmax", "goal"),
+           "trajectories": ("session", "k", "u")}
+# what a label says to tell apart two set-ups that share agent and reward, in this order
+DISTINCTION = (("episodes", "E"), ("sessions", "S"), ("steps", "N"), ("seed", "seed"), ("integrator", None))
+
+
+@dataclass
+class SetupData:
+    key: str
+    meta: dict
+    episodes: pd.DataFrame
+    control: pd.DataFrame
+    trajectories: pd.DataFrame
+    label: str = field(default="")  # unique in the report: the stored label, plus what sets it apart
+
+    def __post_init__(self):
+        self.label = self.label or self.meta["label"]
+
+    @property
+    def reward(self) -> str:
+        return self.meta["reward"]
+
+    @property
+    def comparable(self) -> str:
+        """Identity without what distinguishes agents: set-ups with equal values can be compared."""
+        ident = {k: v for k, v in self.meta["identity"].items() if k not in ("agent", "tutor", "omega")}
+        return json.dumps(ident, sort_keys=True)
+
+    @property
+    def sizes(self) -> str:
+        m = self.meta
+        return f"S={m['sessions']} E={m['episodes']} N={m['steps']}"
+
+    def order(self):
+        return (REWARD_ORDER.get(self.reward, 9), AGENT_ORDER.get(self.meta["agent"], 9),
+                self.meta.get("omega") or 0.0, self.key)
+
+
+def patterns(p) -> list[str]:
+    return [p] if isinstance(p, str) else list(p)
+
+
+def matches(name: str, p) -> bool:
+    """Does a set-up folder name match one of the glob patterns (a string or a list)?"""
+    return any(fnmatch.fnmatch(name, x) for x in patterns(p))
+
+
+def _check_select(name: str, value) -> None:
+    ok = value is None or isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str)
+                                                                                    for v in value))
+    check(ok, name, value, "null, a glob pattern or a list of glob patterns on set-up folder names")
+
+
+def _read(d: Path) -> SetupData:
+    meta = store.read_meta(d)
+    missing = [k for k in META_KEYS if not isinstance(meta, dict) or k not in meta]
+    if missing:
+        raise StoreError(d / "meta.json", f"lacks the keys {missing}; delete the set-up folder or rerun it with "
+                                          "force=true")
+    tables = {}
+    for name, cols in COLUMNS.items():
+        t = store.read_table(d, name).to_pandas()
+        absent = [c for c in cols if c not in t.columns]
+        if absent or len(t) == 0:
+            raise StoreError(d / f"{name}.parquet", (f"lacks the columns {absent}" if absent else "has no rows")
+                             + "; delete the set-up folder or rerun it with force=true")
+        tables[name] = t
+    return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"])
+
+
+def load(results_dir, select=None) -> tuple[list[SetupData], list[tuple[str, str]]]:
+    """The complete set-ups (sorted, labels made unique) and the entries skipped, each with why."""
+    _check_select("select", select)
+    path = Path(results_dir)
+    check(path.is_dir(), "results_dir", str(results_dir), "an existing results store folder")
+    skipped, dirs = [], []
+    for p in sorted(path.iterdir()):
+        if p.name.startswith("."):
+            continue  # the store's own: locks, folders being written
+        if not p.is_dir():
+            skipped.append((p.name, "a file, not a set-up folder"))
+        elif not (p / "meta.json").is_file():
+            skipped.append((p.name, "no meta.json: not a complete set-up (unfinished, or not written by ctrl-exp)"))
+        else:
+            dirs.append(p)
+    if select:
+        dirs = [d for d in dirs if matches(d.name, select)]
+        check(bool(dirs), "select", patterns(select), f"patterns matching set-up folders in {results_dir}")
+    check(bool(dirs), "results_dir", str(results_dir), "a results store holding at least one complete set-up")
+    out = sorted((_read(d) for d in dirs), key=SetupData.order)
+    _unique_labels(out)
+    return out, skipped
+
+
+def _unique_labels(setups: list[SetupData]) -> None:
+    """Two set-ups with one label (and reward) get what tells them apart: "CTQL (E=2000)"."""
+    groups: dict[tuple, list[SetupData]] = {}
+    for sd in setups:
+        groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
+    for group in groups.values():
+        if len(group) < 2:
+            continue
+        parts = {sd.key: [] for sd in group}
+        for key, short in DISTINCTION:
+            if len({str(sd.meta[key]) for sd in group}) > 1:
+                for sd in group:
+                    parts[sd.key].append(f"{short}={sd.meta[key]}" if short else str(sd.meta[key]))
+        labels = {sd.key: ", ".join(parts[sd.key]) for sd in group}
+        for sd in group:
+            if not labels[sd.key] or list(labels.values()).count(labels[sd.key]) > 1:
+                labels[sd.key] = ", ".join(filter(None, [labels[sd.key], sd.key.rsplit("-", 1)[-1]]))
+            sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
+
+
+__all__ = ["SetupData", "load", "matches", "patterns", "ConfigError"]

@@ -1,0 +1,164 @@
+"""The report as a reader sees it: nothing skipped without a word, labels and colours that tell set-ups
+apart, tests computed whenever they can be, and the same bytes from the same store."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import scipy.stats
+
+from ctrl_exp import report, stats
+from ctrl_exp.errors import ConfigError
+
+from .helpers import synthetic_store
+
+E = 40
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory):
+    """QL, two CTQL of different lengths, a pCTQL; a gym set-up without QL."""
+    tmp = tmp_path_factory.mktemp("mixed")
+    rng = np.random.default_rng(7)
+    ql = 100 + rng.standard_normal((4, 1)) + np.zeros((4, E))
+    long_ctql = 120 + rng.standard_normal((4, 1)) + np.zeros((4, 60))
+    specs = [("ql", "distance", 0.01, ql, ql > 0), ("ctql", "distance", 0.01, ql + 5, ql > 0),
+             ("ctql", "distance", 0.01, long_ctql, long_ctql > 0), ("pctql", "distance", 0.05, ql - 3, ql > 0),
+             ("pctql", "gym", 0.01, -ql, ql > 0)]
+    return synthetic_store(tmp / "store", specs)
+
+
+def _build(store, out, **kw):
+    page = report.build(store, out, name=kw.pop("name", "r"), **kw)
+    return page, page.read_text()
+
+
+def test_labels_and_colours_tell_set_ups_apart(mixed, tmp_path):
+    setups, _ = report.load(mixed)
+    labels = [(sd.label, sd.reward) for sd in setups]
+    assert len(set(labels)) == len(labels)
+    assert {"CTQL (E=40)", "CTQL (E=60)"} <= {sd.label for sd in setups}
+    colours = report.fg.colors(setups)
+    assert len(set(colours.values())) == len(setups)
+    _, html = _build(mixed, tmp_path)
+    assert "differ in sizes" in html and "CTQL (E=60)" in html
+
+
+def test_no_baseline_said_once_at_the_top(mixed, tmp_path):
+    _, html = _build(mixed, tmp_path)
+    top = html.split('<h2 id="glossary">')[0]
+    assert top.count("No QL baseline with the gym reward") == 1 and "agent=ql reward=gym" in top
+    assert "Not tested (distance): CTQL (E=60)" in top
+
+
+def test_skipped_entries_are_listed(mixed, tmp_path, capsys):
+    store = tmp_path / "store"
+    shutil.copytree(mixed, store)
+    (store / "half-done").mkdir()
+    (store / "notes.txt").write_text("mine")
+    _, html = _build(store, tmp_path / "r")
+    top = html.split('<h2 id="glossary">')[0]
+    assert "Skipped store entry half-done: no meta.json" in top and "Skipped store entry notes.txt: a file" in top
+    err = capsys.readouterr().err
+    assert "skipped" in err and "half-done" in err
+
+
+@pytest.mark.parametrize("damage,needle", [
+    (lambda d: (d / "meta.json").write_text("{}"), "meta.json: lacks the keys"),
+    (lambda d: pq.write_table(pq.read_table(d / "control.parquet").slice(0, 0), d / "control.parquet"), "has no rows"),
+    (lambda d: pq.write_table(pq.read_table(d / "episodes.parquet").drop(["J"]), d / "episodes.parquet"),
+     "lacks the columns ['J']"),
+])
+def test_damaged_set_up_is_one_line_and_nothing_written(mixed, tmp_path, damage, needle):
+    store = tmp_path / "store"
+    shutil.copytree(mixed, store)
+    damage(next(d for d in store.iterdir() if d.name.startswith("ql-")))
+    with pytest.raises(ConfigError, match=f"results store: .*{needle.replace('[', '.').replace(']', '.')}"):
+        report.build(store, tmp_path / "out", name="x")
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_report_arguments(mixed, tmp_path):
+    for kw, needle in (({"select": 5}, "select=5"), ({"name": ".."}, "name='..'"), ({"name": ".hidden"}, "name=")):
+        with pytest.raises(ConfigError, match=needle.replace(".", r"\.")):
+            report.build(mixed, tmp_path, **kw)
+    with pytest.raises(ConfigError) as err:
+        report.build("/", tmp_path)
+    assert "name=''" not in str(err.value)
+    target = tmp_path / "a-file"
+    target.write_text("x")
+    with pytest.raises(ConfigError, match="report_dir"):
+        report.build(mixed, target, name="r")
+    assert target.read_text() == "x"
+
+
+def test_welch_with_one_constant_group_is_computed():
+    ql, ctql = np.ones(6), np.array([0.2, 0.5, 0.9, 0.54, 0.1, 1.0])
+    p, why = stats.welch(ctql, ql)
+    # Welch against a constant group is the one-sample t-test against that constant
+    assert why is None and np.isclose(p, scipy.stats.ttest_1samp(ctql, 1.0).pvalue, rtol=1e-12)
+    assert np.isnan(stats.welch(ql, ql * 2)[0])  # neither varies: n/a
+
+
+def test_page_defines_its_metrics_and_uses_the_runs_values(mixed, tmp_path):
+    _, html = _build(mixed, tmp_path)
+    glossary = html.split('<h2 id="glossary">')[1].split("</dl>")[0]
+    for term in ("E_t", "J_avg", "J_avg,t", "k_g", "e_g", "goal", "&eta;", "censored", "n/a"):
+        assert term in glossary, term
+    assert "no robustness evaluation (robustness.setups = 0)" in html  # the synthetic store has none
+    assert "1000 Latin-hypercube" not in html and "Definition learning_metrics" not in html
+
+
+def test_same_store_same_bytes_and_stale_temporaries_removed(mixed, tmp_path):
+    a, _ = _build(mixed, tmp_path / "a")
+    b, _ = _build(mixed, tmp_path / "b")
+    assert a.read_bytes() == b.read_bytes()
+    for name in ("summary.csv", "summary.parquet", "session_metrics.csv", "report.json"):
+        assert (a.parent / "r" / name).read_bytes() == (b.parent / "r" / name).read_bytes(), name
+    dead = subprocess_pid()
+    stale = tmp_path / "a" / f".r.html.{dead}.tmp"
+    stale.write_text("half")
+    alive = tmp_path / "a" / f".r.html.{os.getppid()}.tmp"  # a live process (not this one)
+    alive.write_text("being written")
+    _build(mixed, tmp_path / "a")
+    assert not stale.exists() and alive.exists()
+
+
+def subprocess_pid() -> int:
+    import subprocess
+    import sys
+    return int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True, check=True).stdout)
+
+
+def test_point_figure_has_units_and_fitted_axis(mixed):
+    """Negative metrics are drawn as points on an axis fitted to them, never as bars from 0."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    setups, _ = report.load(mixed)
+    per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    summary = report.summarise(setups, per)
+    captured = {}
+    orig = report.fg.png
+
+    def keep(fig):
+        captured["fig"] = fig
+        return orig(fig)
+
+    report.fg.png = keep
+    try:
+        report.fg.points(setups, summary, ["J_avg"])
+    finally:
+        report.fg.png = orig
+    gym_ax = captured["fig"].axes[1]
+    lo, hi = gym_ax.get_ylim()
+    assert hi < 0 and lo < -100  # fitted to J_avg ~ -100, not from 0
+    assert "reward per episode" in gym_ax.get_ylabel()
+    assert not gym_ax.patches  # no bars
+    plt.close("all")

@@ -1,0 +1,174 @@
+"""Nothing silently wrong: every override reaches its set-ups, absurd input is refused in one line before
+anything runs, nothing non-finite is stored, and the store never moves what it did not write."""
+
+import json
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from ctrl_exp import store
+from ctrl_exp.config import CONF_DIR, build_setup, setup_configs
+from ctrl_exp.preflight import preflight
+
+from .helpers import TINY
+
+
+def _configs(overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+        return setup_configs(cfg, overrides)
+
+
+def test_overrides_reach_every_cell_of_a_preset():
+    overrides = ["experiment=smoke", "agent.eps_rl=0.1", "reward.velocity_weight=0.5", "reward.prize=3",
+                 "learning.gamma=0.9", "tutor.eps_c=0.05", "env.m=1.1", "sessions=2"]
+    configs = _configs(overrides)
+    assert len(configs) == 5
+    setups = [build_setup(c) for c in configs]
+    assert all(s.eps_rl == 0.1 and s.reward.velocity_weight == 0.5 and s.gamma == 0.9 for s in setups)
+    assert all(s.eps_c == 0.05 and s.plant.m == 1.1 for s in setups)
+    assert all(c["sessions"] == 2 for c in configs)
+    # the prize exists only in the distance reward: it reaches those cells, and only those
+    assert [s.reward.prize for s in setups if s.reward.name == "distance"] == [3, 3, 3]
+    assert {s.agent for s in setups} == {"ql", "ctql", "pctql"}
+
+
+def test_preset_cells_equal_the_single_set_up_commands():
+    """A grid cell is exactly what the same set-up gives on its own command line."""
+    grid = _configs(["experiment=smoke", "agent.eps_rl=0.2"])
+    alone = _configs(["agent=ql", "reward=gym", "agent.eps_rl=0.2", "sessions=3", "episodes=1500",
+                      "robustness.setups=100"])[0]
+    cell = next(c for c in grid if c["agent"]["name"] == "ql" and c["reward"]["name"] == "gym")
+    assert store.identity(build_setup(cell), 3, 0, cell["robustness"]) == \
+        store.identity(build_setup(alone), 3, 0, alone["robustness"])
+
+
+def _refused(args, capsys, config="config"):
+    with pytest.raises(SystemExit) as exc:
+        preflight(args, config)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["experiment=smoke", "omega=0.5"], "omega="),
+    (["-m", "experiment=smoke", "agent=ctql"], "agent="),
+    (["-m", "experiment=smoke", "reward.prise=3"], "reward.prise"),
+    (["env.l=1e-200"], "env.l=1e-200"),
+    (["env.m=1e-310"], "env.m="),
+    (["-m", "omega=0.5,0.99", "hydra.launcher.n_jobs=1"], "omega=0.99"),
+    (["-cd", str(CONF_DIR), "-m", "omega=0.5,0.6,0.99"], "omega=0.99"),
+    (["-m", "experiment=smoke", "hydra.sweeper.params.cell=range(0,7)"], "cell=5"),
+    (["-m", "hydra.sweeper.params.omega=0.5,0.99"], "hydra.sweeper.params.omega"),
+    (["-m", "omega=0.1,0.2,0.99", "seed=range(0,1000)"], "omega=0.99"),
+    (["-m", "omega=0.1", "seed=range(-1,1000)"], "seed=-1"),
+    (["results_dir="], "results_dir="),
+    (["results_dir=null"], "results_dir="),
+    (["force=no"], "force="),
+    (["progress=maybe"], "progress="),
+    (["+learning.gama=0.5"], "learning.gama"),
+    (["+agent.foo=1"], "agent.foo"),
+    (["+bogus=1"], "bogus"),
+    (["discretization.velocities=[-8,0,1e-9,8]"], "discretization.velocities"),
+    (["discretization.velocities=[-8,0,0.00001,8]"], "discretization.velocities"),
+    (["discretization.actions=[-1e308,1e308]"], "discretization.actions"),
+    (["discretization=5"], "discretization="),
+    (["learning=5"], "learning="),
+    (["robustness=null"], "robustness="),
+    (["~metrics"], "metrics="),
+    (["tutor=lqr", "tutor.r=inf"], "tutor.r="),
+    (["tutor.k=[a,b]"], "tutor.k="),
+    (["episodes=2000000000"], "episodes=2000000000"),
+    (["agent=ql", "agent=ctql"], "agent is given twice"),
+])
+def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
+    results = tmp_path / "never"
+    err = _refused([*args, f"results_dir={results}"] if not any(a.startswith("results_dir") for a in args)
+                   else args, capsys)
+    assert needle in err
+    assert not results.exists()  # a refused command creates no results folder
+
+
+def test_long_seed_sweep_is_checked_fast(capsys, tmp_path):
+    import time
+    start = time.perf_counter()
+    preflight(["-m", "omega=0.1,0.2", "seed=range(0,3000)", f"results_dir={tmp_path}/s"], "config")
+    assert time.perf_counter() - start < 30  # was > 150 s for 2000 of 3000 jobs, the rest unchecked
+
+
+def test_huge_gain_maps_to_the_largest_torque():
+    """The nearest-value search is right for every finite value (it wrapped to index 0 above ~1e17)."""
+    from ctrl_exp import kernel
+    from ctrl_exp.grid import Grid, nearest_index
+    g = Grid.paper()
+    for x in (1e18, -1e18, 1e300, -1e300, np.inf, -np.inf, 2.0000001, -2.0000001, 1e17, 0.0):
+        assert kernel.nearest(g.actions, g.actions_lut, x) == nearest_index(g.actions, x)
+    assert kernel.nearest(g.actions, g.actions_lut, -1e18 * 3.14) == 0
+
+
+def test_non_finite_session_is_never_stored():
+    """Bypassing the plant's ranges on purpose: the session's NaN is caught before anything is written."""
+    import dataclasses
+
+    from ctrl_exp.agents import Setup
+    from ctrl_exp.plant import Pendulum
+    from ctrl_exp.runner import NonFiniteError, run_session
+    plant = Pendulum()
+    object.__setattr__(plant, "g", float("nan"))  # what no validated config can give
+    setup = Setup(agent="ql", episodes=5, steps=20, n_minus=10)
+    object.__setattr__(setup, "plant", plant)
+    assert np.isnan(dataclasses.asdict(setup.plant)["g"])
+    with pytest.raises(NonFiniteError, match=r"QL \(distance\), session 0: episode 1 has J = nan"):
+        run_session(setup, 0, 0, np.empty((0, 4)))
+
+
+def _run(overrides):
+    """What the command line runs after its preflight, in this process (fast: the kernel is loaded once)."""
+    from ctrl_exp.runner import run
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+        return run(cfg, overrides=overrides)
+
+
+def test_a_users_file_is_never_moved(tmp_path):
+    import shutil
+    args = ["agent=ql", *TINY, f"results_dir={tmp_path}/s"]
+    (d,) = _run(args)
+    shutil.rmtree(d)
+    d.write_text("my notes")  # a user's file with the set-up's name
+    with pytest.raises(store.StoreError, match="move it away"):
+        _run([*args, "force=true"])
+    assert d.read_text() == "my notes" and not list((tmp_path / "s").glob(".old-*"))
+    d.unlink()
+    shutil.rmtree(tmp_path / "s" / ".locks")
+    (tmp_path / "s" / ".locks").write_text("mine too")
+    with pytest.raises(store.StoreError, match=r"\.locks"):
+        _run(args)
+    assert (tmp_path / "s" / ".locks").read_text() == "mine too"
+
+
+def test_shared_set_up_config_is_the_same_whoever_computes_it(tmp_path):
+    """QL ignores omega: the QL set-up computed by an omega=0.001 job and by an omega=0.01 job is one
+    folder with the same config.yaml bytes."""
+    outs = []
+    for omega in ("0.001", "0.01"):
+        (d,) = _run(["agent=ql", f"omega={omega}", *TINY, f"results_dir={tmp_path}/{omega}"])
+        outs.append((d.name, (d / "config.yaml").read_bytes()))
+    assert outs[0] == outs[1]
+    meta = json.loads((tmp_path / "0.01" / outs[0][0] / "meta.json").read_text())
+    assert meta["omega"] is None
+
+
+def test_preset_override_reaches_the_store(tmp_path, capsys):
+    overrides = ["experiment=smoke", "agent.eps_rl=0.1", "reward.velocity_weight=0.5", *TINY,
+                 f"results_dir={tmp_path}/s"]
+    for cell in range(5):  # as the multirun's jobs do
+        _run([*overrides, f"cell={cell}"])
+    metas = [json.loads((d / "meta.json").read_text()) for d in (tmp_path / "s").iterdir()
+             if not d.name.startswith(".")]
+    assert len(metas) == 5
+    assert all(m["identity"]["eps_rl"] == 0.1 and m["identity"]["reward"]["velocity_weight"] == 0.5 for m in metas)
+    assert "nan" not in capsys.readouterr().out  # a single value prints as such, never "± nan"
