@@ -162,3 +162,24 @@ def test_point_figure_has_units_and_fitted_axis(mixed):
     assert "reward per episode" in gym_ax.get_ylabel()
     assert not gym_ax.patches  # no bars
     plt.close("all")
+
+
+def test_claims_section_and_index_side_by_side(mixed, tmp_path):
+    page, html = _build(mixed, tmp_path, name="gym_int")
+    assert '<h2 id="claims">Paper claims</h2>' in html
+    assert html.index('id="claims"') < html.index('id="setups"')  # at the top
+    claims = pd.read_csv(tmp_path / "gym_int" / "claims.csv", keep_default_na=False)
+    assert len(claims) >= 15 and set(claims.verdict) <= {"holds", "does not hold", "n/a"}
+    assert (claims.integrator == "semi_implicit").all()
+    # a second report of the other integrator: the index sets their verdicts side by side
+    other = tmp_path / "euler_int"
+    other.mkdir()
+    flipped = claims.assign(integrator="euler", verdict=np.where(claims.verdict == "holds", "does not hold",
+                                                                  claims.verdict))
+    flipped.to_csv(other / "claims.csv", index=False)
+    (tmp_path / "euler_int.html").write_text("<html></html>")
+    (other / "report.json").write_text(json.dumps({"name": "euler_int", "html": "euler_int.html",
+                                                   "results_dir": "x", "setups": [], "sizes": []}))
+    from ctrl_exp.report.html import write_index
+    index = write_index(tmp_path).read_text()
+    assert "side by side" in index and "gym_int (semi_implicit)" in index and "euler_int (euler)" in index

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .. import claims as cl
 from .. import stats
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
@@ -108,6 +109,28 @@ def _notices(setups, summary, skipped) -> list[str]:
     return out
 
 
+PAPER_GRID = {("ql", "distance", None), ("ctql", "distance", None), ("ql", "gym", None),
+              *{("pctql", r, w) for r in ("distance", "gym") for w in cl.PAPER_OMEGAS}}
+
+
+def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
+    """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
+    out, frames = [], []
+    for i, group in enumerate(cl.comparable_groups(setups)):
+        if not any(sd.meta["agent"] == "ql" for sd in group):
+            continue
+        have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
+        table = cl.check_all(cl.ClaimInputs.from_setups(group, per_session))
+        integrator = group[0].meta["integrator"]
+        table.insert(0, "group", i)
+        table.insert(1, "integrator", integrator)
+        table.insert(2, "sizes", group[0].sizes)
+        frames.append(table)
+        out.append({"integrator": integrator, "sizes": group[0].sizes, "present": len(have & PAPER_GRID),
+                    "total": len(PAPER_GRID), "rows": table.to_dict("records")})
+    return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
+
+
 def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None,
           curves=None) -> Path:
     """curves: glob patterns on set-up folder names for the learning-curve figures (None: every set-up;
@@ -136,6 +159,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     if curves:
         shown = [sd for sd in setups if matches(sd.key, curves)]
         check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
+    claims, claims_frame = claim_tables(setups, per_session)
     figures = [(caption, src) for caption, f in FIGURES if (src := f(shown, setups, summary)) is not None]
     headline = []
     for reward in fg.rewards(setups):
@@ -160,13 +184,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
-        headline=headline, tables=tables, figures=figures, censored=censored, alpha=stats.ALPHA,
+        headline=headline, tables=tables, claims=claims, figures=figures, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
         n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],
         commits=sorted({str(sd.meta["git_commit"]) for sd in setups}))
     prepare_dir(report_dir)
     out_dir = prepare_dir(report_dir / name)
-    for table, stem in ((summary, "summary"), (per_session, "session_metrics")):
+    for table, stem in ((summary, "summary"), (per_session, "session_metrics"), (claims_frame, "claims")):
         atomic_write(out_dir / f"{stem}.csv", lambda f, t=table: t.to_csv(f, index=False))
         atomic_write(out_dir / f"{stem}.parquet", lambda f, t=table: t.to_parquet(f, index=False))
     page = report_dir / f"{name}.html"

@@ -100,5 +100,32 @@ def write_index(report_dir: Path) -> Path:
             reports.append(info)
     reports.sort(key=lambda r: str(r.get("name")))
     page = Path(report_dir) / "index.html"
-    atomic_write(page, env().get_template("index.html").render(reports=reports))
+    atomic_write(page, env().get_template("index.html").render(reports=reports, claims=claims_side_by_side(
+        report_dir, reports)))
     return page
+
+
+def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
+    """Claim x (report, integrator) verdicts, when the index holds claims of more than one integrator."""
+    import pandas as pd
+    frames = []
+    for r in reports:
+        f = Path(report_dir) / str(r["name"]) / "claims.csv"
+        if f.is_file() and f.stat().st_size > 1:
+            try:
+                t = pd.read_csv(f, keep_default_na=False)
+            except (OSError, ValueError):
+                continue
+            if {"id", "claim", "verdict", "integrator"} <= set(t.columns):
+                frames.append(t.assign(column=f"{r['name']} ({'' if t.empty else t.integrator.iloc[0]})"))
+    if not frames:
+        return None
+    df = pd.concat(frames, ignore_index=True)
+    if df.integrator.nunique() < 2:
+        return None
+    columns = list(dict.fromkeys(df.column))
+    rows = []
+    for cid, part in df.groupby("id", sort=False):
+        by = dict(zip(part.column, part.verdict))
+        rows.append({"id": cid, "claim": part.claim.iloc[0], "verdicts": [by.get(c, "") for c in columns]})
+    return {"columns": columns, "rows": rows}
