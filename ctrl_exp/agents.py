@@ -19,6 +19,11 @@ from .plant import Pendulum
 
 AGENTS = tuple(kernel.AGENTS)
 REWARDS = tuple(kernel.REWARDS)
+LEARNERS = tuple(kernel.LEARNERS)
+TUTORS = tuple(kernel.TUTORS)
+# how a set-up is called: the scheme's prefix and the learner's name
+NAMES = {"q": ("QL", "CTQL", "pCTQL"), "sarsa": ("SARSA", "CT-SARSA", "pCT-SARSA"),
+         "expected_sarsa": ("Expected SARSA", "CT-Expected-SARSA", "pCT-Expected-SARSA")}
 
 
 def beta_from_omega(omega: float, eps_c: float) -> float:
@@ -75,9 +80,24 @@ class Setup:
     steps: int = 400
     eta_fraction: float = 0.05
     n_minus: int = 300
+    learner: str = "q"
+    tutor: str = "linear"  # linear: -K x; energy: energy pumping far from the top, -K x near it
+    switch_angle: float = 0.5  # energy tutor: |theta| within which -K x acts [rad]
+    pump_gain: float | None = None  # energy tutor: None = bang-bang, else u = gain (E* - E) theta_dot, saturated
+    model: tuple[float, float, float] | None = None  # energy tutor's belief (m, l, g); None = the plant's
 
     def __post_init__(self):
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
+        check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
+        check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")
+        if self.tutor == "energy":
+            check(0 < number("tutor.switch_angle", self.switch_angle) <= math.pi, "tutor.switch_angle",
+                  self.switch_angle, "an angle in (0, pi] rad")
+            if self.pump_gain is not None:
+                positive("tutor.pump_gain", self.pump_gain)
+            if self.model is not None:
+                for name, value in zip(("m", "l", "g"), self.model):
+                    positive(f"tutor.model.{name}", value)
         probability("tutor.eps_c", self.eps_c)
         probability("agent.eps_rl", self.eps_rl)
         if self.agent == "pctql":
@@ -109,10 +129,14 @@ class Setup:
         return self.eta_fraction * self.plant.x_max
 
     @property
+    def believed(self) -> tuple[float, float, float]:
+        """The model (m, l, g) the energy tutor is synthesised on."""
+        return self.model if self.model is not None else (self.plant.m, self.plant.l, self.plant.g)
+
+    @property
     def label(self) -> str:
-        if self.agent == "pctql":
-            return f"pCTQL ω={self.omega:g}"
-        return {"ql": "QL", "ctql": "CTQL"}[self.agent]
+        name = NAMES[self.learner][AGENTS.index(self.agent)]
+        return f"{name} ω={self.omega:g}" if self.agent == "pctql" else name
 
 
 @dataclass
@@ -140,13 +164,19 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     rng = session_rng(seed, session) if rng is None else rng
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
-    kernel.train_session(
-        q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
-        grid.actions_lut, kernel.AGENTS[setup.agent],
-        kernel.REWARDS[setup.reward.name], p.integrator_code, p.m, p.l, p.g, p.dt, p.max_speed,
-        p.max_torque, p.theta0, p.theta_dot0, setup.gamma, setup.alpha_scale, setup.eps_rl, setup.eps_c,
-        setup.beta if setup.agent == "pctql" else 1.0, setup.k[0], setup.k[1],
-        setup.reward.velocity_weight, setup.reward.torque_weight, setup.reward.prize,
-        setup.reward.prize_radius, setup.eta, setup.n_minus, setup.steps, first_episode,
-        rng, out.j, out.tutor_fraction, out.goal, out.settling)
+    m_, l_, g_ = setup.believed
+    fp, ip = kernel.pack(
+        {"m": p.m, "l": p.l, "g": p.g, "dt": p.dt, "max_speed": p.max_speed, "max_torque": p.max_torque,
+         "theta0": p.theta0, "theta_dot0": p.theta_dot0, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
+         "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": setup.beta if setup.agent == "pctql" else 1.0,
+         "k_theta": setup.k[0], "k_theta_dot": setup.k[1], "velocity_weight": setup.reward.velocity_weight,
+         "torque_weight": setup.reward.torque_weight, "prize": setup.reward.prize,
+         "prize_radius": setup.reward.prize_radius, "eta": setup.eta, "switch_angle": setup.switch_angle,
+         "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_},
+        {"scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
+         "reward": kernel.REWARDS[setup.reward.name], "integrator": p.integrator_code,
+         "tutor": kernel.TUTORS[setup.tutor], "n_minus": setup.n_minus, "steps": setup.steps,
+         "first_episode": first_episode})
+    kernel.train_session(q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
+                         grid.actions_lut, fp, ip, rng, out.j, out.tutor_fraction, out.goal, out.settling)
     return out

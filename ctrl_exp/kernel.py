@@ -43,7 +43,6 @@ def _cache_usable() -> bool:
 
 CACHE = _cache_usable()
 
-AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
 REWARDS = {"distance": 0, "gym": 1}
 
 
@@ -97,18 +96,80 @@ def argmax_row(q, s):
     return best
 
 
-@njit(cache=CACHE, error_model="numpy")
-def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, agent, reward, integrator,
-                  m, l, g, dt, max_speed, max_torque, theta0, theta_dot0,
-                  gamma, alpha_scale, eps_rl, eps_c, beta, k_theta, k_theta_dot,
-                  velocity_weight, torque_weight, prize, prize_radius, eta, n_minus, steps, first_episode,
-                  rng, j_out, tutor_out, goal_out, settle_out):
-    """Runs len(j_out) episodes of `steps` on the flat Q-table q (cells x actions), in place, the first
-    being episode `first_episode` of the session (for the learning rate).
+# ---- named parameters of a session: one float array and one int array, packed by name only -------------
+FLOATS = ("m", "l", "g", "dt", "max_speed", "max_torque", "theta0", "theta_dot0", "gamma", "alpha_scale", "eps_rl",
+          "eps_c", "beta", "k_theta", "k_theta_dot", "velocity_weight", "torque_weight", "prize", "prize_radius",
+          "eta", "switch_angle", "pump_gain", "model_m", "model_l", "model_g")
+INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps", "first_episode")
+(F_M, F_L, F_G, F_DT, F_MAX_SPEED, F_MAX_TORQUE, F_THETA0, F_THETA_DOT0, F_GAMMA, F_ALPHA_SCALE, F_EPS_RL, F_EPS_C,
+ F_BETA, F_K_THETA, F_K_THETA_DOT, F_VELOCITY_WEIGHT, F_TORQUE_WEIGHT, F_PRIZE, F_PRIZE_RADIUS, F_ETA,
+ F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M, F_MODEL_L, F_MODEL_G) = range(len(FLOATS))
+(I_SCHEME, I_LEARNER, I_REWARD, I_INTEGRATOR, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE) = range(len(INTS))
 
+SCHEMES = {"none": 0, "state": 1, "probabilistic": 2}  # when the tutor acts: never, max Q <= 0, 1 - beta
+AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}  # the paper's names of the three schemes
+LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
+TUTORS = {"linear": 0, "energy": 1}
+
+
+def pack(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's parameter arrays, every entry given by name: a missing or unknown name raises."""
+    for given, names in ((floats, FLOATS), (ints, INTS)):
+        if set(given) != set(names):
+            raise TypeError(f"kernel parameters: missing {sorted(set(names) - set(given))}, "
+                            f"unknown {sorted(set(given) - set(names))}")
+    return (np.array([float(floats[n]) for n in FLOATS], dtype=np.float64),
+            np.array([int(ints[n]) for n in INTS], dtype=np.int64))
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def tutor_torque(fp, tutor, th_w, theta_dot):
+    """The tutor's continuous torque: linear feedback -K x, or energy pumping far from the top (torque sign
+    (E* - E) theta_dot, saturated; or a gain times it) and -K x within switch_angle of it."""
+    if tutor == 0 or abs(th_w) <= fp[F_SWITCH_ANGLE]:
+        return -(fp[F_K_THETA] * th_w + fp[F_K_THETA_DOT] * theta_dot)
+    m, l, g = fp[F_MODEL_M], fp[F_MODEL_L], fp[F_MODEL_G]
+    short = m * g * l / 2 - (0.5 * (m * l * l / 3) * theta_dot * theta_dot + m * g * l / 2 * math.cos(th_w))
+    if fp[F_PUMP_GAIN] > 0:
+        return min(max(fp[F_PUMP_GAIN] * short * theta_dot, -fp[F_MAX_TORQUE]), fp[F_MAX_TORQUE])
+    return fp[F_MAX_TORQUE] if short * theta_dot >= 0 else -fp[F_MAX_TORQUE]
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng):
+    """The behaviour policy: (action index, whether the tutor chose it). Draws: pCTQL's zeta, then the
+    chosen policy's epsilon, then a uniform action when it explores."""
+    use_tutor = False
+    if scheme == 1:
+        use_tutor = not (q[s, best[s]] > 0.0)
+    elif scheme == 2:
+        use_tutor = not (rng.random() < fp[F_BETA])
+    if use_tutor:
+        if rng.random() < fp[F_EPS_C]:
+            return int(rng.random() * actions.shape[0]), True
+        return nearest(actions, action_lut, tutor_torque(fp, tutor, th_w, theta_dot)), True
+    if rng.random() < fp[F_EPS_RL]:
+        return int(rng.random() * actions.shape[0]), False
+    return best[s], False
+
+
+@njit(cache=CACHE, error_model="numpy")
+def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, fp, ip, rng,
+                  j_out, tutor_out, goal_out, settle_out):
+    """Runs len(j_out) episodes of ip[I_STEPS] steps on the flat Q-table q (cells x actions), in place, the
+    first being episode ip[I_FIRST_EPISODE] of the session (for the learning rate). fp, ip: ``pack``.
+
+    Learners: Q-learning (target max_u Q(s', u)), SARSA (target Q(s', a'), a' the next action taken, chosen
+    before the update) and Expected SARSA (target the mean of Q(s', .) under the epsilon-greedy RL policy).
     Per episode e it writes J_e, the fraction of steps that used the tutor, the goal flag and the
     settling step (-1 when the goal is not reached).
     """
+    scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
+    integrator, n_minus, steps, first_episode = ip[I_INTEGRATOR], ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
+    m, l, g, dt, max_speed, max_torque = fp[F_M], fp[F_L], fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
+    gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
+    velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
+    prize, prize_radius = fp[F_PRIZE], fp[F_PRIZE_RADIUS]
     n_actions = actions.shape[0]
     # best[c] = argmax_u q[c, u] (lowest index on ties), kept up to date so a step costs no row scan
     best = np.empty(q.shape[0], dtype=np.int64)
@@ -116,7 +177,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         best[c] = argmax_row(q, c)
     for e in range(j_out.shape[0]):
         alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
-        theta, theta_dot = theta0, theta_dot0
+        theta, theta_dot = fp[F_THETA0], fp[F_THETA_DOT0]
         th_w = wrap(theta)
         s = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
         total = 0.0
@@ -125,23 +186,14 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         d_prev = th_w * th_w + velocity_weight * theta_dot * theta_dot  # distance reward's d(x_k)
         if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
             last_out = 0
+        a, by_tutor = 0, False
+        if learner == 1:  # SARSA: the first action before the loop, each next one at the end of a step
+            a, by_tutor = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng)
         for k in range(steps):
-            use_tutor = False
-            if agent == 1:
-                use_tutor = not (q[s, best[s]] > 0.0)
-            elif agent == 2:
-                use_tutor = not (rng.random() < beta)
-            if use_tutor:
+            if learner != 1:
+                a, by_tutor = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng)
+            if by_tutor:
                 tutor_steps += 1
-                if rng.random() < eps_c:
-                    a = int(rng.random() * n_actions)
-                else:
-                    a = nearest(actions, action_lut, -(k_theta * th_w + k_theta_dot * theta_dot))
-            else:
-                if rng.random() < eps_rl:
-                    a = int(rng.random() * n_actions)
-                else:
-                    a = best[s]
             u = actions[a]
             theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
             th_w = wrap(theta)
@@ -157,7 +209,18 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
             else:
                 r = -(th_w * th_w + velocity_weight * theta_dot * theta_dot + torque_weight * u * u)
             s_next = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
-            target = r + gamma * q[s_next, best[s_next]]
+            if learner == 0:
+                target = r + gamma * q[s_next, best[s_next]]
+            elif learner == 1:
+                a_next, tutor_next = choose(q, best, s_next, th_w, theta_dot, fp, scheme, tutor, actions,
+                                            action_lut, rng)
+                target = r + gamma * q[s_next, a_next]
+            else:
+                mean = 0.0
+                for b_ in range(n_actions):
+                    mean += q[s_next, b_]
+                mean /= n_actions
+                target = r + gamma * ((1.0 - eps_rl) * q[s_next, best[s_next]] + eps_rl * mean)
             old = q[s, a]
             new = (1.0 - alpha) * old + alpha * target
             q[s, a] = new
@@ -167,6 +230,8 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                     best[s] = argmax_row(q, s)
             elif new > q[s, b] or (new == q[s, b] and a < b):
                 best[s] = a
+            if learner == 1:
+                a, by_tutor = a_next, tutor_next
             s = s_next
             total += r
         j_out[e] = total
