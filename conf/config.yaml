@@ -2,6 +2,7 @@
 # Defaults reproduce the paper (docs/model.md). Every key here is a command-line override.
 defaults:
   - agent: pctql
+  - learner: q
   - reward: distance
   - env: pendulum
   - tutor: paper

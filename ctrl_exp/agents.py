@@ -136,6 +136,8 @@ class Setup:
     @property
     def label(self) -> str:
         name = NAMES[self.learner][AGENTS.index(self.agent)]
+        if self.agent != "ql" and self.tutor != "linear":
+            name += f" [{self.tutor} tutor]"
         return f"{name} ω={self.omega:g}" if self.agent == "pctql" else name
 
 

@@ -25,18 +25,19 @@ from .tutor import gain
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 GRID_KEYS = ("agent", "reward", "omega")
-GROUPS = ("agent", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
+GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
-TOP_LEVEL = {"agent", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed", "results_dir",
+TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed", "results_dir",
              "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid", "cell"}
 SECTIONS = {
     "agent": ({"name", "eps_rl"}, {"name", "eps_rl"}),
+    "learner": ({"name"}, {"name"}),
     "learning": ({"gamma", "alpha_scale"}, {"gamma", "alpha_scale"}),
     "metrics": ({"eta_fraction", "n_minus"}, {"eta_fraction", "n_minus"}),
     "robustness": ({"setups", "seed", "perturbation"}, {"setups", "seed", "perturbation"}),
     "discretization": ({"angles", "velocities", "actions"}, set()),
-    "tutor": ({"method", "k", "poles", "q", "r", "eps_c"}, {"eps_c"}),
+    "tutor": ({"method", "k", "poles", "q", "r", "eps_c", "inner", "switch_angle", "pump_gain", "model"}, {"eps_c"}),
     "env": ({f.name for f in dataclasses.fields(Pendulum)}, set()),
     "reward": ({f.name for f in dataclasses.fields(Reward)}, {"name"}),
 }
@@ -111,8 +112,18 @@ def build_setup(c: dict) -> Setup:
     plant = Pendulum(**env)
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
-    k = gain(plant, method, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
-    return Setup(
+    energy = method == "energy"
+    inner = tutor.get("inner", "gain") if energy else method  # the energy tutor's -K x near the top
+    k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
+    extra = {}
+    if energy:
+        model = tutor.get("model") or {}
+        check(isinstance(model, dict) and set(model) <= {"m", "l", "g"}, "tutor.model", model,
+              "a mapping with keys among ['g', 'l', 'm'] (null: the plant's value)")
+        believed = tuple(getattr(plant, n) if model.get(n) is None else model[n] for n in ("m", "l", "g"))
+        extra = {"tutor": "energy", "switch_angle": tutor.get("switch_angle", 0.5),
+                 "pump_gain": tutor.get("pump_gain"), "model": believed}
+    return Setup(learner=c["learner"]["name"], **extra,
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
         grid=_grid(c.get("discretization")), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
         eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],

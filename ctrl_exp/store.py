@@ -49,6 +49,11 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
     }
     if setup.agent != "ql":
         d["tutor"] = {"k": list(setup.k), "eps_c": setup.eps_c}
+        if setup.tutor != "linear":  # only new components add keys: the paper's set-ups keep their identity
+            d["tutor"].update(kind=setup.tutor, switch_angle=setup.switch_angle, pump_gain=setup.pump_gain,
+                              model=list(setup.believed))
+    if setup.learner != "q":
+        d["learner"] = setup.learner
     if setup.agent == "pctql":
         d["omega"] = setup.omega
     return d
@@ -57,7 +62,8 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
 def key(setup: Setup, ident: dict) -> str:
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
     omega = f"-w{setup.omega:g}" if setup.agent == "pctql" else ""
-    return f"{setup.agent}-{setup.reward.name}{omega}-{digest}"
+    learner = "" if setup.learner == "q" else f"-{setup.learner.replace('_', '')}"
+    return f"{setup.agent}{learner}-{setup.reward.name}{omega}-{digest}"
 
 
 def prepare(results_dir) -> Path:

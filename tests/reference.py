@@ -30,6 +30,21 @@ def argmax(row):
     return max(range(len(row)), key=lambda a: (row[a], -a))
 
 
+def tutor_torque(setup, theta, theta_dot):
+    """The tutor's continuous torque (linear, or energy pumping far from the top)."""
+    w = wrap(theta)
+    if setup.tutor == "linear" or abs(w) <= setup.switch_angle:
+        return -(setup.k[0] * w + setup.k[1] * theta_dot)
+    m, l, g = setup.believed
+    upright = m * g * l / 2
+    energy = 0.5 * (m * l * l / 3) * theta_dot * theta_dot + m * g * l / 2 * math.cos(w)
+    short = upright - energy
+    u_max = setup.plant.max_torque
+    if setup.pump_gain:
+        return min(max(setup.pump_gain * short * theta_dot, -u_max), u_max)
+    return u_max if short * theta_dot >= 0 else -u_max
+
+
 def session(setup, rng):
     g_, p = setup.grid, setup.plant
     angles, velocities, actions = list(g_.angles), list(g_.velocities), list(g_.actions)
@@ -41,32 +56,35 @@ def session(setup, rng):
 
     beta = 1.0 - setup.omega / (1.0 - setup.eps_c)
     eta = setup.eta_fraction * math.hypot(math.pi, p.max_speed)
+
+    def behaviour(s, theta, theta_dot):
+        """(action, by the tutor?) with the documented draws."""
+        if setup.agent == "ql":
+            tutor = False
+        elif setup.agent == "ctql":
+            tutor = not max(row(s)) > 0
+        else:
+            tutor = not rng.random() < beta
+        eps = setup.eps_c if tutor else setup.eps_rl
+        if rng.random() < eps:
+            return int(rng.random() * n_a), tutor
+        if tutor:
+            return nearest(actions, tutor_torque(setup, theta, theta_dot)), True
+        return argmax(row(s)), False
+
     episodes = []
     for e in range(setup.episodes):
         alpha = (1.0 + e / setup.alpha_scale) ** -0.5
         theta, theta_dot = p.theta0, p.theta_dot0
         states = [(wrap(theta), theta_dot)]
         total, tutor_steps = 0.0, 0
+        if setup.learner == "sarsa":
+            a, tutor = behaviour(cell(angles, velocities, theta, theta_dot), theta, theta_dot)
         for _ in range(setup.steps):
             s = cell(angles, velocities, theta, theta_dot)
-            if setup.agent == "ql":
-                tutor = False
-            elif setup.agent == "ctql":
-                tutor = not max(row(s)) > 0
-            else:
-                tutor = not rng.random() < beta
-            if tutor:
-                tutor_steps += 1
-                eps = setup.eps_c
-            else:
-                eps = setup.eps_rl
-            if rng.random() < eps:
-                a = int(rng.random() * n_a)
-            elif tutor:
-                v = -(setup.k[0] * wrap(theta) + setup.k[1] * theta_dot)
-                a = nearest(actions, v)
-            else:
-                a = argmax(row(s))
+            if setup.learner != "sarsa":
+                a, tutor = behaviour(s, theta, theta_dot)
+            tutor_steps += tutor
             u = actions[a]
             # Gym's pendulum
             uc = min(max(u, -p.max_torque), p.max_torque)
@@ -89,8 +107,17 @@ def session(setup, rng):
             else:
                 r = -(w * w + rw.velocity_weight * theta_dot * theta_dot + rw.torque_weight * u * u)
             s2 = cell(angles, velocities, theta, theta_dot)
-            target = r + setup.gamma * max(row(s2))
+            if setup.learner == "q":
+                target = r + setup.gamma * max(row(s2))
+            elif setup.learner == "sarsa":
+                a2, tutor2 = behaviour(s2, theta, theta_dot)
+                target = r + setup.gamma * row(s2)[a2]
+            else:  # expected SARSA under the epsilon-greedy RL policy
+                target = r + setup.gamma * ((1.0 - setup.eps_rl) * max(row(s2))
+                                            + setup.eps_rl * (sum(row(s2)) / n_a))
             row(s)[a] = (1.0 - alpha) * row(s)[a] + alpha * target
+            if setup.learner == "sarsa":
+                a, tutor = a2, tutor2
             total += r
         # goal condition: some k_bar <= n_minus after which every state stays within eta
         k_bar = len(states)

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from ctrl_exp import kernel
+from ctrl_exp import kernel, metrics
 from ctrl_exp.agents import Reward, Setup, beta_from_omega, session_rng, train
 from ctrl_exp.errors import ConfigError
 from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
@@ -141,10 +141,16 @@ def test_paper_tutor_cannot_swing_up_but_holds_near_top():
 SMALL = dict(episodes=12, steps=60, n_minus=40)
 
 
-@pytest.mark.parametrize("agent", ["ql", "ctql", "pctql"])
-@pytest.mark.parametrize("reward", ["distance", "gym"])
-def test_kernel_equals_reference(agent, reward):
-    setup = Setup(agent=agent, omega=0.2, reward=Reward(reward), **SMALL)
+@pytest.mark.parametrize("agent", list(kernel.AGENTS))
+@pytest.mark.parametrize("reward", list(kernel.REWARDS))
+@pytest.mark.parametrize("learner", list(kernel.LEARNERS))
+@pytest.mark.parametrize("tutor", list(kernel.TUTORS))
+def test_kernel_equals_reference(agent, reward, learner, tutor):
+    """Every scheme x reward x learner x tutor of the registries: a new component is covered here."""
+    if agent == "ql" and tutor != "linear":
+        pytest.skip("QL never asks the tutor")
+    setup = Setup(agent=agent, omega=0.2, reward=Reward(reward), learner=learner, tutor=tutor,
+                  model=(1.0, 1.3, 10.0) if tutor == "energy" else None, **SMALL)
     fast = train(setup, seed=7, session=3)
     episodes, q = reference.session(setup, session_rng(7, 3))
     j, tutor, goal, settle = map(np.array, zip(*episodes))
@@ -307,3 +313,77 @@ def test_kernel_equals_reference_on_a_custom_grid():
         for (i, v), row in q.items():
             q_ref[i, v] = row
         assert np.array_equal(fast.q, q_ref)
+
+
+def test_energy_tutor_swings_up_on_gymnasium_and_holds():
+    """The energy tutor alone, on gymnasium's own Pendulum-v1 (Gym's integrator), from [pi, 0]: it swings the
+    pendulum up and holds it; the linear tutor alone does not."""
+    gym = pytest.importorskip("gymnasium")
+    grid = Grid.paper()
+    for kind, expect in (("energy", True), ("linear", False)):
+        setup = Setup(agent="ctql", tutor=kind)
+        fp, _ = kernel.pack(*_packed(setup))
+        env = gym.make("Pendulum-v1").unwrapped
+        env.reset(seed=0)
+        env.state = np.array([np.pi, 0.0])
+        norms = []
+        for _ in range(400):
+            th, thd = env.state
+            w = ((th + np.pi) % (2 * np.pi)) - np.pi
+            norms.append(np.hypot(w, thd))
+            u = grid.actions[kernel.nearest(grid.actions, grid.actions_lut,
+                                            kernel.tutor_torque(fp, kernel.TUTORS[kind], w, thd))]
+            env.step(np.array([u], dtype=np.float32))
+        th, thd = env.state
+        norms.append(np.hypot(((th + np.pi) % (2 * np.pi)) - np.pi, thd))
+        k_g = metrics.settling_step(np.array(norms), setup.eta, 300)
+        assert (k_g is not None) == expect, kind
+        if expect:
+            assert max(norms[-100:]) <= setup.eta  # holds the top
+
+
+def _packed(setup):
+    """The float and int parameters as agents.train packs them (read back from a 1-episode call)."""
+    p = setup.plant
+    m, l, g = setup.believed
+    floats = {"m": p.m, "l": p.l, "g": p.g, "dt": p.dt, "max_speed": p.max_speed, "max_torque": p.max_torque,
+              "theta0": p.theta0, "theta_dot0": p.theta_dot0, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
+              "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": 1.0, "k_theta": setup.k[0],
+              "k_theta_dot": setup.k[1], "velocity_weight": 0.1, "torque_weight": 0.001, "prize": 5.0,
+              "prize_radius": 0.05, "eta": setup.eta, "switch_angle": setup.switch_angle,
+              "pump_gain": setup.pump_gain or 0.0, "model_m": m, "model_l": l, "model_g": g}
+    ints = {n: 0 for n in kernel.INTS}
+    return floats, ints
+
+
+def test_energy_pumping_by_hand():
+    """From rest at the bottom the energy is short and theta_dot = 0: full positive torque. One step by hand
+    (Gym's integrator): theta_dot = (15 sin(pi) + 3 * 2) * 0.05 = 0.3, theta = pi + 0.015; the energy
+    E = (1/6) theta_dot^2 + 5 cos(theta) rises from -5 to 0.015 - 5 cos(0.015); and it keeps rising while pumping."""
+    setup = Setup(agent="ctql", tutor="energy")
+    fp, _ = kernel.pack(*_packed(setup))
+    p = setup.plant
+    assert kernel.tutor_torque(fp, 1, np.pi - 2 * np.pi, 0.0) == 2.0
+    th, thd = p.step(np.pi, 0.0, 2.0)
+    assert np.isclose(thd, 0.3, atol=1e-12) and np.isclose(th, np.pi + 0.015, atol=1e-12)
+
+    def energy(th, thd):
+        return thd * thd / 6 + 5 * np.cos(th)
+
+    assert np.isclose(energy(th, thd), 0.015 - 5 * np.cos(0.015), atol=1e-12)
+    th, thd, e = np.pi, 0.0, [energy(np.pi, 0.0)]
+    for _ in range(15):  # the first swings, far from the top
+        w = ((th + np.pi) % (2 * np.pi)) - np.pi
+        th, thd = p.step(th, thd, kernel.tutor_torque(fp, 1, w, thd))
+        e.append(energy(th, thd))
+    assert all(b > a for a, b in zip(e, e[1:]))
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    ({"switch_angle": 0.0}, "tutor.switch_angle"), ({"switch_angle": 4.0}, "tutor.switch_angle"),
+    ({"pump_gain": -1.0}, "tutor.pump_gain"), ({"model": (1.0, 0.0, 10.0)}, "tutor.model.l"),
+    ({"model": (1.0, 1.0, float("inf"))}, "tutor.model.g"),
+])
+def test_energy_tutor_bad_input(kwargs, name):
+    with pytest.raises(ConfigError, match=f"^{name}="):
+        Setup(agent="ctql", tutor="energy", **kwargs)
