@@ -1,0 +1,275 @@
+"""The cluster path on a real Slurm: a single-node cluster of this machine (tests/slurm/start.sh, stopped
+by tests/slurm/stop.sh when the session ends) runs multiruns through `hydra/launcher=slurm`, i.e.
+submitit's sbatch array tasks, with sacct (slurmdbd) answering submitit's status polls.
+
+Skipped with one line where Slurm is not installed (.ci/run installs it) or without root.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+SLURM_DIR = Path(__file__).resolve().parent / "slurm"
+PARTITION = "ctrlexp"
+DAEMONS = ("munged", "mariadbd", "slurmdbd", "slurmctld", "slurmd")
+SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false"]
+RESULT_FILES = {"config.yaml", "episodes.parquet", "control.parquet", "trajectories.parquet", "q_tables.npy"}
+SETUP_FILES = RESULT_FILES | {"meta.json"}
+PATH = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])  # the daemons live in sbin
+MISSING = [c for c in (*DAEMONS, "mungekey", "sbatch", "sacct", "scancel", "sinfo") if not shutil.which(c, path=PATH)]
+
+pytestmark = [
+    pytest.mark.slurm,
+    pytest.mark.skipif(bool(MISSING), reason=f"Slurm is not installed (no {', '.join(MISSING)}): "
+                                             "apt-get install slurm-wlm slurmdbd munge mariadb-server-core"),
+    pytest.mark.skipif(not MISSING and os.geteuid() != 0, reason="a single-node Slurm needs root (slurmd)"),
+]
+
+
+@dataclass
+class Cluster:
+    dir: Path
+    env: dict
+
+    def cmd(self, *args: str) -> str:
+        return subprocess.run(args, env=self.env, capture_output=True, text=True, check=True, timeout=60).stdout
+
+
+def _alive(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in status  # a zombie has ended
+
+
+@pytest.fixture(scope="session")
+def slurm():
+    """A single-node Slurm of this host for the whole session; its daemons are gone afterwards."""
+    folder = Path(tempfile.mkdtemp(prefix="ctrlexp-slurm-"))  # short: munge's socket path must stay < 108
+    env = dict(os.environ, PATH=PATH, SLURM_CONF=str(folder / "slurm.conf"), KILL_WAIT="1", HYDRA_FULL_ERROR="0")
+    try:
+        started = subprocess.run(["bash", str(SLURM_DIR / "start.sh"), str(folder), PARTITION], env=env,
+                                 capture_output=True, text=True, timeout=180)
+        assert started.returncode == 0, started.stdout + started.stderr
+        yield Cluster(folder, env)
+    finally:
+        pids = {p.stem: int(p.read_text().split()[0]) for p in (folder / "run").glob("*.pid") if p.read_text().strip()}
+        stopped = subprocess.run(["bash", str(SLURM_DIR / "stop.sh"), str(folder)], env=env, capture_output=True,
+                                 text=True, timeout=120)
+        left = {name: pid for name, pid in pids.items() if _alive(pid)}
+        shutil.rmtree(folder, ignore_errors=True)
+        assert stopped.returncode == 0 and not left, f"daemons still running: {left}\n{stopped.stderr}"
+
+
+def _command(args: list[str], results: Path, sweep: Path, launcher: str) -> list[str]:
+    extra = ["hydra/launcher=slurm", f"hydra.launcher.partition={PARTITION}"] if launcher == "slurm" else []
+    return [sys.executable, "-m", "ctrl_exp", "-m", *args, *extra, f"results_dir={results}", f"hydra.sweep.dir={sweep}"]
+
+
+def ctrl_exp(cluster: Cluster, args, results: Path, sweep: Path, launcher="slurm", timeout=240):
+    return subprocess.run(_command(args, results, sweep, launcher), cwd=sweep.parent, env=cluster.env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def visible(results: Path) -> list[str]:
+    """The set-up folders a reader sees (temporary ones start with '.')."""
+    return sorted(p.name for p in results.iterdir() if not p.name.startswith(".")) if results.is_dir() else []
+
+
+def _bits(table: pa.Table) -> bytes:
+    """A table's schema and values, bit for bit (NaN included, which Table.equals calls unequal)."""
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table.combine_chunks())
+    return sink.getvalue().to_pybytes()
+
+
+def contents(results: Path, names=None) -> dict:
+    """Each set-up's decoded results: Parquet tables as bits, the Q-tables, config.yaml (not meta.json)."""
+    out = {}
+    for name in names or visible(results):
+        d = results / name
+        assert {f.name for f in d.iterdir()} == SETUP_FILES, name
+        q = np.load(d / "q_tables.npy")
+        out[name] = {f: _bits(pq.read_table(d / f)) for f in RESULT_FILES if f.endswith(".parquet")}
+        out[name]["q_tables.npy"] = (q.dtype.str, q.shape, q.tobytes())
+        out[name]["config.yaml"] = (d / "config.yaml").read_text()
+    return out
+
+
+def result_lines(sweep: Path) -> list[tuple[str, str]]:
+    """(computed|stored, set-up folder) from every task's log: in a Slurm multirun the runner's lines are
+    written by the array tasks, into the sweep's .submitit/<job>/<job>_0_log.out."""
+    out = []
+    for log in sorted(sweep.glob(".submitit/*/*_log.out")):
+        for line in log.read_text().splitlines():
+            m = re.match(r"(computed|stored)\b.*\[(.+)\]\s*$", line)
+            if m:
+                out.append((m.group(1), Path(m.group(2)).name))
+    return out
+
+
+def task_ids(sweep: Path) -> list[str]:
+    """The sweep's Slurm array tasks, from submitit's folders .submitit/<array job>_<index>."""
+    return sorted((p.name for p in sweep.glob(".submitit/*") if re.fullmatch(r"\d+_\d+", p.name)),
+                  key=lambda t: int(t.split("_")[1]))
+
+
+def array_tasks(cluster: Cluster, sweep: Path) -> dict[str, str]:
+    """Slurm's own record (sacct, from slurmdbd) of the sweep's array tasks: task id -> state."""
+    job_ids = {t.split("_")[0] for t in task_ids(sweep)}
+    assert len(job_ids) == 1, job_ids  # one sbatch --array per sweep
+    out = cluster.cmd("sacct", "-X", "-n", "-P", "-o", "JobID,State", "-j", job_ids.pop())
+    return dict(line.split("|", 1) for line in out.splitlines() if line)
+
+
+@pytest.fixture(scope="module")
+def reference(slurm, tmp_path_factory):
+    """The smoke grid through the default (joblib) launcher: the store every launcher must reproduce."""
+    tmp = tmp_path_factory.mktemp("joblib")
+    res = ctrl_exp(slurm, ["experiment=smoke", *SMALL], tmp / "store", tmp / "sweep", launcher="cores")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert len(visible(tmp / "store")) == 5
+    return tmp / "store"
+
+
+def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_path):
+    res = ctrl_exp(slurm, ["experiment=smoke", *SMALL], tmp_path / "store", tmp_path / "sweep")
+    assert res.returncode == 0, res.stderr[-3000:]
+    sweep = tmp_path / "sweep"
+    script = next(sweep.glob(".submitit/*/*_submission.sh")).read_text()
+    assert "#SBATCH --array=0-4%" in script and f"#SBATCH --partition={PARTITION}" in script
+    tasks = array_tasks(slurm, sweep)
+    job = next(iter(tasks)).split("_")[0]
+    assert sorted(tasks) == sorted(f"{job}_{i}" for i in range(5))
+    assert set(tasks.values()) == {"COMPLETED"}, tasks
+    lines = result_lines(sweep)
+    assert sorted(name for origin, name in lines if origin == "computed") == visible(reference)
+    assert contents(tmp_path / "store") == contents(reference)
+
+
+class _Watcher(threading.Thread):
+    """Looks at the store every few milliseconds: any visible folder must be a complete set-up."""
+
+    def __init__(self, results: Path):
+        super().__init__(daemon=True)
+        self.results, self.looks, self.partial, self.halt = results, 0, [], threading.Event()
+
+    def run(self):
+        while not self.halt.is_set():
+            for name in visible(self.results):
+                try:
+                    files = {f.name for f in (self.results / name).iterdir()}
+                except FileNotFoundError:
+                    continue
+                if files != SETUP_FILES:
+                    self.partial.append((name, sorted(files)))
+            self.looks += 1
+            time.sleep(0.005)
+
+
+def _lock_held(lock: Path) -> bool:
+    """True while some process holds the store's lock on a set-up, i.e. is computing it."""
+    if not lock.exists():
+        return False
+    with open(lock, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return False
+
+
+def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
+    # job 0's sessions take seconds, so that its task dies mid-session: SIGKILL comes KillWait = 1 s after
+    # scancel's SIGTERM (which submitit ignores, as on a preempted node); job 1 is small and lands
+    args = ["agent=ql", "episodes=40000,300", "sessions=2", "steps=400", "robustness.setups=5", "progress=false"]
+    ref = ctrl_exp(slurm, args, tmp_path / "uninterrupted", tmp_path / "sweep-joblib", launcher="cores")
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    (big,) = [n for n in visible(tmp_path / "uninterrupted") if '"episodes": 40000' in
+              (tmp_path / "uninterrupted" / n / "meta.json").read_text()]
+
+    store, sweep = tmp_path / "store", tmp_path / "sweep"
+    lock = store / ".locks" / f"{big}.lock"
+    watcher = _Watcher(store)
+    watcher.start()
+    with open(tmp_path / "first.err", "w") as err:
+        first = subprocess.Popen(_command(args, store, sweep, "slurm"), cwd=tmp_path, env=slurm.env,
+                                 stdout=subprocess.DEVNULL, stderr=err)
+    deadline = time.time() + 120
+    while time.time() < deadline and first.poll() is None and not _lock_held(lock):
+        time.sleep(0.01)
+    assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
+    task0 = task_ids(sweep)[0]
+    slurm.cmd("scancel", task0)
+    assert first.wait(timeout=120) != 0  # the launcher reports the cancelled task, and ends
+    assert "CANCELLED" in (tmp_path / "first.err").read_text()
+    assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED")
+    assert big not in visible(store)  # killed mid-session: nothing of it visible
+
+    again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")  # the same command
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert sorted(result_lines(tmp_path / "sweep-again")) == sorted(
+        [("computed", big), ("stored", next(n for n in visible(store) if n != big))])
+    watcher.halt.set()
+    watcher.join()
+    assert watcher.looks > 100 and not watcher.partial, watcher.partial
+    assert contents(store) == contents(tmp_path / "uninterrupted")
+
+
+def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, tmp_path):
+    # two different commands with the same two set-ups (CTQL and pCTQL w=0.01, distance), submitted at once;
+    # one task at a time per sweep on a 2-CPU node, so that both sweeps' tasks for a set-up run together
+    once = ["hydra.launcher.array_parallelism=1", *SMALL]
+    store = tmp_path / "store"
+    commands = [_command([*grid, *once], store, tmp_path / name, "slurm") for name, grid in
+                (("a", ["experiment=smoke", "cell=1,2"]), ("b", ["agent=ctql,pctql", "reward=distance", "omega=0.01"]))]
+    procs = [subprocess.Popen(c, cwd=tmp_path, env=slurm.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for c in commands]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
+    lines = result_lines(tmp_path / "a") + result_lines(tmp_path / "b")
+    names = visible(store)
+    assert len(lines) == 4 and len(names) == 2, (lines, names)
+    for name in names:
+        assert sorted(o for o, n in lines if n == name) == ["computed", "stored"], (name, lines)
+    assert contents(store) == contents(reference, names)
+    # Slurm's record: the two sweeps' tasks for each set-up ran at the same time
+    for index in (0, 1):
+        (a0, a1), (b0, b1) = (slurm.cmd("sacct", "-X", "-n", "-P", "-o", "Start,End", "-j",
+                                        task_ids(tmp_path / sweep)[index]).strip().split("|") for sweep in "ab")
+        assert a0 < b1 and b0 < a1, (index, a0, a1, b0, b1)
+
+
+def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, reference, tmp_path):
+    ql, ctql = (next(n for n in visible(reference) if n.startswith(p)) for p in ("ql-distance-", "ctql-distance-"))
+    store, sweep = tmp_path / "store", tmp_path / "sweep"
+    (store / ".locks" / f"{ctql}.lock").mkdir(parents=True)  # a folder where CTQL's lock file goes: it cannot start
+    res = ctrl_exp(slurm, ["experiment=smoke", "cell=0,1", *SMALL], store, sweep)
+    assert res.returncode != 0
+    errors = [line for line in res.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, res.stderr[-3000:]
+    task1 = task_ids(sweep)[1]
+    log = sweep / ".submitit" / task1 / f"{task1}_0_log.err"
+    assert errors[0] == (f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: "
+                         f"[Errno 21] Is a directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}")
+    assert "Traceback (most recent call last)" in log.read_text()
+    assert visible(store) == [ql]  # the other set-up landed
+    assert contents(store) == contents(reference, [ql])
