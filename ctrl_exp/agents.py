@@ -90,7 +90,7 @@ class Setup:
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
         check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
         check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")
-        if self.tutor == "energy":
+        if self.tutor != "linear":
             check(0 < number("tutor.switch_angle", self.switch_angle) <= math.pi, "tutor.switch_angle",
                   self.switch_angle, "an angle in (0, pi] rad")
             if self.pump_gain is not None:
@@ -137,7 +137,9 @@ class Setup:
     def label(self) -> str:
         name = NAMES[self.learner][AGENTS.index(self.agent)]
         if self.agent != "ql" and self.tutor != "linear":
-            name += f" [{self.tutor} tutor]"
+            wrong = [f"{n}={b:g}" for n, b, t in zip("mlg", self.believed, (self.plant.m, self.plant.l, self.plant.g))
+                     if self.tutor == "energy" and b != t]
+            name += f" [{', '.join([f'{self.tutor} tutor', *wrong])}]"
         return f"{name} ω={self.omega:g}" if self.agent == "pctql" else name
 
 
@@ -166,8 +168,17 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     rng = session_rng(seed, session) if rng is None else rng
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
+    fp, ip = kernel_parameters(setup, first_episode)
+    kernel.train_session(q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
+                         grid.actions_lut, fp, ip, rng, out.j, out.tutor_fraction, out.goal, out.settling)
+    return out
+
+
+def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's two parameter arrays for a set-up, every entry by name."""
+    p = setup.plant
     m_, l_, g_ = setup.believed
-    fp, ip = kernel.pack(
+    return kernel.pack(
         {"m": p.m, "l": p.l, "g": p.g, "dt": p.dt, "max_speed": p.max_speed, "max_torque": p.max_torque,
          "theta0": p.theta0, "theta_dot0": p.theta_dot0, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
          "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": setup.beta if setup.agent == "pctql" else 1.0,
@@ -179,6 +190,3 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
          "reward": kernel.REWARDS[setup.reward.name], "integrator": p.integrator_code,
          "tutor": kernel.TUTORS[setup.tutor], "n_minus": setup.n_minus, "steps": setup.steps,
          "first_episode": first_episode})
-    kernel.train_session(q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
-                         grid.actions_lut, fp, ip, rng, out.j, out.tutor_fraction, out.goal, out.settling)
-    return out

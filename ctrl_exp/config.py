@@ -112,8 +112,8 @@ def build_setup(c: dict) -> Setup:
     plant = Pendulum(**env)
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
-    energy = method == "energy"
-    inner = tutor.get("inner", "gain") if energy else method  # the energy tutor's -K x near the top
+    energy = method in ("energy", "near_top")
+    inner = tutor.get("inner", "gain") if energy else method  # the -K x near the top of these two
     k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     extra = {}
     if energy:
@@ -121,7 +121,7 @@ def build_setup(c: dict) -> Setup:
         check(isinstance(model, dict) and set(model) <= {"m", "l", "g"}, "tutor.model", model,
               "a mapping with keys among ['g', 'l', 'm'] (null: the plant's value)")
         believed = tuple(getattr(plant, n) if model.get(n) is None else model[n] for n in ("m", "l", "g"))
-        extra = {"tutor": "energy", "switch_angle": tutor.get("switch_angle", 0.5),
+        extra = {"tutor": method, "switch_angle": tutor.get("switch_angle", 0.5),
                  "pump_gain": tutor.get("pump_gain"), "model": believed}
     return Setup(learner=c["learner"]["name"], **extra,
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,

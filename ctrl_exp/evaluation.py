@@ -73,3 +73,20 @@ def rollouts(setup: Setup, q: np.ndarray, setups: np.ndarray, trajectory: bool =
                            p.integrator_code, p.g, p.dt, p.max_speed, p.max_torque, setup.steps,
                            setup.eta, setup.n_minus, k_g, e_g, goal, traj)
     return k_g, e_g / p.x_max, goal, (traj if trajectory else None)
+
+
+def tutor_competence(setup: Setup, setups: np.ndarray):
+    """The tutor alone (its nominal action: no exploration, no learning) from each row of setups, as
+    ``rollouts`` does for a learned policy: (k_g, e_g / x_max, goal). It depends on the set-up only, not
+    on a session: one evaluation per set-up tells how good the tutor is on its own."""
+    from .agents import kernel_parameters
+
+    grid, p = setup.grid, setup.plant
+    fp, _ = kernel_parameters(setup)
+    n = setups.shape[0]
+    k_g, e_g, goal = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=np.bool_)
+    kernel.tutor_rollouts(grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
+                          grid.actions_lut, fp, kernel.TUTORS[setup.tutor], p.integrator_code,
+                          np.ascontiguousarray(setups, dtype=float), setup.steps, setup.eta, setup.n_minus,
+                          k_g, e_g, goal)
+    return k_g, e_g / p.x_max, goal

@@ -109,7 +109,7 @@ INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps"
 SCHEMES = {"none": 0, "state": 1, "probabilistic": 2}  # when the tutor acts: never, max Q <= 0, 1 - beta
 AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}  # the paper's names of the three schemes
 LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
-TUTORS = {"linear": 0, "energy": 1}
+TUTORS = {"linear": 0, "energy": 1, "near_top": 2}  # near_top: -K x within switch_angle of the top, 0 elsewhere
 
 
 def pack(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -124,10 +124,13 @@ def pack(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def tutor_torque(fp, tutor, th_w, theta_dot):
-    """The tutor's continuous torque: linear feedback -K x, or energy pumping far from the top (torque sign
-    (E* - E) theta_dot, saturated; or a gain times it) and -K x within switch_angle of it."""
+    """The tutor's continuous torque: linear feedback -K x; or within switch_angle of the top -K x, and
+    farther away energy pumping (torque sign (E* - E) theta_dot, saturated; or a gain times it) or nothing
+    (near_top)."""
     if tutor == 0 or abs(th_w) <= fp[F_SWITCH_ANGLE]:
         return -(fp[F_K_THETA] * th_w + fp[F_K_THETA_DOT] * theta_dot)
+    if tutor == 2:
+        return 0.0
     m, l, g = fp[F_MODEL_M], fp[F_MODEL_L], fp[F_MODEL_G]
     short = m * g * l / 2 - (0.5 * (m * l * l / 3) * theta_dot * theta_dot + m * g * l / 2 * math.cos(th_w))
     if fp[F_PUMP_GAIN] > 0:
@@ -267,6 +270,36 @@ def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, set
             norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
         if record and i == 0:
             trajectory[steps, 0], trajectory[steps, 1], trajectory[steps, 2] = th_w, theta_dot, np.nan
+        k_g = steps + 1
+        while k_g > 0 and norms[k_g - 1] <= eta:
+            k_g -= 1
+        if k_g <= n_minus:
+            k_out[i] = k_g
+            e_out[i] = norms[k_g:].mean()
+            goal_out[i] = True
+        else:
+            k_out[i] = -1
+            e_out[i] = np.nan
+            goal_out[i] = False
+
+
+@njit(cache=CACHE, error_model="numpy")
+def tutor_rollouts(angles, angle_lut, velocities, velocity_lut, actions, action_lut, fp, tutor, integrator, setups,
+                   steps, eta, n_minus, k_out, e_out, goal_out):
+    """The tutor alone (its nominal action, no exploration) from each set-up row (m, l, theta0, theta_dot0):
+    the same settling step, steady-state error and goal as ``greedy_rollouts``. The tutor keeps its own
+    model and gain; the plant's m and l are the row's."""
+    norms = np.empty(steps + 1)
+    g, dt, max_speed, max_torque = fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
+    for i in range(setups.shape[0]):
+        m, l, theta, theta_dot = setups[i, 0], setups[i, 1], setups[i, 2], setups[i, 3]
+        th_w = wrap(theta)
+        norms[0] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
+        for k in range(steps):
+            a = nearest(actions, action_lut, tutor_torque(fp, tutor, th_w, theta_dot))
+            theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque, integrator)
+            th_w = wrap(theta)
+            norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
         k_g = steps + 1
         while k_g > 0 and norms[k_g - 1] <= eta:
             k_g -= 1

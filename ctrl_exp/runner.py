@@ -27,7 +27,7 @@ from . import metrics, store
 from .agents import Setup, session_rng, train
 from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
-from .evaluation import nominal_setup, robustness_design, rollouts
+from .evaluation import nominal_setup, robustness_design, rollouts, tutor_competence
 
 PACKAGES = ("ctrl-exp", "numpy", "numba", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf", "joblib",
             "pyDOE2")
@@ -122,7 +122,14 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[
         "theta_dot": np.concatenate([o.trajectory[:, 1] for o in outs]),
         "u": np.concatenate([o.trajectory[:, 2] for o in outs]),
     })
-    return {"episodes": episodes, "control": control, "trajectories": trajectories}
+    out = {"episodes": episodes, "control": control, "trajectories": trajectories}
+    if setup.agent != "ql":  # how good the tutor is alone: once per set-up (it has no session)
+        tk, te, tg = tutor_competence(setup, rows)
+        out["tutor"] = pa.table({
+            "setup": pa.array(ids, pa.string()), "m": rows[:, 0], "l": rows[:, 1], "theta0": rows[:, 2],
+            "theta_dot0": rows[:, 3], "k_g": _nullable(tk.astype(np.int32), tk < 0, pa.int32()),
+            "e_g_over_xmax": _nullable(te, tk < 0, pa.float64()), "goal": tg})
+    return out
 
 
 def _git_commit() -> str:

@@ -50,8 +50,9 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
     if setup.agent != "ql":
         d["tutor"] = {"k": list(setup.k), "eps_c": setup.eps_c}
         if setup.tutor != "linear":  # only new components add keys: the paper's set-ups keep their identity
-            d["tutor"].update(kind=setup.tutor, switch_angle=setup.switch_angle, pump_gain=setup.pump_gain,
-                              model=list(setup.believed))
+            d["tutor"].update(kind=setup.tutor, switch_angle=setup.switch_angle)
+            if setup.tutor == "energy":
+                d["tutor"].update(pump_gain=setup.pump_gain, model=list(setup.believed))
     if setup.learner != "q":
         d["learner"] = setup.learner
     if setup.agent == "pctql":

@@ -35,6 +35,8 @@ def tutor_torque(setup, theta, theta_dot):
     w = wrap(theta)
     if setup.tutor == "linear" or abs(w) <= setup.switch_angle:
         return -(setup.k[0] * w + setup.k[1] * theta_dot)
+    if setup.tutor == "near_top":
+        return 0.0
     m, l, g = setup.believed
     upright = m * g * l / 2
     energy = 0.5 * (m * l * l / 3) * theta_dot * theta_dot + m * g * l / 2 * math.cos(w)

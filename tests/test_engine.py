@@ -387,3 +387,27 @@ def test_energy_pumping_by_hand():
 def test_energy_tutor_bad_input(kwargs, name):
     with pytest.raises(ConfigError, match=f"^{name}="):
         Setup(agent="ctql", tutor="energy", **kwargs)
+
+
+@pytest.mark.parametrize("tutor", list(kernel.TUTORS))
+def test_tutor_rollouts_equal_a_plain_python_rollout(tutor):
+    """The compiled tutor-alone rollout against reference.tutor_torque and the Python plant, on design rows
+    with perturbed m and l (the tutor keeps its own model)."""
+    from ctrl_exp.evaluation import tutor_competence
+    setup = Setup(agent="ctql", tutor=tutor, steps=120, n_minus=100,
+                  model=(1.0, 1.3, 10.0) if tutor == "energy" else None)
+    rows = np.vstack([nominal_setup(setup), robustness_design(6, 3, setup.plant)])
+    k_g, e_g, goal = tutor_competence(setup, rows)
+    grid = setup.grid
+    for i, (m, l, th, thd) in enumerate(rows):
+        plant = Pendulum(m=m, l=l)
+        norms = [np.hypot(reference.wrap(th), thd)]
+        for _ in range(setup.steps):
+            a = reference.nearest(list(grid.actions), reference.tutor_torque(setup, th, thd))
+            th, thd = plant.step(th, thd, grid.actions[a])
+            norms.append(np.hypot(reference.wrap(th), thd))
+        k = metrics.settling_step(np.array(norms), setup.eta, setup.n_minus)
+        assert goal[i] == (k is not None)
+        if k is not None:
+            assert k_g[i] == k  # the mean's summation order may differ in the last bit
+            assert np.isclose(e_g[i], metrics.steady_state_error(np.array(norms), k) / setup.plant.x_max, rtol=1e-12)

@@ -114,3 +114,60 @@ def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFram
         out.loc[idx, "p_holm"] = stats.holm(out.loc[idx, "p_welch"].to_numpy())
     out["significant"] = out["p_welch"] < stats.ALPHA
     return out
+
+
+def tutor_description(sd: SetupData) -> str:
+    t = sd.meta["identity"].get("tutor") or {}
+    kind = t.get("kind", "linear")
+    text = f"{kind}, K = [{', '.join(f'{v:.3g}' for v in t.get('k', []))}]"
+    if kind != "linear":
+        text += f", switch {t.get('switch_angle'):g} rad"
+    if kind == "energy":
+        plant = sd.meta["identity"]["plant"]
+        wrong = [f"{n} = {b:g}" for n, b in zip("mlg", t.get("model", [])) if b != plant[n]]
+        text += f", pumping {'bang-bang' if not t.get('pump_gain') else 'gain ' + format(t['pump_gain'], 'g')}"
+        text += f", believes {', '.join(wrong)}" if wrong else ""
+    return text
+
+
+def tutor_competence(setups: list[SetupData]) -> pd.DataFrame:
+    """Per tutored set-up: how often the tutor alone reaches the goal (nominal start; all rows: nominal and
+    the robustness design) and its k_g, e_g from the nominal start."""
+    rows = []
+    for sd in setups:
+        if sd.tutor is None or sd.meta["agent"] == "ql":
+            continue
+        t = sd.tutor
+        nominal = t[t.setup == "nominal"].iloc[0]
+        rows.append({"key": sd.key, "label": sd.label, "reward": sd.reward, "integrator": sd.meta["integrator"],
+                     "tutor": tutor_description(sd), "nominal_goal": bool(nominal.goal),
+                     "competence": float(t.goal.mean()), "rows": len(t),
+                     "k_g": float(nominal.k_g) if nominal.goal else math.nan,
+                     "e_g": float(nominal.e_g_over_xmax) if nominal.goal else math.nan})
+    return pd.DataFrame(rows)
+
+
+def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence: pd.DataFrame,
+                  columns=("E_t", "J_avg")) -> pd.DataFrame:
+    """Set-up minus its QL baseline in each metric (mean difference over sessions, 95% stratified bootstrap
+    interval), beside the tutor's competence: the table behind the tutor-study figure."""
+    rows = []
+    by_key = {sd.key: sd for sd in setups}
+    for c in competence.itertuples():
+        sd = by_key[c.key]
+        base = baseline_of(sd, setups)
+        if base is None:
+            continue
+        mine, theirs = per_session[per_session.key == sd.key], per_session[per_session.key == base.key]
+        for col in columns:
+            x, y = mine[col].to_numpy(float), theirs[col].to_numpy(float)
+            xc, yc = stats.clean(x), stats.clean(y)
+            diff = float(xc.mean() - yc.mean()) if len(xc) and len(yc) else math.nan
+            lo, hi, why = stats.bootstrap_interval(lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis),
+                                                   x, y, n_resamples=2000, vectorized=True)
+            rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "reward": sd.reward,
+                         "integrator": c.integrator, "tutor": c.tutor, "competence": c.competence,
+                         "nominal_goal": c.nominal_goal, "metric": col, "diff": diff, "ci_low": lo, "ci_high": hi,
+                         "n": len(xc), "n_ql": len(yc), "censored": int(np.isnan(x).sum()),
+                         "censored_ql": int(np.isnan(y).sum()), "note": why or ""})
+    return pd.DataFrame(rows)

@@ -185,3 +185,37 @@ def trajectories(setups, state: list[str] | None = None) -> str:
     fig.suptitle("nominal greedy rollout of session 0's learned policy", fontsize=10)
     fig.tight_layout()
     return png(fig)
+
+
+def tutor_study(effects: pd.DataFrame) -> str | None:
+    """Set-up minus QL against how often the tutor alone reaches the goal: one panel per metric; colour: the
+    scheme (and omega), marker: the integrator."""
+    import matplotlib.pyplot as plt
+    if effects.empty or effects.tutor.nunique() < 2:
+        return None
+    metrics_ = list(dict.fromkeys(effects.metric))
+    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.5 * len(metrics_), 4.2), squeeze=False)
+    markers = {"semi_implicit": "o", "euler": "s"}
+    groups = sorted({(r.agent, r.label.split(" [")[0]) for r in effects.itertuples()}, key=lambda g: g[1])
+    import seaborn as sns
+    palette = dict(zip([g[1] for g in groups], sns.color_palette("tab10", max(3, len(groups)))))
+    for ax, metric in zip(axes[0], metrics_):
+        part = effects[effects.metric == metric]
+        for r in part.itertuples():
+            if np.isnan(r.diff):
+                continue
+            name = r.label.split(" [")[0]
+            lo = r.diff - (r.ci_low if not np.isnan(r.ci_low) else r.diff)
+            hi = (r.ci_high if not np.isnan(r.ci_high) else r.diff) - r.diff
+            ax.errorbar([100 * r.competence], [r.diff], yerr=[[lo], [hi]], fmt=markers.get(r.integrator, "^"),
+                        color=palette[name], capsize=3, ms=6, alpha=0.85)
+        ax.axhline(0, color="#999", lw=0.8, ls="--")
+        m = METRIC[metric]
+        ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
+        ax.set_ylabel(f"{m.label} minus QL [{m.unit}]")
+        ax.set_title(f"{m.label}: set-up minus QL ({m.better} is better), 95% bootstrap interval", fontsize=9)
+    handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
+    handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=i) for i, mk in markers.items()]
+    axes[0][-1].legend(handles=handles, **LEGEND)
+    fig.tight_layout()
+    return png(fig)

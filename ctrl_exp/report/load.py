@@ -31,6 +31,7 @@ class SetupData:
     episodes: pd.DataFrame
     control: pd.DataFrame
     trajectories: pd.DataFrame
+    tutor: pd.DataFrame | None = None  # the tutor alone from the nominal start and the design (tutored set-ups)
     label: str = field(default="")  # unique in the report: the stored label, plus what sets it apart
 
     def __post_init__(self):
@@ -85,7 +86,8 @@ def _read(d: Path) -> SetupData:
             raise StoreError(d / f"{name}.parquet", (f"lacks the columns {absent}" if absent else "has no rows")
                              + "; delete the set-up folder or rerun it with force=true")
         tables[name] = t
-    return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"])
+    tutor = store.read_table(d, "tutor").to_pandas() if (d / "tutor.parquet").is_file() else None
+    return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"], tutor)
 
 
 def load(results_dir, select=None) -> tuple[list[SetupData], list[tuple[str, str]]]:
