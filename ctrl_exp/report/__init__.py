@@ -18,7 +18,7 @@ from .. import stats
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
 from . import figures as fg
-from .analysis import METRICS, session_metrics, summarise
+from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
 from .html import atomic_write, env, fmt, prepare_dir, write_index
 from .load import SetupData, load, matches, patterns
 
@@ -62,7 +62,7 @@ def _setup_rows(setups):
                      "episodes": m["episodes"], "steps": m["steps"], "seed": m["seed"],
                      "integrator": m["integrator"], "k": ", ".join(f"{v:.4g}" for v in m["tutor_k"]),
                      "beta": fmt(m["beta"], 4) if m["beta"] is not None else "n/a (state rule)",
-                     "robustness": m["robustness_setups"], "commit": str(m["git_commit"])[:12]})
+                     "robustness": m["robustness_setups"]})
     return rows
 
 
@@ -160,7 +160,12 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         shown = [sd for sd in setups if matches(sd.key, curves)]
         check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
     claims, claims_frame = claim_tables(setups, per_session)
+    competence = tutor_competence(setups)
+    effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
     figures = [(caption, src) for caption, f in FIGURES if (src := f(shown, setups, summary)) is not None]
+    study = fg.tutor_study(effects) if len(effects) else None
+    if study:
+        figures.insert(0, ("Tutor study: what a tutor changes against how good it is alone", study))
     headline = []
     for reward in fg.rewards(setups):
         part = summary[summary.reward == reward]
@@ -184,13 +189,16 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
-        headline=headline, tables=tables, claims=claims, figures=figures, censored=censored, alpha=stats.ALPHA,
+        headline=headline, tables=tables, claims=claims, competence=competence.to_dict("records"),
+        effects=effects.to_dict("records"), figures=figures, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
         n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],
-        commits=sorted({str(sd.meta["git_commit"]) for sd in setups}))
+        # the package version, not the git commit: a commit cannot name itself in the store it hashes (DVC)
+        code=sorted({str(sd.meta["versions"].get("ctrl-exp", "unknown")) for sd in setups}))
     prepare_dir(report_dir)
     out_dir = prepare_dir(report_dir / name)
-    for table, stem in ((summary, "summary"), (per_session, "session_metrics"), (claims_frame, "claims")):
+    for table, stem in ((summary, "summary"), (per_session, "session_metrics"), (claims_frame, "claims"),
+                         (competence, "tutor_competence"), (effects, "tutor_effects")):
         atomic_write(out_dir / f"{stem}.csv", lambda f, t=table: t.to_csv(f, index=False))
         atomic_write(out_dir / f"{stem}.parquet", lambda f, t=table: t.to_parquet(f, index=False))
     page = report_dir / f"{name}.html"
