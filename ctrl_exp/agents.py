@@ -85,11 +85,18 @@ class Setup:
     switch_angle: float = 0.5  # energy tutor: |theta| within which -K x acts [rad]
     pump_gain: float | None = None  # energy tutor: None = bang-bang, else u = gain (E* - E) theta_dot, saturated
     model: tuple[float, float, float] | None = None  # energy tutor's belief (m, l, g); None = the plant's
+    tutor_action: str = "nearest"  # nearest: the grid torque nearest to v(x); continuous: v(x) saturated, applied
+    state_threshold: float = 0.0  # CTQL: the RL policy where max_u Q(x, u) > this
+    q_init: float = 0.0  # every Q-value at the start of a session
 
     def __post_init__(self):
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
         check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
         check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")
+        check(self.tutor_action in ("nearest", "continuous"), "tutor.action", self.tutor_action,
+              "nearest or continuous")
+        number("agent.state_threshold", self.state_threshold)
+        number("learning.q_init", self.q_init)
         if self.tutor != "linear":
             check(0 < number("tutor.switch_angle", self.switch_angle) <= math.pi, "tutor.switch_angle",
                   self.switch_angle, "an angle in (0, pi] rad")
@@ -164,7 +171,7 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     progress bar): chunks run in order with the same q and rng give the same bits as one call."""
     grid, p = setup.grid, setup.plant
     n = setup.episodes if episodes is None else episodes
-    q = np.zeros((grid.shape[0] * grid.shape[1], grid.shape[2])) if q is None else q
+    q = np.full((grid.shape[0] * grid.shape[1], grid.shape[2]), float(setup.q_init)) if q is None else q
     rng = session_rng(seed, session) if rng is None else rng
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
@@ -185,8 +192,9 @@ def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray,
          "k_theta": setup.k[0], "k_theta_dot": setup.k[1], "velocity_weight": setup.reward.velocity_weight,
          "torque_weight": setup.reward.torque_weight, "prize": setup.reward.prize,
          "prize_radius": setup.reward.prize_radius, "eta": setup.eta, "switch_angle": setup.switch_angle,
-         "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_},
+         "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_,
+         "state_threshold": setup.state_threshold},
         {"scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
          "reward": kernel.REWARDS[setup.reward.name], "integrator": p.integrator_code,
          "tutor": kernel.TUTORS[setup.tutor], "n_minus": setup.n_minus, "steps": setup.steps,
-         "first_episode": first_episode})
+         "first_episode": first_episode, "continuous_tutor": int(setup.tutor_action == "continuous")})

@@ -31,13 +31,14 @@ GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config 
 TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed", "results_dir",
              "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid", "cell"}
 SECTIONS = {
-    "agent": ({"name", "eps_rl"}, {"name", "eps_rl"}),
+    "agent": ({"name", "eps_rl", "state_threshold"}, {"name", "eps_rl"}),
     "learner": ({"name"}, {"name"}),
-    "learning": ({"gamma", "alpha_scale"}, {"gamma", "alpha_scale"}),
+    "learning": ({"gamma", "alpha_scale", "q_init"}, {"gamma", "alpha_scale"}),
     "metrics": ({"eta_fraction", "n_minus"}, {"eta_fraction", "n_minus"}),
     "robustness": ({"setups", "seed", "perturbation"}, {"setups", "seed", "perturbation"}),
     "discretization": ({"angles", "velocities", "actions"}, set()),
-    "tutor": ({"method", "k", "poles", "q", "r", "eps_c", "inner", "switch_angle", "pump_gain", "model"}, {"eps_c"}),
+    "tutor": ({"method", "k", "poles", "q", "r", "eps_c", "inner", "switch_angle", "pump_gain", "model",
+               "action"}, {"eps_c"}),
     "env": ({f.name for f in dataclasses.fields(Pendulum)}, set()),
     "reward": ({f.name for f in dataclasses.fields(Reward)}, {"name"}),
 }
@@ -123,7 +124,8 @@ def build_setup(c: dict) -> Setup:
         believed = tuple(getattr(plant, n) if model.get(n) is None else model[n] for n in ("m", "l", "g"))
         extra = {"tutor": method, "switch_angle": tutor.get("switch_angle", 0.5),
                  "pump_gain": tutor.get("pump_gain"), "model": believed}
-    return Setup(learner=c["learner"]["name"], **extra,
+    return Setup(learner=c["learner"]["name"], **extra, tutor_action=tutor.get("action", "nearest"),
+        state_threshold=agent.get("state_threshold", 0.0), q_init=c["learning"].get("q_init", 0.0),
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
         grid=_grid(c.get("discretization")), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
         eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],

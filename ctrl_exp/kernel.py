@@ -99,12 +99,14 @@ def argmax_row(q, s):
 # ---- named parameters of a session: one float array and one int array, packed by name only -------------
 FLOATS = ("m", "l", "g", "dt", "max_speed", "max_torque", "theta0", "theta_dot0", "gamma", "alpha_scale", "eps_rl",
           "eps_c", "beta", "k_theta", "k_theta_dot", "velocity_weight", "torque_weight", "prize", "prize_radius",
-          "eta", "switch_angle", "pump_gain", "model_m", "model_l", "model_g")
-INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps", "first_episode")
+          "eta", "switch_angle", "pump_gain", "model_m", "model_l", "model_g", "state_threshold")
+INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps", "first_episode",
+        "continuous_tutor")
 (F_M, F_L, F_G, F_DT, F_MAX_SPEED, F_MAX_TORQUE, F_THETA0, F_THETA_DOT0, F_GAMMA, F_ALPHA_SCALE, F_EPS_RL, F_EPS_C,
  F_BETA, F_K_THETA, F_K_THETA_DOT, F_VELOCITY_WEIGHT, F_TORQUE_WEIGHT, F_PRIZE, F_PRIZE_RADIUS, F_ETA,
- F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M, F_MODEL_L, F_MODEL_G) = range(len(FLOATS))
-(I_SCHEME, I_LEARNER, I_REWARD, I_INTEGRATOR, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE) = range(len(INTS))
+ F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M, F_MODEL_L, F_MODEL_G, F_STATE_THRESHOLD) = range(len(FLOATS))
+(I_SCHEME, I_LEARNER, I_REWARD, I_INTEGRATOR, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
+ I_CONTINUOUS_TUTOR) = range(len(INTS))
 
 SCHEMES = {"none": 0, "state": 1, "probabilistic": 2}  # when the tutor acts: never, max Q <= 0, 1 - beta
 AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}  # the paper's names of the three schemes
@@ -139,21 +141,28 @@ def tutor_torque(fp, tutor, th_w, theta_dot):
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng):
-    """The behaviour policy: (action index, whether the tutor chose it). Draws: pCTQL's zeta, then the
-    chosen policy's epsilon, then a uniform action when it explores."""
+def choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions, action_lut, rng):
+    """The behaviour policy: (action index credited, whether the tutor chose it, torque applied). Draws:
+    pCTQL's zeta, then the chosen policy's epsilon, then a uniform action when it explores. The torque is
+    the action's, or (continuous) the tutor's own saturated torque while its nearest index is credited."""
     use_tutor = False
     if scheme == 1:
-        use_tutor = not (q[s, best[s]] > 0.0)
+        use_tutor = not (q[s, best[s]] > fp[F_STATE_THRESHOLD])
     elif scheme == 2:
         use_tutor = not (rng.random() < fp[F_BETA])
     if use_tutor:
         if rng.random() < fp[F_EPS_C]:
-            return int(rng.random() * actions.shape[0]), True
-        return nearest(actions, action_lut, tutor_torque(fp, tutor, th_w, theta_dot)), True
+            a = int(rng.random() * actions.shape[0])
+            return a, True, actions[a]
+        v = tutor_torque(fp, tutor, th_w, theta_dot)
+        a = nearest(actions, action_lut, v)
+        if continuous == 1:
+            return a, True, min(max(v, -fp[F_MAX_TORQUE]), fp[F_MAX_TORQUE])
+        return a, True, actions[a]
     if rng.random() < fp[F_EPS_RL]:
-        return int(rng.random() * actions.shape[0]), False
-    return best[s], False
+        a = int(rng.random() * actions.shape[0])
+        return a, False, actions[a]
+    return best[s], False, actions[best[s]]
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -169,6 +178,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
     """
     scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
     integrator, n_minus, steps, first_episode = ip[I_INTEGRATOR], ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
+    continuous = ip[I_CONTINUOUS_TUTOR]
     m, l, g, dt, max_speed, max_torque = fp[F_M], fp[F_L], fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
     gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
     velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
@@ -189,15 +199,16 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         d_prev = th_w * th_w + velocity_weight * theta_dot * theta_dot  # distance reward's d(x_k)
         if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
             last_out = 0
-        a, by_tutor = 0, False
+        a, by_tutor, u = 0, False, 0.0
         if learner == 1:  # SARSA: the first action before the loop, each next one at the end of a step
-            a, by_tutor = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng)
+            a, by_tutor, u = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions,
+                                    action_lut, rng)
         for k in range(steps):
             if learner != 1:
-                a, by_tutor = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, actions, action_lut, rng)
+                a, by_tutor, u = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions,
+                                        action_lut, rng)
             if by_tutor:
                 tutor_steps += 1
-            u = actions[a]
             theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
             th_w = wrap(theta)
             norm = math.sqrt(th_w * th_w + theta_dot * theta_dot)
@@ -215,8 +226,8 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
             if learner == 0:
                 target = r + gamma * q[s_next, best[s_next]]
             elif learner == 1:
-                a_next, tutor_next = choose(q, best, s_next, th_w, theta_dot, fp, scheme, tutor, actions,
-                                            action_lut, rng)
+                a_next, tutor_next, u_next = choose(q, best, s_next, th_w, theta_dot, fp, scheme, tutor,
+                                                    continuous, actions, action_lut, rng)
                 target = r + gamma * q[s_next, a_next]
             else:
                 mean = 0.0
@@ -234,7 +245,7 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
             elif new > q[s, b] or (new == q[s, b] and a < b):
                 best[s] = a
             if learner == 1:
-                a, by_tutor = a_next, tutor_next
+                a, by_tutor, u = a_next, tutor_next, u_next
             s = s_next
             total += r
         j_out[e] = total

@@ -55,6 +55,13 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
                 d["tutor"].update(pump_gain=setup.pump_gain, model=list(setup.believed))
     if setup.learner != "q":
         d["learner"] = setup.learner
+    # the ablation's switches: in the identity only when not the paper's, so the paper's keys stay
+    if setup.agent != "ql" and setup.tutor_action != "nearest":
+        d["tutor"]["action"] = setup.tutor_action
+    if setup.agent == "ctql" and setup.state_threshold != 0.0:
+        d["state_threshold"] = setup.state_threshold
+    if setup.q_init != 0.0:
+        d["q_init"] = setup.q_init
     if setup.agent == "pctql":
         d["omega"] = setup.omega
     return d

@@ -54,7 +54,7 @@ def session(setup, rng):
     q = {}
 
     def row(s):
-        return q.setdefault(s, [0.0] * n_a)
+        return q.setdefault(s, [float(setup.q_init)] * n_a)
 
     beta = 1.0 - setup.omega / (1.0 - setup.eps_c)
     eta = setup.eta_fraction * math.hypot(math.pi, p.max_speed)
@@ -64,15 +64,21 @@ def session(setup, rng):
         if setup.agent == "ql":
             tutor = False
         elif setup.agent == "ctql":
-            tutor = not max(row(s)) > 0
+            tutor = not max(row(s)) > setup.state_threshold
         else:
             tutor = not rng.random() < beta
         eps = setup.eps_c if tutor else setup.eps_rl
         if rng.random() < eps:
-            return int(rng.random() * n_a), tutor
+            a = int(rng.random() * n_a)
+            return a, tutor, actions[a]
         if tutor:
-            return nearest(actions, tutor_torque(setup, theta, theta_dot)), True
-        return argmax(row(s)), False
+            v = tutor_torque(setup, theta, theta_dot)
+            a = nearest(actions, v)
+            if setup.tutor_action == "continuous":
+                return a, True, min(max(v, -p.max_torque), p.max_torque)
+            return a, True, actions[a]
+        a = argmax(row(s))
+        return a, False, actions[a]
 
     episodes = []
     for e in range(setup.episodes):
@@ -81,13 +87,12 @@ def session(setup, rng):
         states = [(wrap(theta), theta_dot)]
         total, tutor_steps = 0.0, 0
         if setup.learner == "sarsa":
-            a, tutor = behaviour(cell(angles, velocities, theta, theta_dot), theta, theta_dot)
+            a, tutor, u = behaviour(cell(angles, velocities, theta, theta_dot), theta, theta_dot)
         for _ in range(setup.steps):
             s = cell(angles, velocities, theta, theta_dot)
             if setup.learner != "sarsa":
-                a, tutor = behaviour(s, theta, theta_dot)
+                a, tutor, u = behaviour(s, theta, theta_dot)
             tutor_steps += tutor
-            u = actions[a]
             # Gym's pendulum
             uc = min(max(u, -p.max_torque), p.max_torque)
             new_theta_dot = theta_dot + (3 * p.g / (2 * p.l) * math.sin(theta) + 3.0 / (p.m * p.l**2) * uc) * p.dt
@@ -112,14 +117,14 @@ def session(setup, rng):
             if setup.learner == "q":
                 target = r + setup.gamma * max(row(s2))
             elif setup.learner == "sarsa":
-                a2, tutor2 = behaviour(s2, theta, theta_dot)
+                a2, tutor2, u2 = behaviour(s2, theta, theta_dot)
                 target = r + setup.gamma * row(s2)[a2]
             else:  # expected SARSA under the epsilon-greedy RL policy
                 target = r + setup.gamma * ((1.0 - setup.eps_rl) * max(row(s2))
                                             + setup.eps_rl * (sum(row(s2)) / n_a))
             row(s)[a] = (1.0 - alpha) * row(s)[a] + alpha * target
             if setup.learner == "sarsa":
-                a, tutor = a2, tutor2
+                a, tutor, u = a2, tutor2, u2
             total += r
         # goal condition: some k_bar <= n_minus after which every state stays within eta
         k_bar = len(states)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ctrl_exp import kernel, metrics
-from ctrl_exp.agents import Reward, Setup, beta_from_omega, session_rng, train
+from ctrl_exp.agents import Reward, Setup, beta_from_omega, kernel_parameters, session_rng, train
 from ctrl_exp.errors import ConfigError
 from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
 from ctrl_exp.grid import Grid
@@ -322,7 +322,7 @@ def test_energy_tutor_swings_up_on_gymnasium_and_holds():
     grid = Grid.paper()
     for kind, expect in (("energy", True), ("linear", False)):
         setup = Setup(agent="ctql", tutor=kind)
-        fp, _ = kernel.pack(*_packed(setup))
+        fp, _ = kernel_parameters(setup)
         env = gym.make("Pendulum-v1").unwrapped
         env.reset(seed=0)
         env.state = np.array([np.pi, 0.0])
@@ -342,26 +342,12 @@ def test_energy_tutor_swings_up_on_gymnasium_and_holds():
             assert max(norms[-100:]) <= setup.eta  # holds the top
 
 
-def _packed(setup):
-    """The float and int parameters as agents.train packs them (read back from a 1-episode call)."""
-    p = setup.plant
-    m, l, g = setup.believed
-    floats = {"m": p.m, "l": p.l, "g": p.g, "dt": p.dt, "max_speed": p.max_speed, "max_torque": p.max_torque,
-              "theta0": p.theta0, "theta_dot0": p.theta_dot0, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
-              "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": 1.0, "k_theta": setup.k[0],
-              "k_theta_dot": setup.k[1], "velocity_weight": 0.1, "torque_weight": 0.001, "prize": 5.0,
-              "prize_radius": 0.05, "eta": setup.eta, "switch_angle": setup.switch_angle,
-              "pump_gain": setup.pump_gain or 0.0, "model_m": m, "model_l": l, "model_g": g}
-    ints = {n: 0 for n in kernel.INTS}
-    return floats, ints
-
-
 def test_energy_pumping_by_hand():
     """From rest at the bottom the energy is short and theta_dot = 0: full positive torque. One step by hand
     (Gym's integrator): theta_dot = (15 sin(pi) + 3 * 2) * 0.05 = 0.3, theta = pi + 0.015; the energy
     E = (1/6) theta_dot^2 + 5 cos(theta) rises from -5 to 0.015 - 5 cos(0.015); and it keeps rising while pumping."""
     setup = Setup(agent="ctql", tutor="energy")
-    fp, _ = kernel.pack(*_packed(setup))
+    fp, _ = kernel_parameters(setup)
     p = setup.plant
     assert kernel.tutor_torque(fp, 1, np.pi - 2 * np.pi, 0.0) == 2.0
     th, thd = p.step(np.pi, 0.0, 2.0)
@@ -411,3 +397,27 @@ def test_tutor_rollouts_equal_a_plain_python_rollout(tutor):
         if k is not None:
             assert k_g[i] == k  # the mean's summation order may differ in the last bit
             assert np.isclose(e_g[i], metrics.steady_state_error(np.array(norms), k) / setup.plant.x_max, rtol=1e-12)
+
+
+@pytest.mark.parametrize("switch", [{"tutor_action": "continuous"}, {"state_threshold": 0.5},
+                                    {"q_init": 1.0}, {"q_init": -0.5, "tutor_action": "continuous"}])
+@pytest.mark.parametrize("agent", ["ctql", "pctql"])
+@pytest.mark.parametrize("reward", list(kernel.REWARDS))
+def test_ablation_switches_equal_the_reference(switch, agent, reward):
+    setup = Setup(agent=agent, omega=0.3, reward=Reward(reward), **switch, **SMALL)
+    fast = train(setup, seed=5, session=2)
+    episodes, q = reference.session(setup, session_rng(5, 2))
+    assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+    q_ref = np.full(fast.q.shape, setup.q_init)
+    for (i, v), row in q.items():
+        q_ref[i, v] = row
+    assert np.array_equal(fast.q, q_ref)
+
+
+def test_continuous_tutor_applies_its_own_torque():
+    """With the continuous tutor action the plant gets v(x) saturated, not the nearest grid torque: the
+    sessions differ, while the credited index is the same nearest one."""
+    near_top = Pendulum(theta0=0.3)  # where -K x lies inside the torque bounds, between grid torques
+    a = train(Setup(agent="ctql", plant=near_top, **SMALL), seed=0, session=0)
+    b = train(Setup(agent="ctql", plant=near_top, tutor_action="continuous", **SMALL), seed=0, session=0)
+    assert not np.array_equal(a.j, b.j)
