@@ -28,17 +28,15 @@ SLURM_DIR = Path(__file__).resolve().parent / "slurm"
 PARTITION = "ctrlexp"
 DAEMONS = ("munged", "mariadbd", "slurmdbd", "slurmctld", "slurmd")
 SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false"]
-RESULT_FILES = {"config.yaml", "episodes.parquet", "control.parquet", "trajectories.parquet", "q_tables.npy"}
-SETUP_FILES = RESULT_FILES | {"meta.json"}
 PATH = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])  # the daemons live in sbin
 MISSING = [c for c in (*DAEMONS, "mungekey", "sbatch", "sacct", "scancel", "sinfo") if not shutil.which(c, path=PATH)]
 
-pytestmark = [
-    pytest.mark.slurm,
-    pytest.mark.skipif(bool(MISSING), reason=f"Slurm is not installed (no {', '.join(MISSING)}): "
-                                             "apt-get install slurm-wlm slurmdbd munge mariadb-server-core"),
-    pytest.mark.skipif(not MISSING and os.geteuid() != 0, reason="a single-node Slurm needs root (slurmd)"),
-]
+if MISSING:  # one line for the whole file
+    pytest.skip(f"Slurm is not installed (no {', '.join(MISSING)}): "
+                "apt-get install slurm-wlm slurmdbd munge mariadb-server-core", allow_module_level=True)
+if os.geteuid() != 0:
+    pytest.skip("a single-node Slurm needs root (slurmd starts the jobs)", allow_module_level=True)
+pytestmark = pytest.mark.slurm
 
 
 @dataclass
@@ -101,15 +99,19 @@ def _bits(table: pa.Table) -> bytes:
 
 
 def contents(results: Path, names=None) -> dict:
-    """Each set-up's decoded results: Parquet tables as bits, the Q-tables, config.yaml (not meta.json)."""
+    """Each set-up's results, decoded: Parquet tables as bits, .npy arrays as dtype, shape and bytes, other
+    files as text; meta.json (timings, host) left out."""
     out = {}
     for name in names or visible(results):
-        d = results / name
-        assert {f.name for f in d.iterdir()} == SETUP_FILES, name
-        q = np.load(d / "q_tables.npy")
-        out[name] = {f: _bits(pq.read_table(d / f)) for f in RESULT_FILES if f.endswith(".parquet")}
-        out[name]["q_tables.npy"] = (q.dtype.str, q.shape, q.tobytes())
-        out[name]["config.yaml"] = (d / "config.yaml").read_text()
+        out[name] = {}
+        for f in sorted((results / name).iterdir()):
+            if f.suffix == ".parquet":
+                out[name][f.name] = _bits(pq.read_table(f))
+            elif f.suffix == ".npy":
+                a = np.load(f)
+                out[name][f.name] = (a.dtype.str, a.shape, a.tobytes())
+            elif f.name != "meta.json":
+                out[name][f.name] = f.read_text()
     return out
 
 
@@ -131,12 +133,23 @@ def task_ids(sweep: Path) -> list[str]:
                   key=lambda t: int(t.split("_")[1]))
 
 
+def sacct(cluster: Cluster, job: str, fields: str = "State") -> dict[str, list[str]]:
+    """Slurm's own record (slurmdbd) of a job's tasks, task id -> fields, once every task has ended: a
+    task's result file is there a moment before the task exits and its end is accounted."""
+    deadline = time.time() + 60
+    while True:
+        out = cluster.cmd("sacct", "-X", "-n", "-P", "-o", f"JobID,State,{fields}", "-j", job)
+        rows = {r[0]: r[1:] for r in (line.split("|") for line in out.splitlines() if line)}
+        if rows and all(r[0] not in ("PENDING", "RUNNING", "COMPLETING", "REQUEUED") for r in rows.values()):
+            return {task: r[1:] for task, r in rows.items()}
+        assert time.time() < deadline, f"tasks of {job} still running: {rows}"
+        time.sleep(0.5)
+
+
 def array_tasks(cluster: Cluster, sweep: Path) -> dict[str, str]:
-    """Slurm's own record (sacct, from slurmdbd) of the sweep's array tasks: task id -> state."""
-    job_ids = {t.split("_")[0] for t in task_ids(sweep)}
-    assert len(job_ids) == 1, job_ids  # one sbatch --array per sweep
-    out = cluster.cmd("sacct", "-X", "-n", "-P", "-o", "JobID,State", "-j", job_ids.pop())
-    return dict(line.split("|", 1) for line in out.splitlines() if line)
+    """The states of a sweep's array tasks (one sbatch --array per sweep)."""
+    (job,) = {t.split("_")[0] for t in task_ids(sweep)}
+    return {task: state for task, (state,) in sacct(cluster, job).items()}
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +165,7 @@ def reference(slurm, tmp_path_factory):
 def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_path):
     res = ctrl_exp(slurm, ["experiment=smoke", *SMALL], tmp_path / "store", tmp_path / "sweep")
     assert res.returncode == 0, res.stderr[-3000:]
+    assert "Bypassing sacct error" not in res.stdout + res.stderr  # submitit's status polls were answered
     sweep = tmp_path / "sweep"
     script = next(sweep.glob(".submitit/*/*_submission.sh")).read_text()
     assert "#SBATCH --array=0-4%" in script and f"#SBATCH --partition={PARTITION}" in script
@@ -165,11 +179,12 @@ def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_pat
 
 
 class _Watcher(threading.Thread):
-    """Looks at the store every few milliseconds: any visible folder must be a complete set-up."""
+    """Looks at the store every few milliseconds: any visible folder must be a complete set-up, i.e. hold
+    meta.json (written last, before the folder is renamed into place) and every file of a complete one."""
 
-    def __init__(self, results: Path):
+    def __init__(self, results: Path, files: set[str]):
         super().__init__(daemon=True)
-        self.results, self.looks, self.partial, self.halt = results, 0, [], threading.Event()
+        self.results, self.files, self.looks, self.partial, self.halt = results, files, 0, [], threading.Event()
 
     def run(self):
         while not self.halt.is_set():
@@ -178,7 +193,7 @@ class _Watcher(threading.Thread):
                     files = {f.name for f in (self.results / name).iterdir()}
                 except FileNotFoundError:
                     continue
-                if files != SETUP_FILES:
+                if files != self.files:
                     self.partial.append((name, sorted(files)))
             self.looks += 1
             time.sleep(0.005)
@@ -208,7 +223,7 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
 
     store, sweep = tmp_path / "store", tmp_path / "sweep"
     lock = store / ".locks" / f"{big}.lock"
-    watcher = _Watcher(store)
+    watcher = _Watcher(store, {f.name for f in (tmp_path / "uninterrupted" / big).iterdir()})
     watcher.start()
     with open(tmp_path / "first.err", "w") as err:
         first = subprocess.Popen(_command(args, store, sweep, "slurm"), cwd=tmp_path, env=slurm.env,
@@ -219,7 +234,7 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
     assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
     task0 = task_ids(sweep)[0]
     slurm.cmd("scancel", task0)
-    assert first.wait(timeout=120) != 0  # the launcher reports the cancelled task, and ends
+    assert first.wait(timeout=120) == 1  # the launcher reports the cancelled task, and ends
     assert "CANCELLED" in (tmp_path / "first.err").read_text()
     assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED")
     assert big not in visible(store)  # killed mid-session: nothing of it visible
@@ -253,8 +268,8 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
     assert contents(store) == contents(reference, names)
     # Slurm's record: the two sweeps' tasks for each set-up ran at the same time
     for index in (0, 1):
-        (a0, a1), (b0, b1) = (slurm.cmd("sacct", "-X", "-n", "-P", "-o", "Start,End", "-j",
-                                        task_ids(tmp_path / sweep)[index]).strip().split("|") for sweep in "ab")
+        (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
+                              (task_ids(tmp_path / sweep)[index] for sweep in "ab"))
         assert a0 < b1 and b0 < a1, (index, a0, a1, b0, b1)
 
 
@@ -263,7 +278,7 @@ def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, 
     store, sweep = tmp_path / "store", tmp_path / "sweep"
     (store / ".locks" / f"{ctql}.lock").mkdir(parents=True)  # a folder where CTQL's lock file goes: it cannot start
     res = ctrl_exp(slurm, ["experiment=smoke", "cell=0,1", *SMALL], store, sweep)
-    assert res.returncode != 0
+    assert res.returncode == 1
     errors = [line for line in res.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, res.stderr[-3000:]
     task1 = task_ids(sweep)[1]
