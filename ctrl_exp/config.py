@@ -24,7 +24,7 @@ from .plant import Pendulum
 from .tutor import gain
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
-GRID_KEYS = ("agent", "reward", "omega")
+GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
 GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
@@ -165,10 +165,14 @@ _NOT_IN_STRUCT = re.compile(r"Could not override '([^']+)'")
 def cell_overrides(entry: dict) -> list[str]:
     out = []
     for k in GRID_KEYS:
-        if k in entry:
+        if k in entry and k != "set":
             v = entry[k]
             out.append(f"{k}={v!r}" if isinstance(v, str) and k == "omega" else f"{k}={v}")
-    return out
+    return out + list(entry.get("set") or [])
+
+
+def _grid_keys(entry: dict) -> set[str]:
+    return {k for k in entry if k != "set"} | {_key_of(o) for o in entry.get("set") or []}
 
 
 def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, int]) -> dict:
@@ -210,13 +214,16 @@ def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
     for i, entry in enumerate(grid):
         check(isinstance(entry, dict) and bool(entry) and set(entry) <= set(GRID_KEYS), f"grid[{i}]", entry,
               f"a mapping with keys among {list(GRID_KEYS)}")
+        check(isinstance(entry.get("set") or [], list) and all(isinstance(o, str) and "=" in o
+                                                              for o in entry.get("set") or []),
+              f"grid[{i}].set", entry.get("set"), "a list of overrides key=value")
     if cell is not None:
         check(isinstance(cell, int) and not isinstance(cell, bool) and 0 <= cell < len(grid), "cell", cell,
               f"an index into the grid, 0 ... {len(grid) - 1}")
     if overrides is None:
         raise TypeError("setup_configs needs the job's overrides to compose the cells of a grid")
     user = [o for o in overrides if _key_of(o) not in ("cell", "grid")]
-    set_by_grid = {k for entry in grid for k in entry}
+    set_by_grid = {k for entry in grid for k in _grid_keys(entry)}
     for o in user:
         check(_key_of(o) not in set_by_grid, _key_of(o), o.split("=", 1)[-1],
               f"no value here: the grid sets {_key_of(o)} per set-up ({', '.join(sorted(set_by_grid))}); "

@@ -166,6 +166,9 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     study = fg.tutor_study(effects) if len(effects) else None
     if study:
         figures.insert(0, ("Tutor study: what a tutor changes against how good it is alone", study))
+    forest = fg.effects_forest(effects) if len(effects) else None
+    if forest:
+        figures.insert(0, ("What the tutor changes: each tutored set-up minus QL", forest))
     headline = []
     for reward in fg.rewards(setups):
         part = summary[summary.reward == reward]

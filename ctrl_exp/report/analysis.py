@@ -165,8 +165,11 @@ def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence
             diff = float(xc.mean() - yc.mean()) if len(xc) and len(yc) else math.nan
             lo, hi, why = stats.bootstrap_interval(lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis),
                                                    x, y, n_resamples=2000, vectorized=True)
-            rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "reward": sd.reward,
-                         "integrator": c.integrator, "tutor": c.tutor, "competence": c.competence,
+            omega = sd.meta.get("omega")
+            scheme = {"ctql": "CTQL", "pctql": f"pCTQL ω={omega:g}" if omega is not None else "pCTQL"}.get(
+                sd.meta["agent"], sd.meta["agent"])
+            rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "scheme": scheme,
+                         "reward": sd.reward, "integrator": c.integrator, "tutor": c.tutor, "competence": c.competence,
                          "nominal_goal": c.nominal_goal, "metric": col, "diff": diff, "ci_low": lo, "ci_high": hi,
                          "n": len(xc), "n_ql": len(yc), "censored": int(np.isnan(x).sum()),
                          "censored_ql": int(np.isnan(y).sum()), "note": why or ""})

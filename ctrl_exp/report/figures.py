@@ -189,33 +189,72 @@ def trajectories(setups, state: list[str] | None = None) -> str:
 
 def tutor_study(effects: pd.DataFrame) -> str | None:
     """Set-up minus QL against how often the tutor alone reaches the goal: one panel per metric; colour: the
-    scheme (and omega), marker: the integrator."""
+    scheme (and omega); marker: the tutor; filled: Gym's integrator, hollow: forward Euler."""
     import matplotlib.pyplot as plt
+    import seaborn as sns
     if effects.empty or effects.tutor.nunique() < 2:
         return None
     metrics_ = list(dict.fromkeys(effects.metric))
-    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.5 * len(metrics_), 4.2), squeeze=False)
-    markers = {"semi_implicit": "o", "euler": "s"}
-    groups = sorted({(r.agent, r.label.split(" [")[0]) for r in effects.itertuples()}, key=lambda g: g[1])
-    import seaborn as sns
-    palette = dict(zip([g[1] for g in groups], sns.color_palette("tab10", max(3, len(groups)))))
+    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.5 * len(metrics_), 4.4), squeeze=False)
+    schemes = list(dict.fromkeys(sorted(effects.scheme)))
+    palette = dict(zip(schemes, sns.color_palette("tab10", max(3, len(schemes)))))
+    tutors = list(dict.fromkeys(effects.tutor))
+    marks = dict(zip(tutors, "osD^vP*X"))
     for ax, metric in zip(axes[0], metrics_):
         part = effects[effects.metric == metric]
         for r in part.itertuples():
             if np.isnan(r.diff):
                 continue
-            name = r.label.split(" [")[0]
             lo = r.diff - (r.ci_low if not np.isnan(r.ci_low) else r.diff)
             hi = (r.ci_high if not np.isnan(r.ci_high) else r.diff) - r.diff
-            ax.errorbar([100 * r.competence], [r.diff], yerr=[[lo], [hi]], fmt=markers.get(r.integrator, "^"),
-                        color=palette[name], capsize=3, ms=6, alpha=0.85)
+            colour = palette[r.scheme]
+            # a small offset per scheme keeps points of one competence apart
+            x = 100 * r.competence + (schemes.index(r.scheme) - (len(schemes) - 1) / 2) * 0.8
+            ax.errorbar([x], [r.diff], yerr=[[lo], [hi]], fmt=marks[r.tutor], color=colour, capsize=2, ms=6,
+                        mfc=colour if r.integrator == "semi_implicit" else "white", alpha=0.9)
         ax.axhline(0, color="#999", lw=0.8, ls="--")
         m = METRIC[metric]
         ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
         ax.set_ylabel(f"{m.label} minus QL [{m.unit}]")
         ax.set_title(f"{m.label}: set-up minus QL ({m.better} is better), 95% bootstrap interval", fontsize=9)
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
-    handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=i) for i, mk in markers.items()]
+    handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=t) for t, mk in marks.items()]
+    handles += [plt.Line2D([], [], color="#555", marker="o", ls="", label="Gym's integrator (filled)"),
+                plt.Line2D([], [], color="#555", marker="o", mfc="white", ls="", label="forward Euler (hollow)")]
     axes[0][-1].legend(handles=handles, **LEGEND)
+    fig.tight_layout()
+    return png(fig)
+
+
+def effects_forest(effects: pd.DataFrame) -> str | None:
+    """Each tutored set-up minus its QL baseline, with the 95% stratified bootstrap interval: which
+    configuration makes the tutor help (left of 0 for E_t, right of 0 for J_avg) and which hurt."""
+    import matplotlib.pyplot as plt
+    if effects.empty:
+        return None
+    metrics_ = list(dict.fromkeys(effects.metric))
+    labels = list(dict.fromkeys(f"{r.label} ({r.reward})" for r in effects.itertuples()))
+    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.2 * len(metrics_), 0.32 * len(labels) + 1.6),
+                             squeeze=False, sharey=True)
+    for ax, metric in zip(axes[0], metrics_):
+        part = effects[effects.metric == metric]
+        for r in part.itertuples():
+            y = labels.index(f"{r.label} ({r.reward})")
+            if np.isnan(r.diff):
+                ax.text(0, y, "n/a", va="center", fontsize=7, color="#8a4b00")
+                continue
+            lo = r.diff - (r.ci_low if not np.isnan(r.ci_low) else r.diff)
+            hi = (r.ci_high if not np.isnan(r.ci_high) else r.diff) - r.diff
+            significant = not np.isnan(r.ci_low) and (r.ci_low > 0 or r.ci_high < 0)
+            ax.errorbar([r.diff], [y], xerr=[[lo], [hi]], fmt="o", capsize=2, ms=4,
+                        color="#1f77b4" if significant else "#999")
+        ax.axvline(0, color="#555", lw=0.8, ls="--")
+        m = METRIC[metric]
+        ax.set_xlabel(f"{m.label} minus QL [{m.unit}] ({m.better} is better)", fontsize=8)
+        ax.set_yticks(range(len(labels)))
+        ax.set_yticklabels(labels, fontsize=7)
+        ax.invert_yaxis()
+    fig.suptitle("set-up minus QL with the same configuration: mean difference over sessions, 95% stratified "
+                 "bootstrap interval (blue: the interval excludes 0)", fontsize=9)
     fig.tight_layout()
     return png(fig)

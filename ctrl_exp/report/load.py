@@ -16,12 +16,10 @@ from ..store import StoreError
 REWARD_ORDER = {"distance": 0, "gym": 1}
 AGENT_ORDER = {"ql": 0, "ctql": 1, "pctql": 2}
 META_KEYS = ("key", "label", "agent", "reward", "sessions", "episodes", "steps", "seed", "tutor_k", "x_max", "eta",
-             "integrator", "robustness_setups", "identity", "versions", "git_commit", "beta", "omega")
+             "integrator", "robustness_setups", "identity", "versions", "beta", "omega")
 COLUMNS = {"episodes": ("session", "episode", "J", "tutor_fraction", "goal"),
            "control": ("session", "setup", "k_g", "e_g_over_xmax", "goal"),
            "trajectories": ("session", "k", "u")}
-# what a label says to tell apart two set-ups that share agent and reward, in this order
-DISTINCTION = (("episodes", "E"), ("sessions", "S"), ("steps", "N"), ("seed", "seed"), ("integrator", None))
 
 
 @dataclass
@@ -114,23 +112,50 @@ def load(results_dir, select=None) -> tuple[list[SetupData], list[tuple[str, str
     return out, skipped
 
 
+SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _show(key: str, value, paper_grid: dict) -> str:
+    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else key)
+    if isinstance(value, list) and len(value) > 4:
+        value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
+    return f"{short}={value}" if short else str(value)
+
+
 def _unique_labels(setups: list[SetupData]) -> None:
-    """Two set-ups with one label (and reward) get what tells them apart: "CTQL (E=2000)"."""
+    """Two set-ups with one label (and reward) get what tells them apart, read off their identities:
+    "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
+    from ..grid import Grid
+    paper = Grid.paper()
+    paper_grid = {f"grid.{n}": getattr(paper, n).tolist() for n in ("angles", "velocities", "actions")}
     groups: dict[tuple, list[SetupData]] = {}
     for sd in setups:
         groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
     for group in groups.values():
         if len(group) < 2:
             continue
-        parts = {sd.key: [] for sd in group}
-        for key, short in DISTINCTION:
-            if len({str(sd.meta[key]) for sd in group}) > 1:
-                for sd in group:
-                    parts[sd.key].append(f"{short}={sd.meta[key]}" if short else str(sd.meta[key]))
-        labels = {sd.key: ", ".join(parts[sd.key]) for sd in group}
+        flat = {sd.key: _flat(sd.meta["identity"]) for sd in group}
+        keys = sorted({k for f in flat.values() for k in f})
+        differ = [k for k in keys if k != "store_version"
+                  and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+        labels = {}
         for sd in group:
-            if not labels[sd.key] or list(labels.values()).count(labels[sd.key]) > 1:
-                labels[sd.key] = ", ".join(filter(None, [labels[sd.key], sd.key.rsplit("-", 1)[-1]]))
+            f = flat[sd.key]
+            labels[sd.key] = ", ".join(_show(k, f[k], paper_grid) for k in differ if k in f) or "baseline"
+        for sd in group:
+            if list(labels.values()).count(labels[sd.key]) > 1:
+                labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
             sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
 
 

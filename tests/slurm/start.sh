@@ -52,6 +52,7 @@ for s in socks:
     s.bind(("127.0.0.1", 0))
 print(*(s.getsockname()[1] for s in socks))')
 host="$(hostname -s)"
+mkdir -p "$dir/spool/$host"
 node="$(slurmd -C | head -n 1 | sed -e 's/^NodeName=[^ ]* //')"  # CPUs=... RealMemory=...
 cpus="$(sed -n 's/.*CPUs=\([0-9]*\).*/\1/p' <<<"$node")"
 mem="$(sed -n 's/.*RealMemory=\([0-9]*\).*/\1/p' <<<"$node")"

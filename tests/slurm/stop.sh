@@ -15,9 +15,8 @@ pid_of() { [ -s "$dir/run/$1.pid" ] && tr -dc 0-9 < "$dir/run/$1.pid" || true; }
 
 # jobs first, while slurmctld and slurmd can still end them (their slurmstepd are not daemons of ours)
 if alive "$(pid_of slurmctld)" slurmctld && alive "$(pid_of slurmd)" slurmd; then
-  scancel --quiet --full --signal=KILL --partition="$(sed -n 's/^PartitionName=\([^ ]*\).*/\1/p' "$SLURM_CONF")" \
-    2>/dev/null || true
-  for _ in $(seq 1 40); do
+  scancel --quiet --partition="$(sed -n 's/^PartitionName=\([^ ]*\).*/\1/p' "$SLURM_CONF")" 2>/dev/null || true
+  for _ in $(seq 1 60); do
     [ -z "$(squeue -h -o %i 2>/dev/null)" ] && break
     sleep 0.25
   done
