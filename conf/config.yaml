@@ -23,6 +23,7 @@ progress: true
 learning:
   gamma: 0.97
   alpha_scale: 1000.0   # alpha_e = (1 + e / alpha_scale)^(-1/2)
+  q_init: 0.0           # every Q-value at the start of a session (the paper: 0)
 
 metrics:
   eta_fraction: 0.05    # eta = eta_fraction * x_max

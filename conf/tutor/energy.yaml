@@ -12,3 +12,4 @@ model:               # what the tutor believes; null = the plant's value (give a
   l: null
   g: null
 eps_c: 0.03
+action: nearest      # nearest: the grid torque nearest to v(x); continuous: v(x) saturated is applied, its nearest index credited
