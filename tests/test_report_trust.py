@@ -183,3 +183,23 @@ def test_claims_section_and_index_side_by_side(mixed, tmp_path):
     from ctrl_exp.report.html import write_index
     index = write_index(tmp_path).read_text()
     assert "side by side" in index and "gym_int (semi_implicit)" in index and "euler_int (euler)" in index
+
+
+def test_tutor_competence_and_effects(mixed, tmp_path):
+    """Every tutored set-up has the tutor-alone evaluation; set-up minus QL is the difference of the session
+    means, its bootstrap interval around it."""
+    setups, _ = report.load(mixed)
+    per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    competence = report.tutor_competence(setups)
+    assert set(competence.key) == {sd.key for sd in setups if sd.meta["agent"] != "ql"}
+    # from [pi, 0] with Gym's integrator the paper's tutor never reaches the goal alone
+    assert not competence.nominal_goal.any() and (competence.competence == 0).all()
+    effects = report.tutor_effects(setups, per, competence)
+    ql = per[(per.agent == "ql") & (per.reward == "distance")].J_avg.to_numpy()
+    row = effects[(effects.label == "pCTQL ω=0.05") & (effects.metric == "J_avg")].iloc[0]
+    mine = per[per.key == row.key].J_avg.to_numpy()
+    assert np.isclose(row["diff"], mine.mean() - ql.mean(), rtol=1e-12)
+    assert row.ci_low <= row["diff"] <= row.ci_high
+    assert "gym" not in set(effects.reward)  # no QL baseline there: no difference invented
+    _, html = _build(mixed, tmp_path)
+    assert '<h2 id="tutor">The tutor alone</h2>' in html and "What the tutor changes" in html
