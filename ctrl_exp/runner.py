@@ -239,7 +239,10 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
 
 
 def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], start: float, workers: int) -> dict:
-    """What a set-up folder's meta.json says: what was run, with what code, how long it took."""
+    """What a set-up folder's meta.json says: what was run, with which package versions. The same
+    configuration and code give the same bytes (the DVC pipeline hashes them). What changes from run to run
+    (the git commit, host, start time, wall and per-session seconds, workers) is under ``provenance``, which
+    store.write_setup writes to <results_dir>/.provenance/<key>.json instead."""
     return {
         "key": k, "label": setup.label, "agent": setup.agent, "reward": setup.reward.name,
         "omega": None if setup.agent != "pctql" else setup.omega,
@@ -248,8 +251,11 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "x_max": setup.plant.x_max, "eta": setup.eta, "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
         "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
-        "versions": _versions(), "git_commit": _git_commit(), "host": platform.node(),
-        "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),
-        "wall_seconds": round(time.time() - start, 3),
-        "session_seconds": [round(o.seconds, 4) for o in outs], "workers": workers,
+        "versions": _versions(),
+        "provenance": {
+            "git_commit": _git_commit(), "host": platform.node(),
+            "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),
+            "wall_seconds": round(time.time() - start, 3),
+            "session_seconds": [round(o.seconds, 4) for o in outs], "workers": workers,
+        },
     }

@@ -163,9 +163,18 @@ def locked(results_dir: Path, keys: list[str]):
             f.close()
 
 
+PROVENANCE = ".provenance"  # <results_dir>/.provenance/<key>.json: when, where and how fast a set-up was computed
+
+
 def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table], q_tables: np.ndarray,
                 meta: dict) -> Path:
-    """Write a complete set-up atomically; an existing one is replaced only after the new one is whole."""
+    """Write a complete set-up atomically; an existing one is replaced only after the new one is whole.
+
+    ``meta["provenance"]`` (what changes from run to run: timings, host, workers, git commit) is not part of
+    the set-up folder, whose bytes are then a function of the configuration and the code: it goes to
+    ``<results_dir>/.provenance/<key>.json`` (hidden, like the store's locks; the DVC pipeline ignores it)."""
+    meta = dict(meta)
+    provenance = meta.pop("provenance", None)
     tmp = results_dir / _private_name("tmp", k)
     tmp.mkdir()
     (tmp / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=True))
@@ -173,6 +182,12 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
         pq.write_table(table, tmp / f"{name}.parquet", compression="zstd")
     np.save(tmp / "q_tables.npy", q_tables)
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    if provenance is not None:  # before the set-up appears: a complete set-up has its provenance
+        folder = results_dir / PROVENANCE
+        folder.mkdir(exist_ok=True)
+        part = folder / f"{_private_name('tmp', k)}.json"
+        part.write_text(json.dumps({"key": k, **provenance}, indent=2, sort_keys=True))
+        os.replace(part, folder / f"{k}.json")
     final = results_dir / k
     if final.exists():
         trash = results_dir / _private_name("old", k)

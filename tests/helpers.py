@@ -15,13 +15,13 @@ def cli(args, cwd, module="ctrl_exp", timeout=240, **kw):
 
 
 def store_digest(results_dir) -> dict:
-    """Every result file's hash, per set-up folder (meta.json holds timings and is left out)."""
+    """Every file's hash, per set-up folder, meta.json included: what changes from run to run (timings, host,
+    workers, git commit) is in the store's hidden .provenance/ folder, left out like the other hidden entries."""
     out = {}
     for d in sorted(Path(results_dir).iterdir()):
         if d.name.startswith("."):
             continue
-        out[d.name] = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(d.iterdir())
-                       if f.name != "meta.json"}
+        out[d.name] = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(d.iterdir())}
     return out
 
 

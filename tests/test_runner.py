@@ -1,5 +1,6 @@
 """The Hydra runner and the results store, end to end in subprocesses (as users run them)."""
 
+import json
 import os
 import signal
 import subprocess
@@ -78,8 +79,10 @@ def test_smoke_multirun_through_joblib(smoke_store):
     assert ctl.loc[~ctl.goal, "k_g"].isna().all()
     tr = pq.read_table(d / "trajectories.parquet").to_pandas()
     assert len(tr) == 2 * 51 and tr.theta.iloc[0] == -np.pi and np.isnan(tr.u.iloc[50])
-    meta = (d / "meta.json").read_text()
-    assert '"git_commit"' in meta and '"numba"' in meta and '"wall_seconds"' in meta
+    meta = json.loads((d / "meta.json").read_text())
+    assert meta["versions"]["numba"] and not {"git_commit", "wall_seconds", "host", "started_utc"} & set(meta)
+    provenance = json.loads((store / ".provenance" / f"{d.name}.json").read_text())  # run to run: not hashed
+    assert {"git_commit", "host", "started_utc", "wall_seconds", "session_seconds", "workers"} <= set(provenance)
     ql = next(d for d in dirs if d.name.startswith("ql-distance"))
     assert pq.read_table(ql / "episodes.parquet").to_pandas().omega.isna().all()
 
