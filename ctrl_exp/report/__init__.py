@@ -17,6 +17,7 @@ from .. import claims as cl
 from .. import stats
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
+from . import exports
 from . import figures as fg
 from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
 from .html import atomic_write, env, fmt, prepare_dir, write_index
@@ -204,6 +205,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                          (competence, "tutor_competence"), (effects, "tutor_effects")):
         atomic_write(out_dir / f"{stem}.csv", lambda f, t=table: t.to_csv(f, index=False))
         atomic_write(out_dir / f"{stem}.parquet", lambda f, t=table: t.to_parquet(f, index=False))
+    exports.write(report_dir, name, setups, per_session, summary)  # <name>.metrics.json, .curves.csv, .setups.csv
     page = report_dir / f"{name}.html"
     atomic_write(page, html)
     info = {"name": name, "html": page.name, "results_dir": str(results_dir),
