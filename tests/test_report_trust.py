@@ -203,3 +203,40 @@ def test_tutor_competence_and_effects(mixed, tmp_path):
     assert "gym" not in set(effects.reward)  # no QL baseline there: no difference invented
     _, html = _build(mixed, tmp_path)
     assert '<h2 id="tutor">The tutor alone</h2>' in html and "What the tutor changes" in html
+
+
+def test_sharper_statistics_beside_welch(mixed, tmp_path):
+    """Power, probability of improvement and IQM in the summary, against scipy computed directly."""
+    setups, _ = report.load(mixed)
+    per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    summary = report.summarise(setups, per)
+    ql = per[(per.agent == "ql") & (per.reward == "distance")].J_avg.to_numpy()
+    for label in ("CTQL (E=40)", "pCTQL ω=0.05"):
+        row = summary[(summary.label == label) & (summary.metric == "J_avg")].iloc[0]
+        x = per[per.key == row.key].J_avg.to_numpy()
+        u = scipy.stats.mannwhitneyu(x, ql).statistic
+        assert np.isclose(row.p_improvement, u / (len(x) * len(ql)))
+        assert np.isclose(row.iqm, scipy.stats.trim_mean(x, 0.25))
+        if row.p_welch >= 0.05:
+            n = int(row.n_for_power)
+            diff, va, vb = x.mean() - ql.mean(), x.var(ddof=1), ql.var(ddof=1)
+            assert stats.welch_power(n, diff, va, vb) >= 0.8 > stats.welch_power(n - 1, diff, va, vb)
+        else:
+            assert np.isnan(row.n_for_power)
+    rng = np.random.default_rng(3)
+    ql_j = 100 + 5 * rng.standard_normal((6, 1)) + np.zeros((6, E))
+    same = ql_j + 4 + 2 * rng.standard_normal((6, 1))  # a small difference, not significant at S = 6
+    store = synthetic_store(tmp_path / "s", [("ql", "distance", 0.01, ql_j, ql_j > 0),
+                                             ("pctql", "distance", 0.1, same, same > 0)])
+    setups, _ = report.load(store)
+    per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    summary = report.summarise(setups, per)
+    checked = 0
+    for row in summary[(summary.p_welch >= 0.05) & summary.n_for_power.notna()].itertuples():
+        x = per[per.key == row.key][row.metric].to_numpy(float)
+        base = per[(per.agent == "ql") & (per.reward == row.reward)][row.metric].to_numpy(float)
+        diff, va, vb = np.nanmean(x) - np.nanmean(base), np.nanvar(x, ddof=1), np.nanvar(base, ddof=1)
+        n = int(row.n_for_power)
+        assert stats.welch_power(n, diff, va, vb) >= 0.8 > stats.welch_power(n - 1, diff, va, vb)
+        checked += 1
+    assert checked >= 1

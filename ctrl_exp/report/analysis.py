@@ -74,6 +74,38 @@ def baseline_of(sd: SetupData, setups: list[SetupData]) -> SetupData | None:
     return None
 
 
+ROW_COLUMNS = {"rob_goal": "goal", "rob_k_g": "k_g", "rob_e_g": "e_g_over_xmax"}
+
+
+def _per_row(sd: SetupData, column: str) -> pd.Series:
+    """A robustness metric per design row, averaged over sessions (goal as a share; k_g, e_g where reached)."""
+    c = sd.control[sd.control.setup != "nominal"]
+    values = c[column].astype(float) if column == "goal" else c[column].where(c.goal).astype(float)
+    return values.groupby(c.setup).mean()
+
+
+def _beside_welch(m, x, y, p, sd: SetupData, base: SetupData) -> dict:
+    """The sharper statistics beside the paper's rule: sessions a Welch test would need for 80% power at the
+    observed effect (when not significant), the probability of improvement over QL with its stratified
+    bootstrap interval, and paired tests where the comparison is paired (robustness metrics: session i of
+    both faces the same design, and design row j is the same start and plant)."""
+    out = {}
+    if not (p < stats.ALPHA):
+        out["n_for_power"] = stats.welch_power_n(x, y)[0]
+    better, worse = (x, y) if m.better == "higher" else (y, x)
+    out["p_improvement"] = stats.probability_of_improvement(better, worse)
+    lo, hi, _ = stats.bootstrap_interval(stats.probability_of_improvement, better, worse, n_resamples=2000,
+                                         vectorized=True)
+    out["poi_low"], out["poi_high"] = lo, hi
+    if m.column.startswith("rob_"):
+        out["p_paired"] = stats.paired(x, y).p
+        if m.column in ROW_COLUMNS:
+            a, b = _per_row(sd, ROW_COLUMNS[m.column]), _per_row(base, ROW_COLUMNS[m.column])
+            a, b = a.align(b, join="inner")
+            out["p_paired_rows"] = stats.paired(a.to_numpy(), b.to_numpy()).p
+    return out
+
+
 def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFrame:
     """One row per (set-up, metric): mean, sd, 95% bootstrap CI, Welch p against QL, Holm p, Hedges' g."""
     rows = []
@@ -95,6 +127,9 @@ def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFram
             if n == 1:
                 notes.append("single session: no variance")
             p, g = math.nan, math.nan
+            extra = {"n_for_power": math.nan, "p_improvement": math.nan, "poi_low": math.nan, "poi_high": math.nan,
+                     "p_paired": math.nan, "p_paired_rows": math.nan}
+            iqm_lo, iqm_hi, _ = stats.bootstrap_interval(stats.iqm, x, n_resamples=2000, vectorized=True)
             if sd.meta["agent"] == "ql" and base is sd:
                 comparison = "baseline"
             elif base is None:
@@ -104,9 +139,11 @@ def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFram
                 p, why = stats.welch(x, y)
                 g = stats.hedges_g(x, y)
                 comparison = why or ""
+                extra.update(_beside_welch(m, x, y, p, sd, base))
             rows.append({"key": sd.key, "label": sd.label, "reward": sd.reward, "metric": m.column,
                          "metric_label": m.label, "n": n, "n_value": n_value, "mean": mean, "sd": sd_,
                          "ci_low": lo, "ci_high": hi, "p_welch": p, "hedges_g": g, "comparison": comparison,
+                         "iqm": stats.iqm(x), "iqm_low": iqm_lo, "iqm_high": iqm_hi, **extra,
                          "note": "; ".join(notes)})
     out = pd.DataFrame(rows)
     out["p_holm"] = np.nan
