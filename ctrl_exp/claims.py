@@ -106,7 +106,8 @@ def comparable_groups(setups: Iterable) -> list[list]:
     and reward: each group is one input of the claims (e.g. the paper's grid with one seed)."""
     groups: dict[str, list] = {}
     for sd in setups:
-        ident = {k: v for k, v in sd.meta["identity"].items() if k not in ("agent", "tutor", "omega", "reward")}
+        ident = {k: v for k, v in sd.meta["identity"].items()
+                 if k not in ("agent", "tutor", "omega", "reward", "state_threshold")}
         groups.setdefault(json.dumps(ident, sort_keys=True), []).append(sd)
     return list(groups.values())
 

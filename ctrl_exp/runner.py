@@ -29,8 +29,8 @@ from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
 from .evaluation import nominal_setup, robustness_design, rollouts, tutor_competence
 
-PACKAGES = ("ctrl-exp", "numpy", "numba", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf", "joblib",
-            "pyDOE2")
+PACKAGES = ("ctrl-exp", "numpy", "numba", "llvmlite", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf",
+            "joblib", "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3")  # the design's library on this Python
 
 
 class NonFiniteError(ConfigError):

@@ -14,6 +14,8 @@ from ..errors import ConfigError, check
 from ..store import StoreError
 
 REWARD_ORDER = {"distance": 0, "gym": 1}
+# what only a tutoring scheme has: a set-up differing from QL in these alone is compared with that QL
+SCHEME_KEYS = ("agent", "tutor", "omega", "state_threshold")
 AGENT_ORDER = {"ql": 0, "ctql": 1, "pctql": 2}
 META_KEYS = ("key", "label", "agent", "reward", "sessions", "episodes", "steps", "seed", "tutor_k", "x_max", "eta",
              "integrator", "robustness_setups", "identity", "versions", "beta", "omega")
@@ -42,7 +44,7 @@ class SetupData:
     @property
     def comparable(self) -> str:
         """Identity without what distinguishes agents: set-ups with equal values can be compared."""
-        ident = {k: v for k, v in self.meta["identity"].items() if k not in ("agent", "tutor", "omega")}
+        ident = {k: v for k, v in self.meta["identity"].items() if k not in SCHEME_KEYS}
         return json.dumps(ident, sort_keys=True)
 
     @property
@@ -149,10 +151,17 @@ def _unique_labels(setups: list[SetupData]) -> None:
         keys = sorted({k for f in flat.values() for k in f})
         differ = [k for k in keys if k != "store_version"
                   and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+        # each set-up says where it departs from the group's most common value (the baseline of a study)
+        common = {}
+        for k in differ:
+            values = [json.dumps(f.get(k), sort_keys=True) for f in flat.values()]
+            common[k] = max(dict.fromkeys(values), key=values.count)
         labels = {}
         for sd in group:
             f = flat[sd.key]
-            labels[sd.key] = ", ".join(_show(k, f[k], paper_grid) for k in differ if k in f) or "baseline"
+            labels[sd.key] = ", ".join(_show(k, f.get(k), paper_grid) for k in differ
+                                       if json.dumps(f.get(k), sort_keys=True) != common[k]
+                                       and f.get(k) is not None) or "baseline"
         for sd in group:
             if list(labels.values()).count(labels[sd.key]) > 1:
                 labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
