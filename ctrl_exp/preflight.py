@@ -20,9 +20,9 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf.errors import OmegaConfBaseException
 
-from .config import CONF_DIR, build_setup, options, setup_configs
 from .errors import ConfigError, check, integer
-from .store import prepare
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"  # config.CONF_DIR, without importing the engine
 
 # flags after which Hydra does not run the app: leave those to Hydra
 _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
@@ -179,6 +179,8 @@ class Validator:
         self.notes: list[str] = []
 
     def __call__(self, cfg, overrides: list[str]) -> None:
+        from .config import build_setup, options, setup_configs  # the engine, only when there is a job to check
+
         configs = setup_configs(cfg, overrides)
         options(configs[0])
         for c in configs:
@@ -198,6 +200,7 @@ class Validator:
         for d in sorted(self.results_dirs):
             path = Path(d)
             check(not path.exists() or path.is_dir(), "results_dir", d, "a folder (this is a file)")
+            from .store import prepare
             prepare(d)
         for note in dict.fromkeys(self.notes):
             print(note, file=sys.stderr)

@@ -9,8 +9,6 @@ The tutor policy picks the action nearest to ``v(x)``, or with probability eps_c
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from .errors import ConfigError, check
 from .plant import Pendulum
@@ -31,6 +29,8 @@ def place(plant: Pendulum, poles) -> np.ndarray:
     check(poles.shape == (2,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(),
           "two real discrete-time poles inside the unit circle")
     check(poles[0] != poles[1], "tutor.poles", poles.tolist(), "two distinct poles (single input)")
+    import scipy.signal  # lazily: 1.5 s of import that only pole placement needs
+
     a, b = linearised_model(plant)
     return scipy.signal.place_poles(a, b, poles).gain_matrix.ravel()
 
@@ -45,6 +45,8 @@ def lqr(plant: Pendulum, q, r) -> np.ndarray:
     check(bool(np.all(np.isfinite(q))), "tutor.q", q.tolist(), "a 2x2 matrix of finite numbers")
     check(r.shape == (1, 1) and bool(np.isfinite(r[0, 0])) and r[0, 0] > 0, "tutor.r", r.tolist(),
           "a finite number > 0")
+    import scipy.linalg
+
     a, b = linearised_model(plant)
     try:
         p = scipy.linalg.solve_discrete_are(a, b, q, r)
