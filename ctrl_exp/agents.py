@@ -169,7 +169,7 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
           q: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Session:
     """One session. ``episodes``/``first_episode``/``q``/``rng`` let a caller run it in chunks (for a
     progress bar): chunks run in order with the same q and rng give the same bits as one call."""
-    grid, p = setup.grid, setup.plant
+    grid = setup.grid
     n = setup.episodes if episodes is None else episodes
     q = np.full((grid.shape[0] * grid.shape[1], grid.shape[2]), float(setup.q_init)) if q is None else q
     rng = session_rng(seed, session) if rng is None else rng

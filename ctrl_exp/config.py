@@ -28,8 +28,9 @@ GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: furt
 GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
-TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed", "results_dir",
-             "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid", "cell"}
+TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",
+             "results_dir", "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid",
+             "cell"}
 SECTIONS = {
     "agent": ({"name", "eps_rl", "state_threshold"}, {"name", "eps_rl"}),
     "learner": ({"name"}, {"name"}),

@@ -51,15 +51,17 @@ def lqr(plant: Pendulum, q, r) -> np.ndarray:
     try:
         p = scipy.linalg.solve_discrete_are(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as err:
-        raise ConfigError("tutor.q", q.tolist(), f"weights for which the Riccati equation has a solution ({err})")
+        raise ConfigError("tutor.q", q.tolist(),
+                          f"weights for which the Riccati equation has a solution ({err})") from None
     return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
 
 
 def gain(plant: Pendulum, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None) -> np.ndarray:
     """The feedback gain K (length 2) the configuration asks for."""
     if method == "gain":
-        check(isinstance(k, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                   for v in k), "tutor.k", k, "two finite numbers [k_theta, k_theta_dot]")
+        numbers = isinstance(k, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                       for v in k)
+        check(numbers, "tutor.k", k, "two finite numbers [k_theta, k_theta_dot]")
         values = np.asarray(k, dtype=float)
         check(values.shape == (2,) and bool(np.all(np.isfinite(values))), "tutor.k", k,
               "two finite numbers [k_theta, k_theta_dot]")
