@@ -1,14 +1,20 @@
 """Speed of one paper-size session (E = 10000, N = 400, pCTQL, distance reward) against a plain-Python
 Q-learning loop over gymnasium's Pendulum-v1 with the same grid (the way such papers' code is written).
 
-    python benchmarks/bench_session.py [--repeats 5] [--python-episodes 20]
+    python benchmarks/bench_session.py [--repeats 5] [--python-episodes 20] [--baseline DIR]
 
-Prints ns per step for both, the medians over repeats, and the ratio. Runs on one core.
+Prints ns per step for both, the medians over repeats, and the ratio; then the learners (SARSA, Expected
+SARSA) and the energy tutor beside the linear one (CTQL, which asks its tutor most). With --baseline DIR (a
+checkout of an earlier commit, e.g. ``git worktree add /tmp/before <commit>``) the same paper-size session
+of that code is timed in turn with this one, A B A B, and the ratio of medians printed. Runs on one core.
 """
 
 import argparse
 import math
+import os
 import statistics
+import subprocess
+import sys
 import time
 
 import gymnasium as gym
@@ -45,10 +51,33 @@ def plain_python_ql(episodes: int, steps: int, seed: int = 0) -> float:
     return time.perf_counter() - start
 
 
+BASELINE = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from ctrl_exp.agents import Setup, train
+setup = Setup(agent="pctql", omega=0.01, episodes=10000, steps=400)
+train(Setup(episodes=2, steps=10, n_minus=5), 0, 0)
+t = time.perf_counter(); train(setup, 0, int(sys.argv[2])); print(time.perf_counter() - t)
+"""
+
+
+def timed(setup, session: int) -> float:
+    t = time.perf_counter()
+    train(setup, 0, session)
+    return time.perf_counter() - t
+
+
+def per_step(setup, repeats: int) -> float:
+    train(Setup(episodes=2, steps=10, n_minus=5, learner=setup.learner, tutor=setup.tutor, agent=setup.agent),
+          0, 0)
+    return statistics.median(timed(setup, i) for i in range(repeats)) / (setup.episodes * setup.steps) * 1e9
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--python-episodes", type=int, default=20)
+    ap.add_argument("--baseline", help="a checkout of an earlier commit to time beside this code")
     args = ap.parse_args()
     setup = Setup(agent="pctql", omega=0.01, episodes=10000, steps=400)
     train(Setup(episodes=2, steps=10, n_minus=5), 0, 0)  # load the compiled kernel from the cache
@@ -65,6 +94,24 @@ def main():
     print(f"plain-Python loop over gymnasium Pendulum-v1: median {slow_ns:.0f} ns/step "
           f"({args.python_episodes} episodes x 400 steps, {len(slow)} runs)")
     print(f"speed-up per step: {slow_ns / fast_ns:.0f}x")
+    for learner in ("q", "sarsa", "expected_sarsa"):
+        ns = per_step(Setup(agent="pctql", omega=0.01, learner=learner, episodes=10000, steps=400), args.repeats)
+        print(f"learner {learner:<15} pCTQL omega=0.01, distance: {ns:.1f} ns/step")
+    linear = per_step(Setup(agent="ctql", episodes=10000, steps=400), args.repeats)
+    energy = per_step(Setup(agent="ctql", tutor="energy", episodes=10000, steps=400), args.repeats)
+    print(f"CTQL, linear tutor: {linear:.1f} ns/step; energy tutor: {energy:.1f} ns/step "
+          f"({100 * (energy / linear - 1):+.1f}%)")
+    if args.baseline:
+        now, before = [], []
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(args.baseline, ".numba-cache"))
+        for i in range(args.repeats):
+            now.append(timed(setup, i))
+            out = subprocess.run([sys.executable, "-c", BASELINE, args.baseline, str(i)], capture_output=True,
+                                 text=True, check=True, env=env).stdout
+            before.append(float(out.split()[-1]))
+        a, b = statistics.median(now), statistics.median(before)
+        print(f"paper-size session, this code {a:.3f} s vs {args.baseline} {b:.3f} s (medians of {args.repeats}, "
+              f"in turn): {100 * (a / b - 1):+.1f}%")
 
 
 if __name__ == "__main__":

@@ -56,11 +56,9 @@ def nearest(values, lut, x):
     """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
     values[0] to values[-1]) gives a start that is never past the answer; the walk then moves up while
     the next value is strictly closer."""
-    # beyond the ends the end is nearest; the distances below would round to equal for huge |x|
-    if x <= values[0]:
-        return 0
-    if x >= values[-1]:
-        return values.shape[0] - 1
+    # beyond the ends the end is nearest: clamping x there keeps the walk's distances exact for huge |x| (they
+    # would round to equal) and is branch-free (early returns here cost ~40% of a session's time)
+    x = min(max(x, values[0]), values[-1])
     b = int((x - values[0]) * (lut.shape[0] / (values[-1] - values[0])))
     b = min(max(b, 0), lut.shape[0] - 1)
     i = lut[b]
@@ -140,31 +138,6 @@ def tutor_torque(fp, tutor, th_w, theta_dot):
     return fp[F_MAX_TORQUE] if short * theta_dot >= 0 else -fp[F_MAX_TORQUE]
 
 
-@njit(cache=CACHE, inline="always", error_model="numpy")
-def choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions, action_lut, rng):
-    """The behaviour policy: (action index credited, whether the tutor chose it, torque applied). Draws:
-    pCTQL's zeta, then the chosen policy's epsilon, then a uniform action when it explores. The torque is
-    the action's, or (continuous) the tutor's own saturated torque while its nearest index is credited."""
-    use_tutor = False
-    if scheme == 1:
-        use_tutor = not (q[s, best[s]] > fp[F_STATE_THRESHOLD])
-    elif scheme == 2:
-        use_tutor = not (rng.random() < fp[F_BETA])
-    if use_tutor:
-        if rng.random() < fp[F_EPS_C]:
-            a = int(rng.random() * actions.shape[0])
-            return a, True, actions[a]
-        v = tutor_torque(fp, tutor, th_w, theta_dot)
-        a = nearest(actions, action_lut, v)
-        if continuous == 1:
-            return a, True, min(max(v, -fp[F_MAX_TORQUE]), fp[F_MAX_TORQUE])
-        return a, True, actions[a]
-    if rng.random() < fp[F_EPS_RL]:
-        a = int(rng.random() * actions.shape[0])
-        return a, False, actions[a]
-    return best[s], False, actions[best[s]]
-
-
 @njit(cache=CACHE, error_model="numpy")
 def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, fp, ip, rng,
                   j_out, tutor_out, goal_out, settle_out):
@@ -179,6 +152,8 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
     scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
     integrator, n_minus, steps, first_episode = ip[I_INTEGRATOR], ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
     continuous = ip[I_CONTINUOUS_TUTOR]
+    # scalars, not array reads in the loop: q is written every step and could alias fp for the compiler
+    beta, eps_c, threshold = fp[F_BETA], fp[F_EPS_C], fp[F_STATE_THRESHOLD]
     m, l, g, dt, max_speed, max_torque = fp[F_M], fp[F_L], fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
     gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
     velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
@@ -199,14 +174,45 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         d_prev = th_w * th_w + velocity_weight * theta_dot * theta_dot  # distance reward's d(x_k)
         if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
             last_out = 0
-        a, by_tutor, u = 0, False, 0.0
-        if learner == 1:  # SARSA: the first action before the loop, each next one at the end of a step
-            a, by_tutor, u = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions,
-                                    action_lut, rng)
-        for k in range(steps):
-            if learner != 1:
-                a, by_tutor, u = choose(q, best, s, th_w, theta_dot, fp, scheme, tutor, continuous, actions,
-                                        action_lut, rng)
+        s_prev, a_prev, r_prev = 0, 0, 0.0
+        # SARSA's update of step k-1 needs the action of step k: it waits until that action is chosen (before
+        # Q changes), and one more choice at the last state closes the episode
+        for k in range(steps + (1 if learner == 1 else 0)):
+            # the behaviour policy; draws: pCTQL's zeta, then the chosen policy's epsilon, then a uniform action
+            # when it explores
+            by_tutor = False
+            if scheme == 1:
+                by_tutor = not (q[s, best[s]] > threshold)
+            elif scheme == 2:
+                by_tutor = not (rng.random() < beta)
+            if by_tutor:
+                if rng.random() < eps_c:
+                    a = int(rng.random() * n_actions)
+                    u = actions[a]
+                else:
+                    v = tutor_torque(fp, tutor, th_w, theta_dot)
+                    a = nearest(actions, action_lut, v)
+                    # continuous: the tutor's own saturated torque acts, its nearest grid action is credited
+                    u = min(max(v, -max_torque), max_torque) if continuous == 1 else actions[a]
+            elif rng.random() < eps_rl:
+                a = int(rng.random() * n_actions)
+                u = actions[a]
+            else:
+                a = best[s]
+                u = actions[a]
+            if learner == 1 and k > 0:  # SARSA's update of the previous step (written out: see below)
+                target = r_prev + gamma * q[s, a]
+                old = q[s_prev, a_prev]
+                new = (1.0 - alpha) * old + alpha * target
+                q[s_prev, a_prev] = new
+                b = best[s_prev]
+                if a_prev == b:
+                    if new < old:
+                        best[s_prev] = argmax_row(q, s_prev)
+                elif new > q[s_prev, b] or (new == q[s_prev, b] and a_prev < b):
+                    best[s_prev] = a_prev
+            if k == steps:
+                break
             if by_tutor:
                 tutor_steps += 1
             theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
@@ -223,29 +229,28 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
             else:
                 r = -(th_w * th_w + velocity_weight * theta_dot * theta_dot + torque_weight * u * u)
             s_next = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
-            if learner == 0:
-                target = r + gamma * q[s_next, best[s_next]]
-            elif learner == 1:
-                a_next, tutor_next, u_next = choose(q, best, s_next, th_w, theta_dot, fp, scheme, tutor,
-                                                    continuous, actions, action_lut, rng)
-                target = r + gamma * q[s_next, a_next]
-            else:
-                mean = 0.0
-                for b_ in range(n_actions):
-                    mean += q[s_next, b_]
-                mean /= n_actions
-                target = r + gamma * ((1.0 - eps_rl) * q[s_next, best[s_next]] + eps_rl * mean)
-            old = q[s, a]
-            new = (1.0 - alpha) * old + alpha * target
-            q[s, a] = new
-            b = best[s]
-            if a == b:
-                if new < old:
-                    best[s] = argmax_row(q, s)
-            elif new > q[s, b] or (new == q[s, b] and a < b):
-                best[s] = a
             if learner == 1:
-                a, by_tutor, u = a_next, tutor_next, u_next
+                s_prev, a_prev, r_prev = s, a, r
+            else:
+                if learner == 0:
+                    target = r + gamma * q[s_next, best[s_next]]
+                else:  # Expected SARSA under the epsilon-greedy RL policy
+                    mean = 0.0
+                    for b_ in range(n_actions):
+                        mean += q[s_next, b_]
+                    mean /= n_actions
+                    target = r + gamma * ((1.0 - eps_rl) * q[s_next, best[s_next]] + eps_rl * mean)
+                # Q(s, a) a step alpha towards the target; best[s] follows. Written out twice (SARSA's above):
+                # as an inlined function it costs 12% of a session's time
+                old = q[s, a]
+                new = (1.0 - alpha) * old + alpha * target
+                q[s, a] = new
+                b = best[s]
+                if a == b:
+                    if new < old:
+                        best[s] = argmax_row(q, s)
+                elif new > q[s, b] or (new == q[s, b] and a < b):
+                    best[s] = a
             s = s_next
             total += r
         j_out[e] = total
