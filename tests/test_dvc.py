@@ -226,7 +226,10 @@ def test_dvc_repro_small_variant_twice_and_dvc_reads_what_it_built(pipeline_repo
     (out,) = [o for o in lock["stages"]["sweep@smoke"]["outs"] if o["path"] == "outputs/store/smoke"]
     assert out["nfiles"] == sum(len(list(d.iterdir())) for d in setups)
     committed = _ok(["git", "ls-files", "reports"], repo).stdout.split()
-    assert sorted(committed) == sorted([f"reports/smoke{s}" for s in exports.SUFFIXES] + ["reports/.gitkeep"])
+    # what git holds of reports/: DVC's metrics and plots files of the pipeline's grids, nothing else
+    allowed = {f"reports/{item}{s}" for item in ("paper", "paper_euler", "smoke") for s in exports.SUFFIXES}
+    assert {f"reports/smoke{s}" for s in exports.SUFFIXES} <= set(committed)
+    assert set(committed) <= allowed | {"reports/.gitkeep"}
     stamp = page.stat().st_mtime_ns
     second = _ok(["dvc", "repro", "report@smoke"], repo)
     assert "Running stage" not in second.stdout and "didn't change, skipping" in second.stdout

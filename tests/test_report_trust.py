@@ -32,24 +32,32 @@ def mixed(tmp_path_factory):
     return synthetic_store(tmp / "store", specs)
 
 
+@pytest.fixture(scope="module")
+def mixed_page(mixed, tmp_path_factory):
+    """One report of the mixed store, for the tests that only read it (a build draws every figure)."""
+    out = tmp_path_factory.mktemp("mixed_report")
+    page = report.build(mixed, out, name="r")
+    return out, page.read_text()
+
+
 def _build(store, out, **kw):
     page = report.build(store, out, name=kw.pop("name", "r"), **kw)
     return page, page.read_text()
 
 
-def test_labels_and_colours_tell_set_ups_apart(mixed, tmp_path):
+def test_labels_and_colours_tell_set_ups_apart(mixed, mixed_page):
     setups, _ = report.load(mixed)
     labels = [(sd.label, sd.reward) for sd in setups]
     assert len(set(labels)) == len(labels)
     assert {"CTQL (E=40)", "CTQL (E=60)"} <= {sd.label for sd in setups}
     colours = report.fg.colors(setups)
     assert len(set(colours.values())) == len(setups)
-    _, html = _build(mixed, tmp_path)
+    _, html = mixed_page
     assert "differ in sizes" in html and "CTQL (E=60)" in html
 
 
-def test_no_baseline_said_once_at_the_top(mixed, tmp_path):
-    _, html = _build(mixed, tmp_path)
+def test_no_baseline_said_once_at_the_top(mixed_page):
+    _, html = mixed_page
     top = html.split('<h2 id="glossary">')[0]
     assert top.count("No QL baseline with the gym reward") == 1 and "agent=ql reward=gym" in top
     assert "Not tested (distance): CTQL (E=60)" in top
@@ -104,8 +112,8 @@ def test_welch_with_one_constant_group_is_computed():
     assert np.isnan(stats.welch(ql, ql * 2)[0])  # neither varies: n/a
 
 
-def test_page_defines_its_metrics_and_uses_the_runs_values(mixed, tmp_path):
-    _, html = _build(mixed, tmp_path)
+def test_page_defines_its_metrics_and_uses_the_runs_values(mixed_page):
+    _, html = mixed_page
     glossary = html.split('<h2 id="glossary">')[1].split("</dl>")[0]
     for term in ("E_t", "J_avg", "J_avg,t", "k_g", "e_g", "goal", "&eta;", "censored", "n/a"):
         assert term in glossary, term
@@ -184,7 +192,7 @@ def test_claims_section_and_index_side_by_side(mixed, tmp_path):
     assert "side by side" in index and "gym_int (semi_implicit)" in index and "euler_int (euler)" in index
 
 
-def test_tutor_competence_and_effects(mixed, tmp_path):
+def test_tutor_competence_and_effects(mixed, mixed_page):
     """Every tutored set-up has the tutor-alone evaluation; set-up minus QL is the difference of the session
     means, its bootstrap interval around it."""
     setups, _ = report.load(mixed)
@@ -200,7 +208,7 @@ def test_tutor_competence_and_effects(mixed, tmp_path):
     assert np.isclose(row["diff"], mine.mean() - ql.mean(), rtol=1e-12)
     assert row.ci_low <= row["diff"] <= row.ci_high
     assert "gym" not in set(effects.reward)  # no QL baseline there: no difference invented
-    _, html = _build(mixed, tmp_path)
+    _, html = mixed_page
     assert '<h2 id="tutor">The tutor alone</h2>' in html and "What the tutor changes" in html
 
 

@@ -155,7 +155,10 @@ def _unique_labels(setups: list[SetupData]) -> None:
         common = {}
         for k in differ:
             values = [json.dumps(f.get(k), sort_keys=True) for f in flat.values()]
-            common[k] = max(dict.fromkeys(values), key=values.count)
+            counts = sorted((values.count(v) for v in set(values)), reverse=True)
+            top = max(dict.fromkeys(values), key=values.count)
+            # a common value only where one value clearly is (ties: every set-up says its own)
+            common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
         labels = {}
         for sd in group:
             f = flat[sd.key]
