@@ -172,3 +172,44 @@ def test_preset_override_reaches_the_store(tmp_path, capsys):
     assert len(metas) == 5
     assert all(m["identity"]["eps_rl"] == 0.1 and m["identity"]["reward"]["velocity_weight"] == 0.5 for m in metas)
     assert "nan" not in capsys.readouterr().out  # a single value prints as such, never "± nan"
+
+
+def test_ctrl_c_is_one_line_and_leaves_nothing_half_written(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    results = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", "agent=ql", "sessions=2", "episodes=200000",
+                             "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false", "jobs=1",
+                             f"results_dir={results}", f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (results / ".locks").is_dir():  # computing has begun
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("interrupted:")
+    assert not [p for p in results.iterdir() if not p.name.startswith(".")]  # nothing visible, nothing partial
+
+
+def test_no_writable_numba_cache_means_uncached_with_one_warning(monkeypatch, caplog):
+    """Where no cache folder can be written (HOME unset, a read-only install), the kernel runs uncached
+    instead of numba raising at import."""
+    import tempfile
+
+    from ctrl_exp import kernel
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.delenv("HOME", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    with caplog.at_level("WARNING", logger="ctrl_exp.kernel"):
+        assert kernel._cache_usable() is False
+    assert len(caplog.records) == 1 and "NUMBA_CACHE_DIR" in caplog.records[0].getMessage()
+    monkeypatch.undo()
+    assert kernel._cache_usable() is True
