@@ -206,6 +206,21 @@ class Validator:
             print(note, file=sys.stderr)
 
 
+def _check_output_dir(cfg, multirun: bool) -> None:
+    """Hydra writes its logs and the job's config to its output folder before the app runs: a folder that
+    cannot be written would end in Hydra's own multi-line error."""
+    from omegaconf import OmegaConf
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    value = OmegaConf.select(cfg, key, throw_on_missing=False)
+    if not isinstance(value, str) or not value:
+        return
+    path = Path(value).absolute()
+    existing = next((p for p in (path, *path.parents) if p.exists()), None)
+    writable = existing is not None and existing.is_dir() and os.access(existing, os.W_OK)
+    check(writable, key, value, f"a folder Hydra can write to ({existing} is read-only or not a folder): run from a "
+          f"writable folder or set {key}=...")
+
+
 def preflight(args: list[str], config_name: str, validate="run") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
@@ -232,6 +247,8 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
+            _check_output_dir(compose(config_name=name, overrides=extra + jobs[0], return_hydra_config=True),
+                              a.multirun)
             for overrides in jobs:
                 cfg = compose(config_name=name, overrides=extra + overrides)
                 if validator is not None:

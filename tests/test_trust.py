@@ -213,3 +213,22 @@ def test_no_writable_numba_cache_means_uncached_with_one_warning(monkeypatch, ca
     assert len(caplog.records) == 1 and "NUMBA_CACHE_DIR" in caplog.records[0].getMessage()
     monkeypatch.undo()
     assert kernel._cache_usable() is True
+
+
+def test_read_only_working_folder_is_one_line(tmp_path):
+    """Hydra writes its output folder before the app runs: from a read-only folder the command stops first."""
+    import subprocess
+    import sys
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro", "tmpfs", str(ro)], capture_output=True).returncode:
+        pytest.skip("cannot mount a read-only folder here (needs root)")
+    try:
+        res = subprocess.run([sys.executable, "-m", "ctrl_exp", "agent=ql", "sessions=1", "episodes=5", "steps=10",
+                              "metrics.n_minus=5", f"results_dir={tmp_path}/s"], cwd=ro, capture_output=True,
+                             text=True, timeout=120)
+    finally:
+        subprocess.run(["umount", str(ro)], capture_output=True)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert res.stderr.startswith("error: hydra.run.dir=") and "read-only" in res.stderr
+    assert not (tmp_path / "s").exists()
