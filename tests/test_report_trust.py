@@ -247,3 +247,17 @@ def test_sharper_statistics_beside_welch(mixed, tmp_path):
         assert stats.welch_power(n, diff, va, vb) >= 0.8 > stats.welch_power(n - 1, diff, va, vb)
         checked += 1
     assert checked >= 1
+
+
+def test_full_disk_is_one_line_and_leaves_no_half_file(mixed, tmp_path):
+    import subprocess
+    full = tmp_path / "full"
+    full.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)], capture_output=True).returncode:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    try:
+        with pytest.raises(ConfigError, match="report_dir=.*free space"):
+            report.build(mixed, full, name="r")
+        assert not list(full.rglob("*.tmp")) and not (full / "r.html").exists()
+    finally:
+        subprocess.run(["umount", str(full)], capture_output=True)
