@@ -232,3 +232,12 @@ def test_read_only_working_folder_is_one_line(tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert res.stderr.startswith("error: hydra.run.dir=") and "read-only" in res.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_no_progress_bars_when_output_is_not_a_terminal(tmp_path):
+    from .helpers import cli
+    res = cli(["agent=ql", "sessions=2", "episodes=30", "steps=50", "metrics.n_minus=30", "robustness.setups=2",
+               f"results_dir={tmp_path}/s"], cwd=tmp_path)  # progress=true, the default; stderr is a pipe
+    assert res.returncode == 0, res.stderr
+    assert "%|" not in res.stderr and "\r" not in res.stderr + res.stdout
+    assert res.stdout.startswith("computed QL")
