@@ -241,3 +241,11 @@ def test_no_progress_bars_when_output_is_not_a_terminal(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "%|" not in res.stderr and "\r" not in res.stderr + res.stdout
     assert res.stdout.startswith("computed QL")
+
+
+def test_empty_meta_json_is_one_line_in_the_runner(tmp_path):
+    args = ["agent=ql", *TINY, f"results_dir={tmp_path}/s"]
+    (d,) = _run(args)
+    (d / "meta.json").write_text("{}")
+    with pytest.raises(store.StoreError, match="meta.json: lacks the keys"):
+        _run(args)
