@@ -133,14 +133,16 @@ def task_ids(sweep: Path) -> list[str]:
                   key=lambda t: int(t.split("_")[1]))
 
 
-def sacct(cluster: Cluster, job: str, fields: str = "State") -> dict[str, list[str]]:
+def sacct(cluster: Cluster, job: str, fields: str = "State", tasks: int = 1) -> dict[str, list[str]]:
     """Slurm's own record (slurmdbd) of a job's tasks, task id -> fields, once every task has ended: a
-    task's result file is there a moment before the task exits and its end is accounted."""
+    task's result file is there a moment before the task exits and its end is accounted, and slurmdbd may
+    list the last tasks a moment later (so wait for `tasks` rows)."""
     deadline = time.time() + 60
     while True:
         out = cluster.cmd("sacct", "-X", "-n", "-P", "-o", f"JobID,State,{fields}", "-j", job)
         rows = {r[0]: r[1:] for r in (line.split("|") for line in out.splitlines() if line)}
-        if rows and all(r[0] not in ("PENDING", "RUNNING", "COMPLETING", "REQUEUED") for r in rows.values()):
+        if len(rows) >= tasks and all(r[0] not in ("PENDING", "RUNNING", "COMPLETING", "REQUEUED")
+                                      for r in rows.values()):
             return {task: r[1:] for task, r in rows.items()}
         assert time.time() < deadline, f"tasks of {job} still running: {rows}"
         time.sleep(0.5)
@@ -148,8 +150,9 @@ def sacct(cluster: Cluster, job: str, fields: str = "State") -> dict[str, list[s
 
 def array_tasks(cluster: Cluster, sweep: Path) -> dict[str, str]:
     """The states of a sweep's array tasks (one sbatch --array per sweep)."""
-    (job,) = {t.split("_")[0] for t in task_ids(sweep)}
-    return {task: state for task, (state,) in sacct(cluster, job).items()}
+    ids = task_ids(sweep)
+    (job,) = {t.split("_")[0] for t in ids}
+    return {task: state for task, (state,) in sacct(cluster, job, tasks=len(ids)).items()}
 
 
 @pytest.fixture(scope="module")
@@ -232,7 +235,8 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
     while time.time() < deadline and first.poll() is None and not _lock_held(lock):
         time.sleep(0.01)
     assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
-    task0 = task_ids(sweep)[0]
+    # the big set-up is job 0 of the sweep; the small one's task may have started (and ended) first
+    task0 = f"{task_ids(sweep)[0].split('_')[0]}_0"
     slurm.cmd("scancel", task0)
     assert first.wait(timeout=120) == 1  # the launcher reports the cancelled task, and ends
     assert "CANCELLED" in (tmp_path / "first.err").read_text()
