@@ -261,3 +261,41 @@ def test_full_disk_is_one_line_and_leaves_no_half_file(mixed, tmp_path):
         assert not list(full.rglob("*.tmp")) and not (full / "r.html").exists()
     finally:
         subprocess.run(["umount", str(full)], capture_output=True)
+
+
+def _figure(fn, *args):
+    """Call a figure function and keep the matplotlib figure it drew (instead of only its PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    captured = {}
+    orig = report.fg.png
+
+    def keep(fig):
+        captured["fig"] = fig
+        return orig(fig)
+
+    report.fg.png = keep
+    try:
+        fn(*args)
+    finally:
+        report.fg.png = orig
+    return captured["fig"]
+
+
+def test_figures_as_a_reader_sees_them(mixed):
+    import matplotlib.pyplot as plt
+    setups, _ = report.load(mixed)
+    # trajectories: small multiples, one row per set-up; theta_dot's label is a dotted theta, not theta
+    fig = _figure(report.fg.trajectories, setups)
+    assert len(fig.axes) == 3 * len(setups)
+    titles = [ax.get_title() for ax in fig.axes[:3]]
+    assert titles[1] == r"$\dot{\theta}$ [rad/s]" and titles[0] == r"$\theta$ [rad]"
+    # learning curves: legends beside the axes (never over the curves); a warning where lengths differ
+    fig = _figure(report.fg.curves, setups, setups, "J", "J_e")
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        assert legend is not None and legend.get_bbox_to_anchor().x0 > ax.get_window_extent().x1 - 1
+    assert "different lengths" in fig.axes[0].get_title()
+    # the section heading is words, not a LaTeX label
+    assert all("Definition" not in caption for caption, _ in report.FIGURES)
+    plt.close("all")
