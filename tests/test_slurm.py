@@ -11,6 +11,7 @@ import fcntl
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -215,6 +216,27 @@ def _lock_held(lock: Path) -> bool:
         return False
 
 
+def _kill_task(job: str, index: str) -> list[int]:
+    """SIGKILL the processes of one array task (found by Slurm's environment variables in /proc)."""
+    killed = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = dict(kv.split("=", 1) for kv in (proc / "environ").read_bytes().decode(errors="replace")
+                       .split("\0") if "=" in kv)
+            cmd = (proc / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if env.get("SLURM_ARRAY_JOB_ID") == job and env.get("SLURM_ARRAY_TASK_ID") == index and "python" in cmd:
+            try:
+                os.kill(int(proc.name), signal.SIGKILL)
+                killed.append(int(proc.name))
+            except ProcessLookupError:
+                pass
+    return killed
+
+
 def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
     # job 0's sessions take seconds, so that its task dies mid-session: SIGKILL comes KillWait = 1 s after
     # scancel's SIGTERM (which submitit ignores, as on a preempted node); job 1 is small and lands
@@ -237,10 +259,15 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
     assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
     # the big set-up is job 0 of the sweep; the small one's task may have started (and ended) first
     task0 = f"{task_ids(sweep)[0].split('_')[0]}_0"
-    slurm.cmd("scancel", task0)
-    assert first.wait(timeout=120) == 1  # the launcher reports the cancelled task, and ends
-    assert "CANCELLED" in (tmp_path / "first.err").read_text()
-    assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED")
+    # The task's Python is killed outright, as on a node that fails or is preempted without grace. (scancel was
+    # tried first: submitit bypasses its SIGTERM, and on this single-node cluster the task then often finished
+    # its set-up before Slurm's SIGKILL reached it, so the test could not rely on it.)
+    job, index = task0.split("_")
+    killed = _kill_task(job, index)
+    assert killed, f"no process of task {task0} found"
+    assert first.wait(timeout=120) == 1  # the launcher reports the failed task, and ends
+    state = array_tasks(slurm, sweep)[task0]
+    assert state.split()[0] in ("FAILED", "CANCELLED", "NODE_FAIL"), state
     assert big not in visible(store)  # killed mid-session: nothing of it visible
 
     again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")  # the same command

@@ -183,7 +183,9 @@ def test_ctrl_c_is_one_line_and_leaves_nothing_half_written(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", "agent=ql", "sessions=2", "episodes=200000",
                              "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false", "jobs=1",
                              f"results_dir={results}", f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # background jobs of a shell inherit SIGINT ignored: the default, as in a terminal
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 60
     while time.time() < deadline and not (results / ".locks").is_dir():  # computing has begun
         time.sleep(0.05)
