@@ -261,6 +261,24 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
 
 
 @njit(cache=CACHE, error_model="numpy")
+def settle(norms, eta, n_minus, i, k_out, e_out, goal_out):
+    """Row i of a rollout's results from its norms ||x_k||, k = 0..N: the settling step k_g (the first k from
+    which every norm is <= eta; -1 when that is after n_minus), the steady-state error (the mean norm from
+    k_g on; NaN then) and the goal flag."""
+    k_g = norms.shape[0]
+    while k_g > 0 and norms[k_g - 1] <= eta:
+        k_g -= 1
+    if k_g <= n_minus:
+        k_out[i] = k_g
+        e_out[i] = norms[k_g:].mean()
+        goal_out[i] = True
+    else:
+        k_out[i] = -1
+        e_out[i] = np.nan
+        goal_out[i] = False
+
+
+@njit(cache=CACHE, error_model="numpy")
 def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed,
                     max_torque,
                     steps, eta, n_minus, k_out, e_out, goal_out, trajectory):
@@ -286,17 +304,7 @@ def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, set
             norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
         if record and i == 0:
             trajectory[steps, 0], trajectory[steps, 1], trajectory[steps, 2] = th_w, theta_dot, np.nan
-        k_g = steps + 1
-        while k_g > 0 and norms[k_g - 1] <= eta:
-            k_g -= 1
-        if k_g <= n_minus:
-            k_out[i] = k_g
-            e_out[i] = norms[k_g:].mean()
-            goal_out[i] = True
-        else:
-            k_out[i] = -1
-            e_out[i] = np.nan
-            goal_out[i] = False
+        settle(norms, eta, n_minus, i, k_out, e_out, goal_out)
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -316,14 +324,4 @@ def tutor_rollouts(angles, angle_lut, velocities, velocity_lut, actions, action_
             theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque, integrator)
             th_w = wrap(theta)
             norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
-        k_g = steps + 1
-        while k_g > 0 and norms[k_g - 1] <= eta:
-            k_g -= 1
-        if k_g <= n_minus:
-            k_out[i] = k_g
-            e_out[i] = norms[k_g:].mean()
-            goal_out[i] = True
-        else:
-            k_out[i] = -1
-            e_out[i] = np.nan
-            goal_out[i] = False
+        settle(norms, eta, n_minus, i, k_out, e_out, goal_out)

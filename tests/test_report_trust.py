@@ -151,18 +151,7 @@ def test_point_figure_has_units_and_fitted_axis(mixed):
     setups, _ = report.load(mixed)
     per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
     summary = report.summarise(setups, per)
-    captured = {}
-    orig = report.fg.png
-
-    def keep(fig):
-        captured["fig"] = fig
-        return orig(fig)
-
-    report.fg.png = keep
-    try:
-        report.fg.points(setups, summary, ["J_avg"])
-    finally:
-        report.fg.png = orig
+    captured = {"fig": _figure(report.fg.points, setups, summary, ["J_avg"])}
     gym_ax = captured["fig"].axes[1]
     lo, hi = gym_ax.get_ylim()
     assert hi < 0 and lo < -100  # fitted to J_avg ~ -100, not from 0
