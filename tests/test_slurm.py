@@ -301,7 +301,7 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
     for index in (0, 1):
         (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
                               (task_ids(tmp_path / sweep)[index] for sweep in "ab"))
-        assert a0 < b1 and b0 < a1, (index, a0, a1, b0, b1)
+        assert a0 <= b1 and b0 <= a1, (index, a0, a1, b0, b1)  # sacct's times have 1 s resolution
 
 
 def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, reference, tmp_path):
