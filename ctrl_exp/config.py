@@ -11,11 +11,11 @@ import contextlib
 import dataclasses
 import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from . import CONF_DIR
 from .agents import Reward, Setup
 from .errors import ConfigError, check, integer, number
 from .evaluation import check_perturbation
@@ -23,7 +23,6 @@ from .grid import Grid
 from .plant import Pendulum
 from .tutor import gain
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
 GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
 

@@ -106,8 +106,8 @@ INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps"
 (I_SCHEME, I_LEARNER, I_REWARD, I_INTEGRATOR, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
  I_CONTINUOUS_TUTOR) = range(len(INTS))
 
-SCHEMES = {"none": 0, "state": 1, "probabilistic": 2}  # when the tutor acts: never, max Q <= 0, 1 - beta
-AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}  # the paper's names of the three schemes
+# the tutoring schemes, by the paper's names: never the tutor (QL), where max Q <= 0 (CTQL), with 1 - beta (pCTQL)
+AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
 LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
 TUTORS = {"linear": 0, "energy": 1, "near_top": 2}  # near_top: -K x within switch_angle of the top, 0 elsewhere
 

@@ -18,11 +18,11 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
+from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
+from . import CONF_DIR
 from .errors import ConfigError, check, integer
-
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"  # config.CONF_DIR, without importing the engine
 
 # flags after which Hydra does not run the app: leave those to Hydra
 _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
@@ -247,10 +247,12 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
-            _check_output_dir(compose(config_name=name, overrides=extra + jobs[0], return_hydra_config=True),
-                              a.multirun)
-            for overrides in jobs:
-                cfg = compose(config_name=name, overrides=extra + overrides)
+            for i, overrides in enumerate(jobs):
+                cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=i == 0)
+                if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
+                    _check_output_dir(cfg, a.multirun)
+                    with open_dict(cfg):
+                        del cfg["hydra"]
                 if validator is not None:
                     validator(cfg, extra + overrides)
             if validator is not None:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from .. import CONF_DIR, stats
 from .. import claims as cl
-from .. import stats
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
 from . import exports
@@ -222,7 +222,7 @@ def main():
 
     from ..preflight import preflight
 
-    conf = str(Path(__file__).resolve().parents[2] / "conf")
+    conf = str(CONF_DIR)
 
     @hydra.main(version_base="1.3", config_path=conf, config_name="report")
     def app(cfg) -> None:
