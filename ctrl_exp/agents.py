@@ -15,7 +15,7 @@ import numpy as np
 from . import kernel
 from .errors import check, integer, number, positive, probability
 from .grid import Grid
-from .plant import Pendulum
+from .plants import PLANTS, Pendulum
 
 AGENTS = tuple(kernel.AGENTS)
 REWARDS = tuple(kernel.REWARDS)
@@ -39,9 +39,11 @@ def check_omega(omega, eps_c: float) -> float:
 
 @dataclass(frozen=True)
 class Reward:
-    """``distance`` (r^a): d(x_prev) - d(x) + prize if ||x|| < prize_radius, d = theta^2 + w theta_dot^2.
-    ``gym`` (r^g): -(theta^2 + w theta_dot^2 + torque_weight u^2) at the new state x_{k+1}
-    (Gym evaluates its cost at the pre-step state; the paper's r^g is written at X_k, the new state)."""
+    """``distance`` (r^a): d(x_prev) - d(x) + prize if ||x|| < prize_radius, d = theta^2 + w theta_dot^2 (the
+    cart-pole's: the scaled position and angle squared plus w times the scaled velocities squared).
+    ``gym`` (r^g): the pendulum's -(theta^2 + w theta_dot^2 + torque_weight u^2) at the new state x_{k+1}
+    (Gym evaluates its cost at the pre-step state; the paper's r^g is written at X_k, the new state); the
+    cart-pole's +1 per step, gymnasium's (it has no weights)."""
 
     name: str = "distance"
     velocity_weight: float = 0.1
@@ -54,7 +56,9 @@ class Reward:
         for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
             number(f"reward.{name}", getattr(self, name))
 
-    def identity(self) -> dict:
+    def identity(self, plant: str = "pendulum") -> dict:
+        if self.name == "gym" and plant == "cartpole":
+            return {"name": self.name}
         if self.name == "distance":
             return {"name": self.name, "velocity_weight": self.velocity_weight, "prize": self.prize,
                     "prize_radius": self.prize_radius}
@@ -69,9 +73,9 @@ class Setup:
     agent: str = "pctql"
     omega: float = 0.01
     reward: Reward = field(default_factory=Reward)
-    plant: Pendulum = field(default_factory=Pendulum)
+    plant: Pendulum = field(default_factory=Pendulum)  # or any plant of plants.PLANTS
     grid: Grid = field(default_factory=Grid.paper)
-    k: tuple[float, float] = (5.83, 1.83)
+    k: tuple[float, ...] = (5.83, 1.83)  # one gain per state variable
     eps_c: float = 0.03
     eps_rl: float = 0.03
     gamma: float = 0.97
@@ -93,6 +97,16 @@ class Setup:
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
         check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
         check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")
+        plant = self.plant
+        check(type(plant) in PLANTS.values(), "env", plant, f"one of {list(PLANTS)}")
+        check(self.reward.name in plant.rewards, "reward", self.reward.name,
+              f"a reward the {plant.name} offers: {list(plant.rewards)}")
+        check(self.agent == "ql" or self.tutor in plant.tutors, "tutor.method", self.tutor,
+              f"a tutor for the {plant.name}: {list(plant.tutors)}")
+        check(len(self.k) == len(plant.state), "tutor.k", list(self.k),
+              f"{len(plant.state)} gains, one per state variable {list(plant.state)}")
+        check(tuple(self.grid.dims) == plant.grid_names, "discretization",
+              list(self.grid.dims), f"the {plant.name}'s grid: {list(plant.grid_names)}")
         check(self.tutor_action in ("nearest", "continuous"), "tutor.action", self.tutor_action,
               "nearest or continuous")
         number("agent.state_threshold", self.state_threshold)
@@ -138,14 +152,16 @@ class Setup:
     @property
     def believed(self) -> tuple[float, float, float]:
         """The model (m, l, g) the energy tutor is synthesised on."""
-        return self.model if self.model is not None else (self.plant.m, self.plant.l, self.plant.g)
+        if self.model is not None:
+            return self.model
+        return tuple(float(getattr(self.plant, n, 0.0)) for n in ("m", "l", "g"))  # 0: a plant without them
 
     @property
     def label(self) -> str:
         name = NAMES[self.learner][AGENTS.index(self.agent)]
         if self.agent != "ql" and self.tutor != "linear":
-            wrong = [f"{n}={b:g}" for n, b, t in zip("mlg", self.believed, (self.plant.m, self.plant.l, self.plant.g))
-                     if self.tutor == "energy" and b != t]
+            true = tuple(float(getattr(self.plant, n, 0.0)) for n in ("m", "l", "g"))
+            wrong = [f"{n}={b:g}" for n, b, t in zip("mlg", self.believed, true) if self.tutor == "energy" and b != t]
             name += f" [{', '.join([f'{self.tutor} tutor', *wrong])}]"
         return f"{name} ω={self.omega:g}" if self.agent == "pctql" else name
 
@@ -161,6 +177,16 @@ class Session:
     q: np.ndarray
 
 
+def kernel_grid(setup: Setup) -> tuple:
+    """The kernel's grid arguments: dims, luts, actions, action_lut."""
+    dims, luts = setup.grid.kernel_arrays()
+    return dims, luts, setup.grid.actions, setup.grid.actions_lut
+
+
+def plant_parameters(setup: Setup) -> np.ndarray:
+    return kernel.pack_plant(setup.plant.name, setup.plant.kernel_params())
+
+
 def session_rng(seed: int, session: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, session]))
 
@@ -171,13 +197,13 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     progress bar): chunks run in order with the same q and rng give the same bits as one call."""
     grid = setup.grid
     n = setup.episodes if episodes is None else episodes
-    q = np.full((grid.shape[0] * grid.shape[1], grid.shape[2]), float(setup.q_init)) if q is None else q
+    q = np.full((math.prod(grid.shape[:-1]), grid.shape[-1]), float(setup.q_init)) if q is None else q
     rng = session_rng(seed, session) if rng is None else rng
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
     fp, ip = kernel_parameters(setup, first_episode)
-    kernel.train_session(q, grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
-                         grid.actions_lut, fp, ip, rng, out.j, out.tutor_fraction, out.goal, out.settling)
+    kernel.train_session(q, *kernel_grid(setup), fp, ip, plant_parameters(setup), rng, out.j, out.tutor_fraction,
+                         out.goal, out.settling)
     return out
 
 
@@ -185,16 +211,19 @@ def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray,
     """The kernel's two parameter arrays for a set-up, every entry by name."""
     p = setup.plant
     m_, l_, g_ = setup.believed
+    state = (*p.initial, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
+    k = (*setup.k, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
     return kernel.pack(
-        {"m": p.m, "l": p.l, "g": p.g, "dt": p.dt, "max_speed": p.max_speed, "max_torque": p.max_torque,
-         "theta0": p.theta0, "theta_dot0": p.theta_dot0, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
+        {"s0": state[0], "s1": state[1], "s2": state[2], "s3": state[3], "action_bound": p.action_bound,
+         "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
          "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": setup.beta if setup.agent == "pctql" else 1.0,
-         "k_theta": setup.k[0], "k_theta_dot": setup.k[1], "velocity_weight": setup.reward.velocity_weight,
+         "k0": k[0], "k1": k[1], "k2": k[2], "k3": k[3], "velocity_weight": setup.reward.velocity_weight,
          "torque_weight": setup.reward.torque_weight, "prize": setup.reward.prize,
          "prize_radius": setup.reward.prize_radius, "eta": setup.eta, "switch_angle": setup.switch_angle,
          "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_,
          "state_threshold": setup.state_threshold},
-        {"scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
-         "reward": kernel.REWARDS[setup.reward.name], "integrator": p.integrator_code,
-         "tutor": kernel.TUTORS[setup.tutor], "n_minus": setup.n_minus, "steps": setup.steps,
-         "first_episode": first_episode, "continuous_tutor": int(setup.tutor_action == "continuous")})
+        {"plant": kernel.PLANTS[p.name], "ndims": len(p.state), "circular": int(p.circular),
+         "scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
+         "reward": kernel.REWARDS[setup.reward.name], "tutor": kernel.TUTORS[setup.tutor],
+         "n_minus": setup.n_minus, "steps": setup.steps, "first_episode": first_episode,
+         "continuous_tutor": int(setup.tutor_action == "continuous")})

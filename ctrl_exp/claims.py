@@ -30,9 +30,9 @@ import numpy as np
 import pandas as pd
 
 from . import stats
-from .grid import nearest_index, paper_actions
+from .grid import Grid, nearest_index
 from .metrics import settling_step
-from .plant import Pendulum, wrap_angle
+from .plants.pendulum import Pendulum, wrap_angle
 
 HOLDS, FAILS, NA = "holds", "does not hold", "n/a"
 PAPER_OMEGAS = (0.001, 0.005, 0.01, 0.05, 0.1)
@@ -687,7 +687,7 @@ def tutor_rollout(plant: Pendulum, k, actions=None, x0=(math.pi, 0.0), steps: in
     """The tutor policy alone, greedy (no exploration, eps_c = 0), in plain Python: at each step the grid
     torque nearest to v(x) = -K x on the wrapped state (ties to the lower torque), for `steps` steps from
     x0 on `plant`; the goal is the paper's: ||x_k|| <= eta_fraction * x_max for all k >= some k_bar <= n_minus."""
-    actions = paper_actions() if actions is None else np.asarray(actions, dtype=float)
+    actions = Grid.paper().actions if actions is None else np.asarray(actions, dtype=float)
     theta, theta_dot = float(x0[0]), float(x0[1])
     th = wrap_angle(theta)
     norms, torques = [math.hypot(th, theta_dot)], []

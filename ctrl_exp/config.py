@@ -20,7 +20,7 @@ from .agents import Reward, Setup
 from .errors import ConfigError, check, integer, number
 from .evaluation import check_perturbation
 from .grid import Grid
-from .plant import Pendulum
+from .plants import PLANTS
 from .tutor import gain
 
 GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
@@ -36,10 +36,10 @@ SECTIONS = {
     "learning": ({"gamma", "alpha_scale", "q_init"}, {"gamma", "alpha_scale"}),
     "metrics": ({"eta_fraction", "n_minus"}, {"eta_fraction", "n_minus"}),
     "robustness": ({"setups", "seed", "perturbation"}, {"setups", "seed", "perturbation"}),
-    "discretization": ({"angles", "velocities", "actions"}, set()),
+    "discretization": ({n for p in PLANTS.values() for n in p.grid_names} | {"actions"}, set()),
     "tutor": ({"method", "k", "poles", "q", "r", "eps_c", "inner", "switch_angle", "pump_gain", "model",
                "action"}, {"eps_c"}),
-    "env": ({f.name for f in dataclasses.fields(Pendulum)}, set()),
+    "env": ({f.name for p in PLANTS.values() for f in dataclasses.fields(p)} | {"name"}, set()),
     "reward": ({f.name for f in dataclasses.fields(Reward)}, {"name"}),
 }
 
@@ -87,21 +87,33 @@ def check_keys(c: dict) -> None:
         check(isinstance(c.get(name), bool), name, c.get(name), "true or false")
 
 
-def _grid(d: dict | None) -> Grid:
-    paper = Grid.paper()
+def _plant(env: dict):
+    name = env.get("name", "pendulum")
+    check(name in PLANTS, "env", name, f"one of {list(PLANTS)}")
+    cls = PLANTS[name]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    extra = sorted(set(env) - fields - {"name"})
+    check(not extra, f"env.{extra[0]}" if extra else "env", env.get(extra[0]) if extra else None,
+          f"a key of the {name}: {sorted(fields)}")
+    return cls(**{k: v for k, v in env.items() if k != "name"})
+
+
+def _grid(plant, d: dict | None) -> Grid:
     d = d or {}
+    names = (*plant.grid_names, "actions")
+    extra = sorted(k for k, v in d.items() if k not in names and v is not None)
+    check(not extra, f"discretization.{extra[0]}" if extra else "discretization", d.get(extra[0]) if extra else None,
+          f"null or a list for a key of the {plant.name}'s grid: {list(names)}")
     arrays = {}
-    for name in ("angles", "velocities", "actions"):
+    for name in names:
         values = d.get(name)
-        if values is None:
-            arrays[name] = getattr(paper, name)
-        else:
+        if values is not None:
             check(isinstance(values, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                    for v in values),
-                  f"discretization.{name}", values, "null (the paper's) or a list of numbers")
+                  f"discretization.{name}", values, "null (the plant's default) or a list of numbers")
             arrays[name] = np.array(values, dtype=float)
     try:
-        return Grid(**arrays)
+        return Grid.of(plant, arrays)
     except ConfigError as err:
         raise ConfigError(err.parameter.replace("grid.", "discretization."), err.value, err.allowed) from None
 
@@ -110,7 +122,7 @@ def build_setup(c: dict) -> Setup:
     """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
     check_keys(c)
     agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
-    plant = Pendulum(**env)
+    plant = _plant(env)
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
     energy = method in ("energy", "near_top")
@@ -118,6 +130,7 @@ def build_setup(c: dict) -> Setup:
     k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     extra = {}
     if energy:
+        check(method in plant.tutors, "tutor.method", method, f"a tutor for the {plant.name}: {list(plant.tutors)}")
         model = tutor.get("model") or {}
         check(isinstance(model, dict) and set(model) <= {"m", "l", "g"}, "tutor.model", model,
               "a mapping with keys among ['g', 'l', 'm'] (null: the plant's value)")
@@ -127,7 +140,7 @@ def build_setup(c: dict) -> Setup:
     return Setup(learner=c["learner"]["name"], **extra, tutor_action=tutor.get("action", "nearest"),
         state_threshold=agent.get("state_threshold", 0.0), q_init=c["learning"].get("q_init", 0.0),
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
-        grid=_grid(c.get("discretization")), k=(float(k[0]), float(k[1])), eps_c=tutor["eps_c"],
+        grid=_grid(plant, c.get("discretization")), k=tuple(float(v) for v in k), eps_c=tutor["eps_c"],
         eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],
         episodes=c["episodes"], steps=c["steps"], eta_fraction=c["metrics"]["eta_fraction"],
         n_minus=c["metrics"]["n_minus"])

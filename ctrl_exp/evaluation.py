@@ -1,8 +1,8 @@
 """Control evaluation after learning (docs/model.md#metrics, #robustness): greedy rollouts of the learned Q-table.
 
 The nominal set-up starts from the learning initial state on the nominal plant; the robustness set-ups
-are one Latin-hypercube design over theta0, theta_dot0, m and l, shared by every set-up and session so
-that their comparison is paired. The design comes from pyDOE2 on Python < 3.12 and from pyDOE3, its
+are one Latin-hypercube design over the plant's box (``Plant.design_bounds``: the pendulum's m, l, theta0,
+theta_dot0), shared by every set-up and session so that their comparison is paired. The design comes from pyDOE2 on Python < 3.12 and from pyDOE3, its
 maintained fork, on 3.12+: the same ``lhs(..., random_state=seed)`` gives the same bits in both.
 """
 
@@ -26,15 +26,15 @@ def check_perturbation(value) -> float:
 
 
 def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> np.ndarray:
-    """n rows (m, l, theta0, theta_dot0): theta0 in [-pi, pi], theta_dot0 in [-max_speed, max_speed],
+    """n rows of the plant's design (``Plant.design_names``: perturbed constants, then the initial state), e.g.
+    the pendulum's (m, l, theta0, theta_dot0): theta0 in [-pi, pi], theta_dot0 in [-max_speed, max_speed],
     m and l within +-perturbation of nominal. Depends only on its arguments."""
     integer("robustness.setups", n, 0)
     check_perturbation(perturbation)
+    lo, hi = plant.design_bounds(perturbation)
     if n == 0:
-        return np.empty((0, 4))
-    unit = _lhs(4, n, seed)
-    lo = np.array([plant.m * (1 - perturbation), plant.l * (1 - perturbation), -math.pi, -plant.max_speed])
-    hi = np.array([plant.m * (1 + perturbation), plant.l * (1 + perturbation), math.pi, plant.max_speed])
+        return np.empty((0, len(lo)))
+    unit = _lhs(len(lo), n, seed)
     return lo + unit * (hi - lo)
 
 
@@ -56,37 +56,35 @@ def _lhs(factors: int, samples: int, seed: int) -> np.ndarray:
 
 
 def nominal_setup(setup: Setup) -> np.ndarray:
+    return np.array([setup.plant.nominal_row()], dtype=float)
+
+
+def _run(setup: Setup, q, setups: np.ndarray, by_tutor: bool, trajectory: bool):
+    from .agents import kernel_grid, kernel_parameters, plant_parameters
+
     p = setup.plant
-    return np.array([[p.m, p.l, p.theta0, p.theta_dot0]])
+    fp, ip = kernel_parameters(setup)
+    params = kernel.PLANT_PARAMS[p.name]
+    perturbed = np.array([params.index(n) for n in p.perturbed], dtype=np.int64)
+    n = setups.shape[0]
+    k_g, e_g, goal = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=np.bool_)
+    traj = np.empty((setup.steps + 1, len(p.state) + 1) if trajectory else (0, len(p.state) + 1))
+    q = np.zeros((1, 1)) if q is None else np.ascontiguousarray(q.reshape(-1, setup.grid.shape[-1]))
+    kernel.rollouts(q, *kernel_grid(setup), fp, ip, plant_parameters(setup), perturbed,
+                    np.ascontiguousarray(setups, dtype=float), by_tutor, k_g, e_g, goal, traj)
+    return k_g, e_g / p.x_max, goal, (traj if trajectory else None)
 
 
 def rollouts(setup: Setup, q: np.ndarray, setups: np.ndarray, trajectory: bool = False):
     """Greedy rollouts from each row of setups. Returns (k_g, e_g / x_max, goal, trajectory or None);
-    k_g is -1 and e_g NaN where the goal is not reached."""
-    grid, p = setup.grid, setup.plant
-    n = setups.shape[0]
-    k_g, e_g, goal = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=np.bool_)
-    traj = np.empty((setup.steps + 1, 3) if trajectory else (0, 3))
-    kernel.greedy_rollouts(np.ascontiguousarray(q.reshape(-1, grid.shape[2])), grid.angles,
-                           grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
-                           np.ascontiguousarray(setups, dtype=float),
-                           p.integrator_code, p.g, p.dt, p.max_speed, p.max_torque, setup.steps,
-                           setup.eta, setup.n_minus, k_g, e_g, goal, traj)
-    return k_g, e_g / p.x_max, goal, (traj if trajectory else None)
+    k_g is -1 and e_g NaN where the goal is not reached. The trajectory's columns: the plant's observed state,
+    then u (NaN in the last row, and everywhere after a termination)."""
+    return _run(setup, q, setups, False, trajectory)
 
 
 def tutor_competence(setup: Setup, setups: np.ndarray):
     """The tutor alone (its nominal action: no exploration, no learning) from each row of setups, as
     ``rollouts`` does for a learned policy: (k_g, e_g / x_max, goal). It depends on the set-up only, not
-    on a session: one evaluation per set-up tells how good the tutor is on its own."""
-    from .agents import kernel_parameters
-
-    grid, p = setup.grid, setup.plant
-    fp, _ = kernel_parameters(setup)
-    n = setups.shape[0]
-    k_g, e_g, goal = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=np.bool_)
-    kernel.tutor_rollouts(grid.angles, grid.angles_lut, grid.velocities, grid.velocities_lut, grid.actions,
-                          grid.actions_lut, fp, kernel.TUTORS[setup.tutor], p.integrator_code,
-                          np.ascontiguousarray(setups, dtype=float), setup.steps, setup.eta, setup.n_minus,
-                          k_g, e_g, goal)
-    return k_g, e_g / p.x_max, goal
+    on a session: one evaluation per set-up tells how good the tutor is on its own. The tutor keeps its own
+    gain and model; the plant's perturbed constants are the row's."""
+    return _run(setup, None, setups, True, False)[:3]

@@ -1,4 +1,4 @@
-"""The non-uniform discretisation (docs/model.md#grid): 38 angle cells, 37 velocities, 25 torques.
+"""A plant's discretisation: values per state variable and actions (docs/model.md#grid).
 
 "k values in an interval" means equally spaced points including the closed end(s). A continuous value
 maps to the nearest grid value; at the exact midpoint between two values the lower one wins. Angles are
@@ -15,32 +15,8 @@ import numpy as np
 from .errors import check
 
 MAX_LUT = 1_000_000  # entries of a nearest-value lookup table (8 MB): bounds memory and set-up time
+MAX_DIMS = 4  # state variables (the kernel's s0..s3)
 MAX_VALUE = 1e9  # grid values beyond this are not a discretisation of a physical quantity
-
-
-def half_grid(breaks: list[float], counts: list[int]) -> np.ndarray:
-    """Points from breaks[0] to breaks[-1]: counts[0] in [b0, b1], counts[i] in (b_i, b_i+1] after."""
-    parts = [np.linspace(breaks[0], breaks[1], counts[0])]
-    for lo, hi, n in zip(breaks[1:-1], breaks[2:], counts[1:]):
-        parts.append(np.linspace(lo, hi, n + 1)[1:])
-    return np.concatenate(parts)
-
-
-def mirrored(negative_half: np.ndarray) -> np.ndarray:
-    """The negative half (ending at 0) and its mirror image, 0 once."""
-    return np.concatenate([negative_half, -negative_half[-2::-1]])
-
-
-def paper_angles() -> np.ndarray:
-    return mirrored(half_grid([-math.pi, -math.pi / 9, -math.pi / 36, 0.0], [8, 7, 5]))
-
-
-def paper_velocities() -> np.ndarray:
-    return mirrored(half_grid([-8.0, -1.0, 0.0], [10, 9]))
-
-
-def paper_actions() -> np.ndarray:
-    return mirrored(half_grid([-2.0, -0.2, 0.0], [9, 4]))
 
 
 def nearest_index(values: np.ndarray, x: float) -> int:
@@ -73,34 +49,62 @@ def _check_increasing(name: str, values: np.ndarray) -> None:
 
 @dataclass(frozen=True, eq=False)
 class Grid:
-    """angles: increasing values from -pi to pi inclusive (both ends, one cell); velocities and actions:
-    increasing values. Q-table shape: (len(angles) - 1, len(velocities), len(actions))."""
+    """dims: one increasing array of values per state variable, in the plant's order, named as the plant's
+    discretization keys (the pendulum's ``angles``, ``velocities``); actions: increasing values. circular: the
+    first variable is an angle from -pi to pi inclusive whose two ends are one cell.
+    Q-table shape: (cells of each variable..., len(actions)). Each array is also an attribute (``grid.angles``)
+    with its bucket table (``grid.angles_lut``)."""
 
-    angles: np.ndarray
-    velocities: np.ndarray
+    dims: dict
     actions: np.ndarray
+    circular: bool = False
 
     def __post_init__(self):
-        for name in ("angles", "velocities", "actions"):
-            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.float64))
-            _check_increasing(f"grid.{name}", getattr(self, name))
-        check(math.isclose(self.angles[0], -math.pi) and math.isclose(self.angles[-1], math.pi),
-              "grid.angles", [float(self.angles[0]), float(self.angles[-1])],
-              "a grid from -pi to pi, both ends included (they are one cell)")
-        # the ends must be the exact same angle for the circle mapping
-        self.angles[0], self.angles[-1] = -math.pi, math.pi
-        for name in ("angles", "velocities", "actions"):
-            object.__setattr__(self, f"{name}_lut", self.lut(name))
+        check(2 <= len(self.dims) <= MAX_DIMS, "discretization", list(self.dims), f"2 to {MAX_DIMS} state variables")
+        dims = {}
+        for name, values in self.dims.items():
+            dims[name] = np.ascontiguousarray(values, dtype=np.float64)
+            _check_increasing(f"grid.{name}", dims[name])
+        object.__setattr__(self, "dims", dims)
+        object.__setattr__(self, "actions", np.ascontiguousarray(self.actions, dtype=np.float64))
+        _check_increasing("grid.actions", self.actions)
+        if self.circular:
+            first, angles = next(iter(dims.items()))
+            check(math.isclose(angles[0], -math.pi) and math.isclose(angles[-1], math.pi),
+                  f"grid.{first}", [float(angles[0]), float(angles[-1])],
+                  "a grid from -pi to pi, both ends included (they are one cell)")
+            # the ends must be the exact same angle for the circle mapping
+            angles[0], angles[-1] = -math.pi, math.pi
+        luts = {name: self._lut(name, values) for name, values in dims.items()}
+        object.__setattr__(self, "luts", luts)
+        object.__setattr__(self, "actions_lut", self._lut("actions", self.actions))
+
+    def __getattr__(self, name):
+        dims = self.__dict__.get("dims", {})
+        if name in dims:
+            return dims[name]
+        if name.endswith("_lut") and name[:-4] in dims:
+            return self.__dict__["luts"][name[:-4]]
+        raise AttributeError(name)
 
     @classmethod
     def paper(cls) -> Grid:
-        return cls(paper_angles(), paper_velocities(), paper_actions())
+        from .plants import Pendulum
 
-    def lut(self, name: str) -> np.ndarray:
+        return cls.of(Pendulum())
+
+    @classmethod
+    def of(cls, plant, given: dict | None = None) -> Grid:
+        """The plant's grid: its default values, each replaced where ``given`` has an array."""
+        values = plant.default_grid()
+        values.update({k: v for k, v in (given or {}).items() if v is not None})
+        return cls({n: values[n] for n in plant.grid_names}, values["actions"], plant.circular)
+
+    @staticmethod
+    def _lut(name: str, values: np.ndarray) -> np.ndarray:
         """Bucket table for the kernel's nearest-value search: bucket b covers
         [lo + b h, lo + (b+1) h) with h a quarter of the smallest gap, and holds an index never past
         the nearest value of any x in it (one below the nearest of its start, to absorb rounding)."""
-        values = getattr(self, name)
         lo, hi = values[0], values[-1]
         gap = float(np.diff(values).min())
         size = 4 * (hi - lo) / gap
@@ -111,16 +115,32 @@ class Grid:
         starts = lo + np.arange(n) * ((hi - lo) / n)
         return np.maximum(nearest_indices(values, starts) - 1, 0).astype(np.int64)
 
+    def named(self) -> dict[str, list[float]]:
+        """Every array by name, actions last (the set-up's identity)."""
+        return {**{n: v.tolist() for n, v in self.dims.items()}, "actions": self.actions.tolist()}
+
     @property
-    def shape(self) -> tuple[int, int, int]:
-        return (len(self.angles) - 1, len(self.velocities), len(self.actions))
+    def shape(self) -> tuple[int, ...]:
+        sizes = [len(v) for v in self.dims.values()]
+        sizes[0] -= int(self.circular)
+        return (*sizes, len(self.actions))
 
-    def angle_cell(self, theta_wrapped: float) -> int:
-        i = nearest_index(self.angles, theta_wrapped)
-        return 0 if i == len(self.angles) - 1 else i
+    def kernel_arrays(self) -> tuple[tuple, tuple]:
+        """The kernel's dims and luts: four of each, unused ones a single 0."""
+        pad = MAX_DIMS - len(self.dims)
+        values = tuple(self.dims.values()) + (np.zeros(1),) * pad
+        luts = tuple(self.luts.values()) + (np.zeros(1, dtype=np.int64),) * pad
+        return values, luts
 
-    def velocity_cell(self, theta_dot: float) -> int:
-        return nearest_index(self.velocities, theta_dot)
+    def cell(self, observed) -> int:
+        """The Q-table row of an observed state (plain Python, as the kernel's ``cell``)."""
+        c = 0
+        for d, (values, x) in enumerate(zip(self.dims.values(), observed)):
+            i = nearest_index(values, x)
+            if d == 0 and self.circular and i == len(values) - 1:
+                i = 0
+            c = c * self.shape[d] + i
+        return c
 
     def action_index(self, u: float) -> int:
         return nearest_index(self.actions, u)

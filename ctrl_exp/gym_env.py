@@ -15,7 +15,7 @@ import numpy as np
 
 from .agents import Reward
 from .grid import Grid
-from .plant import Pendulum, wrap_angle
+from .plants.pendulum import Pendulum, wrap_angle
 
 
 class CtrlPendulumEnv(gym.Env):

@@ -46,11 +46,147 @@ CACHE = _cache_usable()
 REWARDS = {"distance": 0, "gym": 1}
 
 
+# ---- codes behind names -------------------------------------------------------------------------------
+REWARDS = {"distance": 0, "gym": 1}
+# the tutoring schemes, by the paper's names: never the tutor (QL), where max Q <= 0 (CTQL), with 1 - beta (pCTQL)
+AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
+LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
+TUTORS = {"linear": 0, "energy": 1, "near_top": 2}  # near_top: -K x within switch_angle of the top, 0 elsewhere
+PLANTS = {"pendulum": 0, "cartpole": 1}
+MAX_DIMS = 4  # state variables a plant may have: the kernel carries s0..s3 (unused ones stay 0)
+
+# ---- named parameters: float arrays fp (learning) and pp (plant), int array ip; packed by name only -------
+FLOATS = ("s0", "s1", "s2", "s3", "action_bound", "gamma", "alpha_scale", "eps_rl", "eps_c", "beta", "k0", "k1",
+          "k2", "k3", "velocity_weight", "torque_weight", "prize", "prize_radius", "eta", "switch_angle",
+          "pump_gain", "model_m", "model_l", "model_g", "state_threshold")
+INTS = ("plant", "ndims", "circular", "scheme", "learner", "reward", "tutor", "n_minus", "steps", "first_episode",
+        "continuous_tutor")
+(F_S0, F_S1, F_S2, F_S3, F_ACTION_BOUND, F_GAMMA, F_ALPHA_SCALE, F_EPS_RL, F_EPS_C, F_BETA, F_K0, F_K1, F_K2, F_K3,
+ F_VELOCITY_WEIGHT, F_TORQUE_WEIGHT, F_PRIZE, F_PRIZE_RADIUS, F_ETA, F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M,
+ F_MODEL_L, F_MODEL_G, F_STATE_THRESHOLD) = range(len(FLOATS))
+(I_PLANT, I_NDIMS, I_CIRCULAR, I_SCHEME, I_LEARNER, I_REWARD, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
+ I_CONTINUOUS_TUTOR) = range(len(INTS))
+PLANT_PARAMS = {
+    "pendulum": ("m", "l", "g", "dt", "max_speed", "max_torque", "integrator"),
+    "cartpole": ("gravity", "masscart", "masspole", "length", "force_mag", "tau", "x_threshold",
+                 "theta_threshold", "x_dot_scale", "theta_dot_scale"),
+}
+P_M, P_L, P_G, P_DT, P_MAX_SPEED, P_MAX_TORQUE, P_INTEGRATOR = range(7)
+(C_GRAVITY, C_MASSCART, C_MASSPOLE, C_LENGTH, C_FORCE_MAG, C_TAU, C_X_THRESHOLD, C_THETA_THRESHOLD, C_X_DOT_SCALE,
+ C_THETA_DOT_SCALE) = range(10)
+
+
+def pack(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's parameter arrays, every entry given by name: a missing or unknown name raises."""
+    for given, names in ((floats, FLOATS), (ints, INTS)):
+        if set(given) != set(names):
+            raise TypeError(f"kernel parameters: missing {sorted(set(names) - set(given))}, "
+                            f"unknown {sorted(set(given) - set(names))}")
+    return (np.array([float(floats[n]) for n in FLOATS], dtype=np.float64),
+            np.array([int(ints[n]) for n in INTS], dtype=np.int64))
+
+
+def pack_plant(plant: str, params: dict) -> np.ndarray:
+    names = PLANT_PARAMS[plant]
+    if set(params) != set(names):
+        raise TypeError(f"{plant} parameters: missing {sorted(set(names) - set(params))}, "
+                        f"unknown {sorted(set(params) - set(names))}")
+    return np.array([float(params[n]) for n in names], dtype=np.float64)
+
+
+# ---- the plants' compiled dynamics. They live here, not in the plants' modules: numba's cache is keyed on
+# the caller's source file, so a compiled function imported from another file would be served stale ------
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def wrap(theta):
     return ((theta + math.pi) % (2 * math.pi)) - math.pi
 
 
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def pendulum_step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
+    """Gym's Pendulum-v1 (ctrl_exp/plants/pendulum.py)."""
+    u = min(max(u, -max_torque), max_torque)
+    new_theta_dot = theta_dot + (3 * g / (2 * l) * math.sin(theta) + 3.0 / (m * l**2) * u) * dt
+    new_theta_dot = min(max(new_theta_dot, -max_speed), max_speed)
+    if integrator == 0:
+        return theta + new_theta_dot * dt, new_theta_dot
+    return theta + theta_dot * dt, new_theta_dot
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def cartpole_step(pp, x, x_dot, theta, theta_dot, u):
+    """Gymnasium's CartPole-v1 with a force u clipped to +-force_mag (ctrl_exp/plants/cartpole.py); its
+    operations in its order, so that the bits agree."""
+    force = min(max(u, -pp[C_FORCE_MAG]), pp[C_FORCE_MAG])
+    total_mass = pp[C_MASSPOLE] + pp[C_MASSCART]
+    polemass_length = pp[C_MASSPOLE] * pp[C_LENGTH]
+    costheta = math.cos(theta)
+    sintheta = math.sin(theta)
+    temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass
+    thetaacc = (pp[C_GRAVITY] * sintheta - costheta * temp) / (
+        pp[C_LENGTH] * (4.0 / 3.0 - pp[C_MASSPOLE] * (costheta * costheta) / total_mass))
+    xacc = temp - polemass_length * thetaacc * costheta / total_mass
+    tau = pp[C_TAU]
+    return x + tau * x_dot, x_dot + tau * xacc, theta + tau * theta_dot, theta_dot + tau * thetaacc
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def advance(plant, pp, s0, s1, s2, s3, u):
+    """One sampling period of the plant."""
+    if plant == 0:
+        a, b = pendulum_step(s0, s1, u, pp[P_M], pp[P_L], pp[P_G], pp[P_DT], pp[P_MAX_SPEED], pp[P_MAX_TORQUE],
+                             int(pp[P_INTEGRATOR]))
+        return a, b, 0.0, 0.0
+    return cartpole_step(pp, s0, s1, s2, s3, u)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def observe(plant, s0, s1, s2, s3):
+    """What the learner and the tutor see: the pendulum's angle wrapped to [-pi, pi)."""
+    if plant == 0:
+        return wrap(s0), s1, 0.0, 0.0
+    return s0, s1, s2, s3
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def terminal(plant, pp, s0, s1, s2, s3):
+    """The pendulum never terminates; the cart-pole when |x| > x_threshold or |theta| > theta_threshold."""
+    if plant == 0:
+        return False
+    return (s0 < -pp[C_X_THRESHOLD] or s0 > pp[C_X_THRESHOLD] or s2 < -pp[C_THETA_THRESHOLD]
+            or s2 > pp[C_THETA_THRESHOLD])
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def distance(plant, pp, w, o0, o1, o2, o3):
+    """The distance reward's d(x): squared angle plus w times squared velocity (the cart-pole's coordinates
+    scaled by their bounds first)."""
+    if plant == 0:
+        return o0 * o0 + w * o1 * o1
+    z0, z1 = o0 / pp[C_X_THRESHOLD], o1 / pp[C_X_DOT_SCALE]
+    z2, z3 = o2 / pp[C_THETA_THRESHOLD], o3 / pp[C_THETA_DOT_SCALE]
+    return z0 * z0 + w * z1 * z1 + z2 * z2 + w * z3 * z3
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def norm(plant, pp, o0, o1, o2, o3):
+    """||x||, for the goal set and the prize (the cart-pole's coordinates scaled by their bounds)."""
+    if plant == 0:
+        return math.sqrt(o0 * o0 + o1 * o1)
+    z0, z1 = o0 / pp[C_X_THRESHOLD], o1 / pp[C_X_DOT_SCALE]
+    z2, z3 = o2 / pp[C_THETA_THRESHOLD], o3 / pp[C_THETA_DOT_SCALE]
+    return math.sqrt(z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def gym_reward(plant, w, torque_weight, o0, o1, u):
+    """Gym's reward of the plant: the pendulum's -(theta^2 + w theta_dot^2 + torque_weight u^2) at the new state;
+    the cart-pole's +1 for every step (the terminating one included, as gymnasium gives it)."""
+    if plant == 0:
+        return -(o0 * o0 + w * o1 * o1 + torque_weight * u * u)
+    return 1.0
+
+
+# ---- the grid ---------------------------------------------------------------------------------------------
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def nearest(values, lut, x):
     """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
@@ -68,21 +204,19 @@ def nearest(values, lut, x):
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cell(angles, angle_lut, velocities, velocity_lut, theta_w, theta_dot):
-    i = nearest(angles, angle_lut, theta_w)
-    if i == angles.shape[0] - 1:
+def cell(dims, luts, ndims, circular, o0, o1, o2, o3):
+    """The Q-table row of an observation: nearest value per state variable, row-major. dims, luts: four value
+    arrays and their bucket tables (unused ones of length 1). circular: the first variable is an angle whose
+    two ends (-pi and pi) are one cell."""
+    i = nearest(dims[0], luts[0], o0)
+    if circular == 1 and i == dims[0].shape[0] - 1:
         i = 0
-    return i * velocities.shape[0] + nearest(velocities, velocity_lut, theta_dot)
-
-
-@njit(cache=CACHE, inline="always", error_model="numpy")
-def step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator):
-    u = min(max(u, -max_torque), max_torque)
-    new_theta_dot = theta_dot + (3 * g / (2 * l) * math.sin(theta) + 3.0 / (m * l**2) * u) * dt
-    new_theta_dot = min(max(new_theta_dot, -max_speed), max_speed)
-    if integrator == 0:
-        return theta + new_theta_dot * dt, new_theta_dot
-    return theta + theta_dot * dt, new_theta_dot
+    c = i * dims[1].shape[0] + nearest(dims[1], luts[1], o1)
+    if ndims > 2:
+        c = c * dims[2].shape[0] + nearest(dims[2], luts[2], o2)
+    if ndims > 3:
+        c = c * dims[3].shape[0] + nearest(dims[3], luts[3], o3)
+    return c
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -94,67 +228,45 @@ def argmax_row(q, s):
     return best
 
 
-# ---- named parameters of a session: one float array and one int array, packed by name only -------------
-FLOATS = ("m", "l", "g", "dt", "max_speed", "max_torque", "theta0", "theta_dot0", "gamma", "alpha_scale", "eps_rl",
-          "eps_c", "beta", "k_theta", "k_theta_dot", "velocity_weight", "torque_weight", "prize", "prize_radius",
-          "eta", "switch_angle", "pump_gain", "model_m", "model_l", "model_g", "state_threshold")
-INTS = ("scheme", "learner", "reward", "integrator", "tutor", "n_minus", "steps", "first_episode",
-        "continuous_tutor")
-(F_M, F_L, F_G, F_DT, F_MAX_SPEED, F_MAX_TORQUE, F_THETA0, F_THETA_DOT0, F_GAMMA, F_ALPHA_SCALE, F_EPS_RL, F_EPS_C,
- F_BETA, F_K_THETA, F_K_THETA_DOT, F_VELOCITY_WEIGHT, F_TORQUE_WEIGHT, F_PRIZE, F_PRIZE_RADIUS, F_ETA,
- F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M, F_MODEL_L, F_MODEL_G, F_STATE_THRESHOLD) = range(len(FLOATS))
-(I_SCHEME, I_LEARNER, I_REWARD, I_INTEGRATOR, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
- I_CONTINUOUS_TUTOR) = range(len(INTS))
-
-# the tutoring schemes, by the paper's names: never the tutor (QL), where max Q <= 0 (CTQL), with 1 - beta (pCTQL)
-AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
-LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
-TUTORS = {"linear": 0, "energy": 1, "near_top": 2}  # near_top: -K x within switch_angle of the top, 0 elsewhere
-
-
-def pack(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's parameter arrays, every entry given by name: a missing or unknown name raises."""
-    for given, names in ((floats, FLOATS), (ints, INTS)):
-        if set(given) != set(names):
-            raise TypeError(f"kernel parameters: missing {sorted(set(names) - set(given))}, "
-                            f"unknown {sorted(set(given) - set(names))}")
-    return (np.array([float(floats[n]) for n in FLOATS], dtype=np.float64),
-            np.array([int(ints[n]) for n in INTS], dtype=np.int64))
-
-
+# ---- the tutor ----------------------------------------------------------------------------------------------
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def tutor_torque(fp, tutor, th_w, theta_dot):
-    """The tutor's continuous torque: linear feedback -K x; or within switch_angle of the top -K x, and
-    farther away energy pumping (torque sign (E* - E) theta_dot, saturated; or a gain times it) or nothing
+def tutor_action(fp, ndims, tutor, o0, o1, o2, o3):
+    """The tutor's continuous action: linear feedback -K x; or (pendulum) within switch_angle of the top -K x,
+    and farther away energy pumping (torque sign (E* - E) theta_dot, saturated; or a gain times it) or nothing
     (near_top)."""
-    if tutor == 0 or abs(th_w) <= fp[F_SWITCH_ANGLE]:
-        return -(fp[F_K_THETA] * th_w + fp[F_K_THETA_DOT] * theta_dot)
+    if tutor == 0 or abs(o0) <= fp[F_SWITCH_ANGLE]:
+        if ndims == 2:
+            return -(fp[F_K0] * o0 + fp[F_K1] * o1)
+        return -(fp[F_K0] * o0 + fp[F_K1] * o1 + fp[F_K2] * o2 + fp[F_K3] * o3)
     if tutor == 2:
         return 0.0
     m, l, g = fp[F_MODEL_M], fp[F_MODEL_L], fp[F_MODEL_G]
-    short = m * g * l / 2 - (0.5 * (m * l * l / 3) * theta_dot * theta_dot + m * g * l / 2 * math.cos(th_w))
+    short = m * g * l / 2 - (0.5 * (m * l * l / 3) * o1 * o1 + m * g * l / 2 * math.cos(o0))
+    bound = fp[F_ACTION_BOUND]
     if fp[F_PUMP_GAIN] > 0:
-        return min(max(fp[F_PUMP_GAIN] * short * theta_dot, -fp[F_MAX_TORQUE]), fp[F_MAX_TORQUE])
-    return fp[F_MAX_TORQUE] if short * theta_dot >= 0 else -fp[F_MAX_TORQUE]
+        return min(max(fp[F_PUMP_GAIN] * short * o1, -bound), bound)
+    return bound if short * o1 >= 0 else -bound
 
 
+# ---- one learning session -------------------------------------------------------------------------------------
 @njit(cache=CACHE, error_model="numpy")
-def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, action_lut, fp, ip, rng,
-                  j_out, tutor_out, goal_out, settle_out):
-    """Runs len(j_out) episodes of ip[I_STEPS] steps on the flat Q-table q (cells x actions), in place, the
-    first being episode ip[I_FIRST_EPISODE] of the session (for the learning rate). fp, ip: ``pack``.
+def train_session(q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out, settle_out):
+    """Runs len(j_out) episodes of at most ip[I_STEPS] steps on the flat Q-table q (cells x actions), in place,
+    the first being episode ip[I_FIRST_EPISODE] of the session (for the learning rate). fp, ip: ``pack``;
+    pp: ``pack_plant``; dims, luts: see ``cell``.
 
     Learners: Q-learning (target max_u Q(s', u)), SARSA (target Q(s', a'), a' the next action taken, chosen
-    before the update) and Expected SARSA (target the mean of Q(s', .) under the epsilon-greedy RL policy).
-    Per episode e it writes J_e, the fraction of steps that used the tutor, the goal flag and the
-    settling step (-1 when the goal is not reached).
+    before the update) and Expected SARSA (target the mean of Q(s', .) under the epsilon-greedy RL policy); at a
+    terminal state the target is the reward alone. Per episode e it writes J_e, the fraction of its steps that
+    used the tutor, the goal flag and the settling step (-1 when the goal is not reached; always after a
+    termination).
     """
+    plant, ndims, circular = ip[I_PLANT], ip[I_NDIMS], ip[I_CIRCULAR]
     scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
-    integrator, n_minus, steps, first_episode = ip[I_INTEGRATOR], ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
+    n_minus, steps, first_episode = ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
     continuous = ip[I_CONTINUOUS_TUTOR]
     # scalars, not array reads in the loop: q is written every step and could alias fp for the compiler
-    beta, eps_c, threshold = fp[F_BETA], fp[F_EPS_C], fp[F_STATE_THRESHOLD]
-    m, l, g, dt, max_speed, max_torque = fp[F_M], fp[F_L], fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
+    beta, eps_c, threshold, bound = fp[F_BETA], fp[F_EPS_C], fp[F_STATE_THRESHOLD], fp[F_ACTION_BOUND]
     gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
     velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
     prize, prize_radius = fp[F_PRIZE], fp[F_PRIZE_RADIUS]
@@ -165,14 +277,16 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
         best[c] = argmax_row(q, c)
     for e in range(j_out.shape[0]):
         alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
-        theta, theta_dot = fp[F_THETA0], fp[F_THETA_DOT0]
-        th_w = wrap(theta)
-        s = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
+        s0, s1, s2, s3 = fp[F_S0], fp[F_S1], fp[F_S2], fp[F_S3]
+        o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+        s = cell(dims, luts, ndims, circular, o0, o1, o2, o3)
         total = 0.0
         tutor_steps = 0
+        taken = steps
+        done = False
         last_out = -1  # last k with ||x_k|| > eta
-        d_prev = th_w * th_w + velocity_weight * theta_dot * theta_dot  # distance reward's d(x_k)
-        if math.sqrt(th_w * th_w + theta_dot * theta_dot) > eta:
+        d_prev = distance(plant, pp, velocity_weight, o0, o1, o2, o3)  # distance reward's d(x_k)
+        if norm(plant, pp, o0, o1, o2, o3) > eta:
             last_out = 0
         s_prev, a_prev, r_prev = 0, 0, 0.0
         # SARSA's update of step k-1 needs the action of step k: it waits until that action is chosen (before
@@ -190,10 +304,10 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                     a = int(rng.random() * n_actions)
                     u = actions[a]
                 else:
-                    v = tutor_torque(fp, tutor, th_w, theta_dot)
+                    v = tutor_action(fp, ndims, tutor, o0, o1, o2, o3)
                     a = nearest(actions, action_lut, v)
-                    # continuous: the tutor's own saturated torque acts, its nearest grid action is credited
-                    u = min(max(v, -max_torque), max_torque) if continuous == 1 else actions[a]
+                    # continuous: the tutor's own saturated action acts, its nearest grid action is credited
+                    u = min(max(v, -bound), bound) if continuous == 1 else actions[a]
             elif rng.random() < eps_rl:
                 a = int(rng.random() * n_actions)
                 u = actions[a]
@@ -215,24 +329,27 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                 break
             if by_tutor:
                 tutor_steps += 1
-            theta, theta_dot = step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integrator)
-            th_w = wrap(theta)
-            norm = math.sqrt(th_w * th_w + theta_dot * theta_dot)
-            if norm > eta:
+            s0, s1, s2, s3 = advance(plant, pp, s0, s1, s2, s3, u)
+            o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+            done = terminal(plant, pp, s0, s1, s2, s3)
+            n_k = norm(plant, pp, o0, o1, o2, o3)
+            if n_k > eta:
                 last_out = k + 1
             if reward == 0:
-                d = th_w * th_w + velocity_weight * theta_dot * theta_dot
+                d = distance(plant, pp, velocity_weight, o0, o1, o2, o3)
                 r = d_prev - d
                 d_prev = d
-                if norm < prize_radius:
+                if n_k < prize_radius:
                     r += prize
             else:
-                r = -(th_w * th_w + velocity_weight * theta_dot * theta_dot + torque_weight * u * u)
-            s_next = cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot)
-            if learner == 1:
+                r = gym_reward(plant, velocity_weight, torque_weight, o0, o1, u)
+            s_next = cell(dims, luts, ndims, circular, o0, o1, o2, o3)
+            if learner == 1 and not done:
                 s_prev, a_prev, r_prev = s, a, r
             else:
-                if learner == 0:
+                if done:
+                    target = r
+                elif learner == 0:
                     target = r + gamma * q[s_next, best[s_next]]
                 else:  # Expected SARSA under the epsilon-greedy RL policy
                     mean = 0.0
@@ -253,18 +370,21 @@ def train_session(q, angles, angle_lut, velocities, velocity_lut, actions, actio
                     best[s] = a
             s = s_next
             total += r
+            if done:
+                taken = k + 1
+                break
         j_out[e] = total
-        tutor_out[e] = tutor_steps / steps
+        tutor_out[e] = tutor_steps / taken
         k_g = last_out + 1
-        goal_out[e] = k_g <= n_minus
-        settle_out[e] = k_g if k_g <= n_minus else -1
+        goal_out[e] = k_g <= n_minus and not done
+        settle_out[e] = k_g if k_g <= n_minus and not done else -1
 
 
 @njit(cache=CACHE, error_model="numpy")
 def settle(norms, eta, n_minus, i, k_out, e_out, goal_out):
-    """Row i of a rollout's results from its norms ||x_k||, k = 0..N: the settling step k_g (the first k from
-    which every norm is <= eta; -1 when that is after n_minus), the steady-state error (the mean norm from
-    k_g on; NaN then) and the goal flag."""
+    """Row i of a rollout's results from its norms ||x_k||, k = 0..N (inf after a termination): the settling step
+    k_g (the first k from which every norm is <= eta; -1 when that is after n_minus), the steady-state error (the
+    mean norm from k_g on; NaN then) and the goal flag."""
     k_g = norms.shape[0]
     while k_g > 0 and norms[k_g - 1] <= eta:
         k_g -= 1
@@ -279,49 +399,63 @@ def settle(norms, eta, n_minus, i, k_out, e_out, goal_out):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def greedy_rollouts(q, angles, angle_lut, velocities, velocity_lut, actions, setups, integrator, g, dt, max_speed,
-                    max_torque,
-                    steps, eta, n_minus, k_out, e_out, goal_out, trajectory):
-    """Greedy policy argmax_u Q (no exploration, no tutor) from each set-up row (m, l, theta0, theta_dot0).
+def rollouts(q, dims, luts, actions, action_lut, fp, ip, pp, perturbed, rows, by_tutor, k_out, e_out, goal_out,
+             trajectory):
+    """From each row of rows, ip[I_STEPS] steps of the greedy policy argmax_u Q (no exploration, no tutor) or,
+    with by_tutor, of the tutor alone (its nominal action: the grid action nearest to it). A row holds the
+    plant parameters perturbed[0], perturbed[1], ... (indices into pp) and then the initial state.
 
-    Writes the settling step k_g (-1 if the goal is not reached), the steady-state error e_g (NaN
-    then) and the goal flag. When trajectory has rows, set-up 0's rollout goes there as
-    (theta wrapped, theta_dot, u) per k = 0..steps (u of the last row is NaN).
+    Writes the settling step k_g (-1 if the goal is not reached, always after a termination), the steady-state
+    error e_g (NaN then) and the goal flag. When trajectory has rows, row 0's rollout goes there as (observed
+    state, u) per k = 0..steps (u of the last row is NaN; after a termination every entry is NaN).
     """
+    plant, ndims, circular, steps, n_minus, tutor = (ip[I_PLANT], ip[I_NDIMS], ip[I_CIRCULAR], ip[I_STEPS],
+                                                     ip[I_N_MINUS], ip[I_TUTOR])
+    eta = fp[F_ETA]
     norms = np.empty(steps + 1)
     record = trajectory.shape[0] > 0
-    for i in range(setups.shape[0]):
-        m, l, theta, theta_dot = setups[i, 0], setups[i, 1], setups[i, 2], setups[i, 3]
-        th_w = wrap(theta)
-        norms[0] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
+    local = pp.copy()
+    n_p = perturbed.shape[0]
+    for i in range(rows.shape[0]):
+        for j in range(n_p):
+            local[perturbed[j]] = rows[i, j]
+        s0 = rows[i, n_p]
+        s1 = rows[i, n_p + 1]
+        s2 = rows[i, n_p + 2] if ndims > 2 else 0.0
+        s3 = rows[i, n_p + 3] if ndims > 3 else 0.0
+        o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+        norms[0] = norm(plant, local, o0, o1, o2, o3)
+        dead = False
         for k in range(steps):
-            a = argmax_row(q, cell(angles, angle_lut, velocities, velocity_lut, th_w, theta_dot))
+            if dead:
+                norms[k + 1] = np.inf
+                if record and i == 0:
+                    trajectory[k + 1, :] = np.nan
+                continue
+            if by_tutor:
+                a = nearest(actions, action_lut, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
+            else:
+                a = argmax_row(q, cell(dims, luts, ndims, circular, o0, o1, o2, o3))
             if record and i == 0:
-                trajectory[k, 0], trajectory[k, 1], trajectory[k, 2] = th_w, theta_dot, actions[a]
-            theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque,
-                                    integrator)
-            th_w = wrap(theta)
-            norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
-        if record and i == 0:
-            trajectory[steps, 0], trajectory[steps, 1], trajectory[steps, 2] = th_w, theta_dot, np.nan
+                _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
+            s0, s1, s2, s3 = advance(plant, local, s0, s1, s2, s3, actions[a])
+            o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+            norms[k + 1] = norm(plant, local, o0, o1, o2, o3)
+            if terminal(plant, local, s0, s1, s2, s3):
+                dead = True
+                norms[k + 1] = np.inf
+                if record and i == 0:
+                    trajectory[k + 1, :] = np.nan
+        if record and i == 0 and not dead:
+            _record(trajectory, steps, ndims, o0, o1, o2, o3, np.nan)
         settle(norms, eta, n_minus, i, k_out, e_out, goal_out)
 
 
-@njit(cache=CACHE, error_model="numpy")
-def tutor_rollouts(angles, angle_lut, velocities, velocity_lut, actions, action_lut, fp, tutor, integrator, setups,
-                   steps, eta, n_minus, k_out, e_out, goal_out):
-    """The tutor alone (its nominal action, no exploration) from each set-up row (m, l, theta0, theta_dot0):
-    the same settling step, steady-state error and goal as ``greedy_rollouts``. The tutor keeps its own
-    model and gain; the plant's m and l are the row's."""
-    norms = np.empty(steps + 1)
-    g, dt, max_speed, max_torque = fp[F_G], fp[F_DT], fp[F_MAX_SPEED], fp[F_MAX_TORQUE]
-    for i in range(setups.shape[0]):
-        m, l, theta, theta_dot = setups[i, 0], setups[i, 1], setups[i, 2], setups[i, 3]
-        th_w = wrap(theta)
-        norms[0] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
-        for k in range(steps):
-            a = nearest(actions, action_lut, tutor_torque(fp, tutor, th_w, theta_dot))
-            theta, theta_dot = step(theta, theta_dot, actions[a], m, l, g, dt, max_speed, max_torque, integrator)
-            th_w = wrap(theta)
-            norms[k + 1] = math.sqrt(th_w * th_w + theta_dot * theta_dot)
-        settle(norms, eta, n_minus, i, k_out, e_out, goal_out)
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def _record(trajectory, k, ndims, o0, o1, o2, o3, u):
+    trajectory[k, 0], trajectory[k, 1] = o0, o1
+    if ndims > 2:
+        trajectory[k, 2] = o2
+    if ndims > 3:
+        trajectory[k, 3] = o3
+    trajectory[k, ndims] = u

@@ -77,7 +77,8 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
         raise NonFiniteError(setup, session, where)
     setups = np.vstack([nominal_setup(setup), design])
     k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
-    if not np.isfinite(traj[:-1]).all() or not np.isfinite(e_g[ok]).all():
+    lived = ~np.isnan(traj[:-1]).all(axis=1)  # the rows before a termination (all NaN after it)
+    if not np.isfinite(traj[:-1][lived]).all() or not np.isfinite(e_g[ok]).all():
         raise NonFiniteError(setup, session, "a greedy rollout left the finite numbers")
     return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
                          time.perf_counter() - start)
@@ -105,11 +106,11 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[
     ids = ["nominal"] + [str(i) for i in range(len(design))]
     n = len(rows)
     k_g = np.concatenate([o.control[0] for o in outs])
+    names = setup.plant.design_names  # the pendulum's m, l, theta0, theta_dot0
     control = pa.table({
         "session": np.repeat(np.arange(s, dtype=np.int32), n),
         "setup": pa.array(ids * s, pa.string()),
-        "m": np.tile(rows[:, 0], s), "l": np.tile(rows[:, 1], s),
-        "theta0": np.tile(rows[:, 2], s), "theta_dot0": np.tile(rows[:, 3], s),
+        **{name: np.tile(rows[:, i], s) for i, name in enumerate(names)},
         "k_g": _nullable(k_g.astype(np.int32), k_g < 0, pa.int32()),
         "e_g_over_xmax": _nullable(np.concatenate([o.control[1] for o in outs]), k_g < 0, pa.float64()),
         "goal": np.concatenate([o.control[2] for o in outs]),
@@ -118,16 +119,15 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[
     trajectories = pa.table({
         "session": np.repeat(np.arange(s, dtype=np.int32), t),
         "k": np.tile(np.arange(t, dtype=np.int32), s),
-        "theta": np.concatenate([o.trajectory[:, 0] for o in outs]),
-        "theta_dot": np.concatenate([o.trajectory[:, 1] for o in outs]),
-        "u": np.concatenate([o.trajectory[:, 2] for o in outs]),
+        **{name: np.concatenate([o.trajectory[:, i] for o in outs])
+           for i, name in enumerate((*setup.plant.state, "u"))},  # NaN after a termination
     })
     out = {"episodes": episodes, "control": control, "trajectories": trajectories}
     if setup.agent != "ql":  # how good the tutor is alone: once per set-up (it has no session)
         tk, te, tg = tutor_competence(setup, rows)
         out["tutor"] = pa.table({
-            "setup": pa.array(ids, pa.string()), "m": rows[:, 0], "l": rows[:, 1], "theta0": rows[:, 2],
-            "theta_dot0": rows[:, 3], "k_g": _nullable(tk.astype(np.int32), tk < 0, pa.int32()),
+            "setup": pa.array(ids, pa.string()), **{name: rows[:, i] for i, name in enumerate(names)},
+            "k_g": _nullable(tk.astype(np.int32), tk < 0, pa.int32()),
             "e_g_over_xmax": _nullable(te, tk < 0, pa.float64()), "goal": tg})
     return out
 
@@ -248,7 +248,8 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "omega": None if setup.agent != "pctql" else setup.omega,
         "beta": None if math.isnan(setup.beta) else setup.beta, "sessions": opts.sessions,
         "episodes": setup.episodes, "steps": setup.steps, "seed": opts.seed, "tutor_k": list(setup.k),
-        "x_max": setup.plant.x_max, "eta": setup.eta, "integrator": setup.plant.integrator,
+        "x_max": setup.plant.x_max, "eta": setup.eta, "plant": setup.plant.name,
+        **({"integrator": setup.plant.integrator} if hasattr(setup.plant, "integrator") else {}),
         "robustness_setups": opts.robustness_setups,
         "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
         "versions": _versions(),

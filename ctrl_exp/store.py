@@ -8,7 +8,6 @@ a lock file, so that two jobs of a multirun with the same identity compute it on
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import fcntl
 import hashlib
 import json
@@ -40,9 +39,9 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
     """Everything that changes a set-up's numbers, and nothing else (omega only for pCTQL, the tutor
     only where it is used)."""
     d = {
-        "store_version": STORE_VERSION, "agent": setup.agent, "reward": setup.reward.identity(),
-        "plant": dataclasses.asdict(setup.plant),
-        "grid": {n: getattr(setup.grid, n).tolist() for n in ("angles", "velocities", "actions")},
+        "store_version": STORE_VERSION, "agent": setup.agent, "reward": setup.reward.identity(setup.plant.name),
+        "plant": setup.plant.identity(),  # the pendulum's has no name: the paper's set-ups keep their keys
+        "grid": setup.grid.named(),
         "eps_rl": setup.eps_rl, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
         "episodes": setup.episodes, "steps": setup.steps, "eta_fraction": setup.eta_fraction,
         "n_minus": setup.n_minus, "sessions": sessions, "seed": seed, "robustness": robustness,

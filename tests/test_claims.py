@@ -13,7 +13,7 @@ import pytest
 
 from ctrl_exp import claims, stats
 from ctrl_exp.claims import FAILS, HOLDS, NA, ClaimInputs, check_all
-from ctrl_exp.plant import Pendulum
+from ctrl_exp.plants.pendulum import Pendulum
 
 S = 10
 OMEGAS = (0.001, 0.005, 0.01, 0.05, 0.1)

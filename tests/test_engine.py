@@ -11,7 +11,7 @@ from ctrl_exp.agents import Reward, Setup, beta_from_omega, kernel_parameters, s
 from ctrl_exp.errors import ConfigError
 from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
 from ctrl_exp.grid import Grid
-from ctrl_exp.plant import Pendulum
+from ctrl_exp.plants.pendulum import Pendulum
 from ctrl_exp.tutor import gain, lqr, place
 
 from . import reference
@@ -29,7 +29,7 @@ def test_plant_matches_gymnasium_pendulum(seed):
     for u in torques:
         env.step(np.array([u]))
         theta, theta_dot = plant.step(theta, theta_dot, float(u))
-        fast = kernel.step(*fast, float(u), 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0)
+        fast = kernel.pendulum_step(*fast, float(u), 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0)
         # the same operations in the same order: the same bits, Python plant and compiled kernel alike
         assert (theta, theta_dot) == tuple(env.state) == fast
 
@@ -38,9 +38,9 @@ def test_kernel_step_equals_python_plant():
     plant = Pendulum()
     x = (3.0, -7.9)
     for u in np.linspace(-2.5, 2.5, 11):
-        assert kernel.step(*x, u, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0) == plant.step(*x, u)
+        assert kernel.pendulum_step(*x, u, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 0) == plant.step(*x, u)
     euler = Pendulum(integrator="euler")
-    assert kernel.step(*x, 1.0, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 1) == euler.step(*x, 1.0)
+    assert kernel.pendulum_step(*x, 1.0, 1.0, 1.0, 10.0, 0.05, 8.0, 2.0, 1) == euler.step(*x, 1.0)
     assert euler.step(1.0, 2.0, 0.0)[0] == 1.0 + 2.0 * 0.05  # forward Euler uses the old velocity
 
 
@@ -63,24 +63,31 @@ def test_nearest_cell_at_borders_and_wraparound():
     g = Grid.paper()
     a = g.angles
     mid = (a[3] + a[4]) / 2
-    assert g.angle_cell(mid) == 3  # exact midpoint: the lower value
-    assert g.angle_cell(np.nextafter(mid, 1)) == 4
-    assert g.angle_cell(-math.pi) == 0 and g.angle_cell(math.pi) == 0
-    assert g.angle_cell(math.pi - 1e-9) == 0 and g.angle_cell(-math.pi + 1e-9) == 0
-    assert g.angle_cell(a[-2] - 1e-9) == 37
-    assert g.velocity_cell(-100) == 0 and g.velocity_cell(100) == 36
+    def angle_cell(theta):
+        return g.cell((theta, 0.0)) // 37
+
+    def velocity_cell(v):
+        return g.cell((0.0, v)) - angle_cell(0.0) * 37
+
+    assert angle_cell(mid) == 3  # exact midpoint: the lower value
+    assert angle_cell(np.nextafter(mid, 1)) == 4
+    assert angle_cell(-math.pi) == 0 and angle_cell(math.pi) == 0
+    assert angle_cell(math.pi - 1e-9) == 0 and angle_cell(-math.pi + 1e-9) == 0
+    assert angle_cell(a[-2] - 1e-9) == 37
+    assert velocity_cell(-100) == 0 and velocity_cell(100) == 36
     assert g.action_index(0.024) == 12 and g.action_index(0.026) == 13 and g.action_index(9) == 24
     # the compiled mapping agrees with the Python one everywhere
+    dims, luts = g.kernel_arrays()
     for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
         for v in (-8.0, -0.55, 0.0, 3.3):
-            fast = kernel.cell(g.angles, g.angles_lut, g.velocities, g.velocities_lut, theta, v)
-            assert fast == g.angle_cell(theta) * 37 + g.velocity_cell(v)
+            fast = kernel.cell(dims, luts, 2, 1, theta, v, 0.0, 0.0)
+            assert fast == angle_cell(theta) * 37 + velocity_cell(v)
 
 
 @pytest.mark.parametrize("bad", [[0, 1, 1, 2], [0, 2, 1], [1.0]])
 def test_grid_must_increase(bad):
     with pytest.raises(ConfigError, match="grid.velocities"):
-        Grid(Grid.paper().angles, np.array(bad, dtype=float), Grid.paper().actions)
+        Grid({"angles": Grid.paper().angles, "velocities": np.array(bad, dtype=float)}, Grid.paper().actions, True)
 
 
 # ---- policies and tutor ------------------------------------------------------------------------
@@ -96,17 +103,15 @@ def test_pole_placement_gives_paper_gain():
     k = place(Pendulum(), [0.975, 0.75])
     np.testing.assert_allclose(np.round(k, 2), [5.83, 1.83])
     # the closed loop has the requested poles
-    from ctrl_exp.tutor import linearised_model
-    a, b = linearised_model(Pendulum())
+    a, b = Pendulum().linearised()
     np.testing.assert_allclose(sorted(np.linalg.eigvals(a - b @ k[None, :]).real), [0.75, 0.975])
 
 
 def test_lqr_gain_stabilises_and_matches_riccati():
     import scipy.linalg
 
-    from ctrl_exp.tutor import linearised_model
     k = lqr(Pendulum(), np.eye(2), [[1.0]])
-    a, b = linearised_model(Pendulum())
+    a, b = Pendulum().linearised()
     assert np.all(np.abs(np.linalg.eigvals(a - b @ k[None, :])) < 1)
     p = scipy.linalg.solve_discrete_are(a, b, np.eye(2), np.eye(1))
     # optimality: K satisfies the stationarity condition of the Riccati equation
@@ -157,8 +162,8 @@ def test_kernel_equals_reference(agent, reward, learner, tutor):
     assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
     assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
     q_ref = np.zeros(fast.q.shape)
-    for (i, v), row in q.items():
-        q_ref[i, v] = row
+    for key, row in q.items():
+        q_ref[key] = row
     assert np.array_equal(fast.q, q_ref)
     assert np.count_nonzero(q_ref) > 0
 
@@ -229,7 +234,7 @@ def test_greedy_rollout_matches_python_and_metrics():
             norms.append(math.hypot(w, td))
             if k == setup.steps:
                 break
-            a = int(np.argmax(q[g.angle_cell(w), g.velocity_cell(td)]))
+            a = int(np.argmax(q.reshape(-1, 25)[g.cell((w, td))]))
             if i == 0:
                 assert (traj[k, 0], traj[k, 1], traj[k, 2]) == (w, td, g.actions[a])
             th, td = plant.step(th, td, g.actions[a])
@@ -294,7 +299,7 @@ def test_bucket_search_equals_plain_nearest_on_random_grids(seed):
     r = np.random.default_rng(seed)
     values = np.cumsum(r.uniform(0.001, 1.0, r.integers(2, 40)) * r.choice([1, 100], 1))
     values -= values.mean()
-    g = Grid(np.linspace(-math.pi, math.pi, 9), values, Grid.paper().actions)
+    g = Grid({"angles": np.linspace(-math.pi, math.pi, 9), "velocities": values}, Grid.paper().actions, True)
     mids = (values[:-1] + values[1:]) / 2
     xs = np.concatenate([values, mids, np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
                          r.uniform(values[0] - 5, values[-1] + 5, 2000)])
@@ -303,15 +308,16 @@ def test_bucket_search_equals_plain_nearest_on_random_grids(seed):
 
 
 def test_kernel_equals_reference_on_a_custom_grid():
-    grid = Grid(np.linspace(-math.pi, math.pi, 13), np.linspace(-8, 8, 9), np.array([-2.0, -0.5, 0.0, 0.7, 2.0]))
+    grid = Grid({"angles": np.linspace(-math.pi, math.pi, 13), "velocities": np.linspace(-8, 8, 9)},
+                np.array([-2.0, -0.5, 0.0, 0.7, 2.0]), True)
     for agent in ("ql", "ctql", "pctql"):
         setup = Setup(agent=agent, omega=0.3, grid=grid, **SMALL)
         fast = train(setup, 2, 1)
         episodes, q = reference.session(setup, session_rng(2, 1))
         assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
         q_ref = np.zeros(fast.q.shape)
-        for (i, v), row in q.items():
-            q_ref[i, v] = row
+        for key, row in q.items():
+            q_ref[key] = row
         assert np.array_equal(fast.q, q_ref)
 
 
@@ -332,7 +338,7 @@ def test_energy_tutor_swings_up_on_gymnasium_and_holds():
             w = ((th + np.pi) % (2 * np.pi)) - np.pi
             norms.append(np.hypot(w, thd))
             u = grid.actions[kernel.nearest(grid.actions, grid.actions_lut,
-                                            kernel.tutor_torque(fp, kernel.TUTORS[kind], w, thd))]
+                                            kernel.tutor_action(fp, 2, kernel.TUTORS[kind], w, thd, 0.0, 0.0))]
             env.step(np.array([u], dtype=np.float32))
         th, thd = env.state
         norms.append(np.hypot(((th + np.pi) % (2 * np.pi)) - np.pi, thd))
@@ -349,7 +355,7 @@ def test_energy_pumping_by_hand():
     setup = Setup(agent="ctql", tutor="energy")
     fp, _ = kernel_parameters(setup)
     p = setup.plant
-    assert kernel.tutor_torque(fp, 1, np.pi - 2 * np.pi, 0.0) == 2.0
+    assert kernel.tutor_action(fp, 2, 1, np.pi - 2 * np.pi, 0.0, 0.0, 0.0) == 2.0
     th, thd = p.step(np.pi, 0.0, 2.0)
     assert np.isclose(thd, 0.3, atol=1e-12) and np.isclose(th, np.pi + 0.015, atol=1e-12)
 
@@ -360,7 +366,7 @@ def test_energy_pumping_by_hand():
     th, thd, e = np.pi, 0.0, [energy(np.pi, 0.0)]
     for _ in range(15):  # the first swings, far from the top
         w = ((th + np.pi) % (2 * np.pi)) - np.pi
-        th, thd = p.step(th, thd, kernel.tutor_torque(fp, 1, w, thd))
+        th, thd = p.step(th, thd, kernel.tutor_action(fp, 2, 1, w, thd, 0.0, 0.0))
         e.append(energy(th, thd))
     assert all(b > a for a, b in zip(e, e[1:]))
 
@@ -409,8 +415,8 @@ def test_ablation_switches_equal_the_reference(switch, agent, reward):
     episodes, q = reference.session(setup, session_rng(5, 2))
     assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
     q_ref = np.full(fast.q.shape, setup.q_init)
-    for (i, v), row in q.items():
-        q_ref[i, v] = row
+    for key, row in q.items():
+        q_ref[key] = row
     assert np.array_equal(fast.q, q_ref)
 
 

@@ -46,7 +46,7 @@ def test_learning_metrics_with_and_without_censoring():
 def test_kernel_goal_flags_agree_with_metrics():
     """The kernel's per-episode goal and settling step, recomputed from the greedy rollout's norms."""
     from ctrl_exp.agents import Setup, train
-    from ctrl_exp.plant import Pendulum
+    from ctrl_exp.plants.pendulum import Pendulum
     setup = Setup(agent="pctql", omega=0.9, episodes=20, steps=80, n_minus=50, plant=Pendulum(theta0=0.05))
     out = train(setup, 3, 0)
     assert out.goal.any()

@@ -13,7 +13,7 @@ import numpy as np
 import ctrl_exp
 from ctrl_exp.agents import Reward, Setup, train
 from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts
-from ctrl_exp.plant import Pendulum
+from ctrl_exp.plants.pendulum import Pendulum
 
 from .helpers import ROOT
 

@@ -114,7 +114,7 @@ def test_non_finite_session_is_never_stored():
     import dataclasses
 
     from ctrl_exp.agents import Setup
-    from ctrl_exp.plant import Pendulum
+    from ctrl_exp.plants.pendulum import Pendulum
     from ctrl_exp.runner import NonFiniteError, run_session
     plant = Pendulum()
     object.__setattr__(plant, "g", float("nan"))  # what no validated config can give

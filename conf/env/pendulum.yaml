@@ -1,4 +1,5 @@
 # Gym's Pendulum-v1 (docs/model.md#plant); integrator: semi_implicit (Gym's, default) or euler (the paper's wording)
+name: pendulum
 m: 1.0
 l: 1.0
 g: 10.0
