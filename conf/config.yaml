@@ -4,8 +4,9 @@ defaults:
   - agent: pctql
   - learner: q
   - reward: distance
-  - env: pendulum
   - tutor: paper
+  - metrics: default
+  - env: pendulum      # after tutor and metrics: a plant's file picks its own (env/cartpole.yaml)
   - _self_
   - experiment: null
   - override hydra/launcher: cores
@@ -24,10 +25,6 @@ learning:
   gamma: 0.97
   alpha_scale: 1000.0   # alpha_e = (1 + e / alpha_scale)^(-1/2)
   q_init: 0.0           # every Q-value at the start of a session (the paper: 0)
-
-metrics:
-  eta_fraction: 0.05    # eta = eta_fraction * x_max
-  n_minus: 300
 
 robustness:
   setups: 1000          # Latin-hypercube set-ups for the control evaluation; 0 switches it off

@@ -24,7 +24,7 @@ from .plants import PLANTS
 from .tutor import gain
 
 GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
-GROUPS = ("agent", "learner", "reward", "env", "tutor", "experiment")  # config groups: overrides that pick a file
+GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")  # config groups: overrides that pick a file
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
 TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",
@@ -126,11 +126,12 @@ def build_setup(c: dict) -> Setup:
     rw = Reward(**reward)
     method = tutor.get("method", "gain")
     energy = method in ("energy", "near_top")
+    check(not energy or method in plant.tutors, "tutor.method", method,
+          f"a tutor for the {plant.name}: {list(plant.tutors)}")
     inner = tutor.get("inner", "gain") if energy else method  # the -K x near the top of these two
     k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     extra = {}
     if energy:
-        check(method in plant.tutors, "tutor.method", method, f"a tutor for the {plant.name}: {list(plant.tutors)}")
         model = tutor.get("model") or {}
         check(isinstance(model, dict) and set(model) <= {"m", "l", "g"}, "tutor.model", model,
               "a mapping with keys among ['g', 'l', 'm'] (null: the plant's value)")

@@ -249,7 +249,7 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "beta": None if math.isnan(setup.beta) else setup.beta, "sessions": opts.sessions,
         "episodes": setup.episodes, "steps": setup.steps, "seed": opts.seed, "tutor_k": list(setup.k),
         "x_max": setup.plant.x_max, "eta": setup.eta, "plant": setup.plant.name,
-        **({"integrator": setup.plant.integrator} if hasattr(setup.plant, "integrator") else {}),
+        "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
         "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
         "versions": _versions(),

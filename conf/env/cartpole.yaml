@@ -1,7 +1,8 @@
 # gymnasium's CartPole-v1 (docs/model.md#cart-pole): its constants, Euler kinematics and termination
 # (|x| > 2.4 m or |theta| > 12 degrees). Picking this plant also picks its LQR tutor and grid.
 defaults:
-  - override /tutor: cartpole_lqr
+  - override /tutor@_global_.tutor: cartpole_lqr
+  - override /metrics@_global_.metrics: cartpole
 name: cartpole
 gravity: 9.8
 masscart: 1.0

@@ -86,6 +86,10 @@ class CartPole:
         return {"name": self.name, **dataclasses.asdict(self)}
 
     @property
+    def integrator(self) -> str:
+        return "euler"  # gymnasium's kinematics_integrator
+
+    @property
     def initial(self) -> tuple[float, ...]:
         return (self.x0, self.x_dot0, self.theta0, self.theta_dot0)
 
@@ -101,13 +105,14 @@ class CartPole:
         return {n: getattr(self, n) for n in RANGES}
 
     def default_grid(self) -> dict[str, np.ndarray]:
-        """Non-uniform, after Barto, Sutton and Anderson's 162 boxes (1983): the nearest-value cells of these
-        values have edges at x = +-0.8 m, x_dot = +-0.5 m/s, theta = 0, +-2, +-6.25 degrees and theta_dot =
-        +-0.875 rad/s; actions: gymnasium's two forces."""
+        """Non-uniform, finest near the upright centre: 4 x 4 x 8 x 5 = 640 cells (nearest-value cells with
+        edges at x = 0, +-1.05 m; x_dot = 0, +-0.625 m/s; theta = 0, +-0.9, +-3, +-6.75 degrees; theta_dot =
+        +-0.25, +-1.125 rad/s); actions: gymnasium's two forces. Measured: Q-learning with gymnasium's reward
+        keeps the pole up for most of the 500 steps after 20000 episodes (README)."""
         deg = math.pi / 180
-        return {"x": np.array([-1.6, 0.0, 1.6]), "x_dot": np.array([-1.0, 0.0, 1.0]),
-                "theta": np.array([-9.0, -3.5, -0.5, 0.5, 3.5, 9.0]) * deg,
-                "theta_dot": np.array([-1.75, 0.0, 1.75]),
+        return {"x": np.array([-1.6, -0.5, 0.5, 1.6]), "x_dot": np.array([-1.0, -0.25, 0.25, 1.0]),
+                "theta": np.array([-9.0, -4.5, -1.5, -0.3, 0.3, 1.5, 4.5, 9.0]) * deg,
+                "theta_dot": np.array([-1.75, -0.5, 0.0, 0.5, 1.75]),
                 "actions": np.array([-self.force_mag, self.force_mag])}
 
     def linearised(self) -> tuple[np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from .. import CONF_DIR, stats
@@ -21,7 +22,7 @@ from . import exports
 from . import figures as fg
 from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
 from .html import atomic_write, env, fmt, prepare_dir, write_index
-from .load import SetupData, load, matches, patterns
+from .load import SetupData, load, matches, patterns, plant_of
 
 _fmt = fmt  # the name the tests and older callers use
 
@@ -41,14 +42,13 @@ def _plants(setups) -> list[str]:
     """The plants of the report, one line each, from the set-ups' identities."""
     lines = {}
     for sd in setups:
-        p = sd.meta["identity"]["plant"]
+        plant = plant_of(sd)
         g = sd.meta["identity"]["grid"]
-        paper = (len(g["angles"]) - 1, len(g["velocities"]), len(g["actions"])) == (38, 37, 25)
-        text = (f"m = {p['m']:g} kg, l = {p['l']:g} m, g = {p['g']:g} m/s², T = {p['dt']:g} s, "
-                f"|u| ≤ {p['max_torque']:g} N m, |θ̇| ≤ {p['max_speed']:g} rad/s, "
-                f"x0 = [{p['theta0']:.4g}, {p['theta_dot0']:g}], integrator {p['integrator']}; grid "
-                f"{len(g['angles']) - 1} × {len(g['velocities'])} × {len(g['actions'])}"
-                + (" (the paper's sizes)" if paper else " (custom)"))
+        sizes = [len(g[n]) for n in (*plant.grid_names, "actions")]
+        sizes[0] -= int(plant.circular)
+        default = {n: np.asarray(v).tolist() for n, v in plant.default_grid().items()}
+        text = (f"{plant.name}: {plant.describe()}; grid {' × '.join(map(str, sizes))}"
+                + (" (the default)" if all(default[n] == g[n] for n in g) else " (custom)"))
         lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
     if len(lines) == 1:
         return [next(iter(lines))]
@@ -78,10 +78,12 @@ def deviations(setups) -> list[str]:
                 if r.get("setups", 0) == 0:
                     parts.append("no robustness evaluation (robustness.setups = 0)")
                     continue
-                plant = setups[0].meta["identity"]["plant"]
+                plant = plant_of(setups[0])
+                lo, hi = plant.design_bounds(r["perturbation"])
+                box = [f"{n} in [{a:.4g}, {b:.4g}]" for n, a, b in zip(plant.design_names, lo, hi)]
                 parts.append(f"{r['setups']} Latin-hypercube set-ups (seed {r['seed']}), one fixed design shared by "
-                             f"every set-up and session; θ0 in [-π, π], θ̇0 in [-{plant['max_speed']:g}, "
-                             f"{plant['max_speed']:g}], m and l within ±{100 * r['perturbation']:g}% of nominal")
+                             f"every set-up and session; {', '.join(box)} ({', '.join(plant.perturbed)} within "
+                             f"±{100 * r['perturbation']:g}% of nominal)")
             d = "Robustness: " + "; ".join(parts) + "."
         out.append(d)
     return out
@@ -118,8 +120,8 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
     """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
     out, frames = [], []
     for i, group in enumerate(cl.comparable_groups(setups)):
-        if not any(sd.meta["agent"] == "ql" for sd in group):
-            continue
+        if not any(sd.meta["agent"] == "ql" for sd in group) or plant_of(group[0]).name != "pendulum":
+            continue  # the paper's claims are about its pendulum
         have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
         table = cl.check_all(cl.ClaimInputs.from_setups(group, per_session))
         integrator = group[0].meta["integrator"]

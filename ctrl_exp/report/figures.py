@@ -16,7 +16,6 @@ from .load import REWARD_ORDER
 
 WINDOW = 100  # trailing moving average of the learning curves
 LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 7, "frameon": False}
-STATE_LABELS = {"theta": r"$\theta$ [rad]", "theta_dot": r"$\dot{\theta}$ [rad/s]", "u": "u [N m]"}
 
 
 def png(fig) -> str:
@@ -166,8 +165,11 @@ def robustness(setups) -> str | None:
 def trajectories(setups, state: list[str] | None = None) -> str:
     """Small multiples: one row per set-up, one column per state variable and the input."""
     import matplotlib.pyplot as plt
-    state = state or ["theta", "theta_dot"]
-    columns = [*state, "u"]
+
+    from .load import plant_of
+    plants = [plant_of(sd) for sd in setups]
+    labels = {k: v for p in plants for k, v in p.labels.items()}  # the plants' names and units
+    columns = list(dict.fromkeys([*(state or [n for p in plants for n in p.state]), "u"]))
     col = colors(setups)
     fig, axes = plt.subplots(len(setups), len(columns), figsize=(4.2 * len(columns), 1.35 * len(setups) + 0.8),
                              squeeze=False, sharex=True)
@@ -175,10 +177,11 @@ def trajectories(setups, state: list[str] | None = None) -> str:
         tr = sd.trajectories[sd.trajectories.session == 0]
         for c, name in enumerate(columns):
             ax = axes[r][c]
-            ax.plot(tr.k, tr[name], color=col[sd.key], lw=1)
+            if name in tr:  # a plant without this state variable: the panel stays empty
+                ax.plot(tr.k, tr[name], color=col[sd.key], lw=1)
             ax.tick_params(labelsize=7)
             if r == 0:
-                ax.set_title(STATE_LABELS.get(name, name), fontsize=9)
+                ax.set_title(labels.get(name, name), fontsize=9)
         axes[r][0].set_ylabel(f"{sd.label}\n({sd.reward})", fontsize=7, rotation=0, ha="right", va="center")
     for c in range(len(columns)):
         axes[-1][c].set_xlabel("step k")
