@@ -24,7 +24,8 @@ from .plants import PLANTS
 from .tutor import gain
 
 GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
-GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")  # config groups: overrides that pick a file
+# config groups: overrides that pick a file
+GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
 TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",

@@ -55,9 +55,11 @@ def test_reference_twin_equals_gymnasium():
     state = tuple(map(float, env.state))
     setup = _setup()
     for a in [1, 1, 0, 1, 0, 0, 0, 1] * 4:
-        env.step(a)
+        terminated = env.step(a)[2]
         state = reference.plant_step(setup, state, 10.0 if a else -10.0)
-        assert state == tuple(env.state)
+        assert state == tuple(env.state) and reference.terminal(setup, state) == terminated
+        if terminated:
+            break
 
 
 def test_forces_beyond_the_bound_are_clipped():
@@ -238,3 +240,28 @@ def test_a_wrongly_sized_gain_is_refused_in_python_too():
     with pytest.raises(ConfigError, match=r"^discretization="):
         Setup(plant=PLANT, grid=Grid.paper(), k=K_LQR)
     assert math.isclose(PLANT.x_max, 2.0)
+
+
+def test_pole_placement_and_lqr_on_the_cartpoles_linearisation():
+    import scipy.linalg
+    a, b = PLANT.linearised()
+    poles = [0.9, 0.92, 0.95, 0.97]
+    k = gain(PLANT, "poles", poles=poles)
+    np.testing.assert_allclose(sorted(np.linalg.eigvals(a - b @ k[None, :]).real), poles, atol=1e-9)
+    p = scipy.linalg.solve_discrete_are(a, b, np.diag([1.0, 1.0, 10.0, 1.0]), np.array([[0.1]]))
+    np.testing.assert_allclose((0.1 + b.T @ p @ b) @ np.array(K_LQR)[None, :], b.T @ p @ a, rtol=1e-9)
+    assert np.all(np.abs(np.linalg.eigvals(a - b @ np.array(K_LQR)[None, :])) < 1)
+
+
+def test_a_finer_force_grid_equals_the_reference():
+    """Five forces instead of gymnasium's two, the continuous tutor action too (the LQR force, clipped, acts)."""
+    grid = Grid.of(PLANT, {"actions": np.array([-10.0, -5.0, 0.0, 5.0, 10.0])})
+    for action in ("nearest", "continuous"):
+        setup = _setup(agent="pctql", omega=0.5, grid=grid, tutor_action=action)
+        fast = train(setup, seed=3, session=1)
+        episodes, q = reference.session(setup, session_rng(3, 1))
+        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+        q_ref = np.zeros(fast.q.shape)
+        for key, row in q.items():
+            q_ref[key] = row
+        assert np.array_equal(fast.q, q_ref) and fast.q.shape[-1] == 5

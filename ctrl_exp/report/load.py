@@ -132,6 +132,8 @@ def _show(key: str, value, paper_grid: dict) -> str:
     short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else key)
     if isinstance(value, list) and len(value) > 4:
         value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
+    elif isinstance(value, list) and all(isinstance(v, float) for v in value):
+        value = f"[{', '.join(f'{v:.3g}' for v in value)}]"  # a gain K: three digits tell gains apart
     return f"{short}={value}" if short else str(value)
 
 
