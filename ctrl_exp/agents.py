@@ -101,6 +101,11 @@ class Setup:
         check(type(plant) in PLANTS.values(), "env", plant, f"one of {list(PLANTS)}")
         check(self.reward.name in plant.rewards, "reward", self.reward.name,
               f"a reward the {plant.name} offers: {list(plant.rewards)}")
+        if self.reward.name == "gym":
+            for name in sorted({"velocity_weight", "torque_weight"} - set(plant.gym_reward_weights)):  # never unused
+                default = getattr(Reward, name)
+                check(getattr(self.reward, name) == default, f"reward.{name}", getattr(self.reward, name),
+                      f"its default {default:g}: the {plant.name}'s gym reward is +1 per step, without weights")
         check(self.agent == "ql" or self.tutor in plant.tutors, "tutor.method", self.tutor,
               f"a tutor for the {plant.name}: {list(plant.tutors)}")
         check(len(self.k) == len(plant.state), "tutor.k", list(self.k),

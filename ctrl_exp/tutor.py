@@ -76,7 +76,3 @@ def gain(plant, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None
           "a synthesis that gives a finite gain")
     return k
 
-
-def feedback(k: np.ndarray, theta_wrapped: float, theta_dot: float) -> float:
-    """v(x) = -K x (the pendulum's)."""
-    return -(k[0] * theta_wrapped + k[1] * theta_dot)

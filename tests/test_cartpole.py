@@ -265,3 +265,10 @@ def test_a_finer_force_grid_equals_the_reference():
         for key, row in q.items():
             q_ref[key] = row
         assert np.array_equal(fast.q, q_ref) and fast.q.shape[-1] == 5
+
+
+def test_weights_of_the_cartpoles_gym_reward_are_refused_not_ignored(capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        preflight(["env=cartpole", "reward=gym", "reward.torque_weight=0.5", f"results_dir={tmp_path}/n"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith("error: reward.torque_weight=0.5") and "without weights" in err

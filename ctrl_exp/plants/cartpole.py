@@ -54,6 +54,7 @@ class CartPole:
                               "theta_dot": r"$\dot{\theta}$ [rad/s]", "u": "u [N]"}
     action: ClassVar[str] = "force u [N]"
     rewards: ClassVar[tuple] = ("distance", "gym")
+    gym_reward_weights: ClassVar[tuple] = ()  # its gym reward is +1 per step
     tutors: ClassVar[tuple] = ("linear",)
     perturbed: ClassVar[tuple] = ("masspole", "length")
     design_names: ClassVar[tuple] = ("masspole", "length", "x0", "x_dot0", "theta0", "theta_dot0")

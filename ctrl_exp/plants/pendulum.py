@@ -64,6 +64,7 @@ class Pendulum:
                               "u": "u [N m]"}
     action: ClassVar[str] = "torque u [N m]"
     rewards: ClassVar[tuple] = ("distance", "gym")
+    gym_reward_weights: ClassVar[tuple] = ("velocity_weight", "torque_weight")  # the keys its gym reward reads
     tutors: ClassVar[tuple] = ("linear", "energy", "near_top")
     # the robustness design's rows: perturbed constants, then the initial state
     perturbed: ClassVar[tuple] = ("m", "l")

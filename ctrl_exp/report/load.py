@@ -142,7 +142,7 @@ def _unique_labels(setups: list[SetupData]) -> None:
     "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
     from ..grid import Grid
     paper = Grid.paper()
-    paper_grid = {f"grid.{n}": getattr(paper, n).tolist() for n in ("angles", "velocities", "actions")}
+    paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
     groups: dict[tuple, list[SetupData]] = {}
     for sd in setups:
         groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
