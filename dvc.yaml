@@ -14,7 +14,8 @@ stages:
         hydra.sweep.dir=outputs/multirun/dvc-${item} progress=false
       params:
         - params.yaml:                   # every key: the overrides of a DVC experiment (null: not overridden)
-        - conf/config.yaml: [sessions, episodes, steps, seed, learning, metrics, robustness]
+        - conf/config.yaml: [sessions, episodes, steps, seed, learning, robustness]
+        - conf/metrics/default.yaml:     # eta_fraction, n_minus
         - conf/experiment/${item}.yaml:  # every key of the preset: sizes, grid
       deps:
         # the whole package and its pinned dependencies: no hand-kept list of modules to forget one of
