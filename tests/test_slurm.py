@@ -11,7 +11,6 @@ import fcntl
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -26,6 +25,7 @@ import pyarrow.parquet as pq
 import pytest
 
 SLURM_DIR = Path(__file__).resolve().parent / "slurm"
+ROOT = SLURM_DIR.parent.parent  # the clone under test: commands and Slurm tasks import its ctrl_exp
 PARTITION = "ctrlexp"
 DAEMONS = ("munged", "mariadbd", "slurmdbd", "slurmctld", "slurmd")
 SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false"]
@@ -61,7 +61,8 @@ def _alive(pid: int) -> bool:
 def slurm():
     """A single-node Slurm of this host for the whole session; its daemons are gone afterwards."""
     folder = Path(tempfile.mkdtemp(prefix="ctrlexp-slurm-"))  # short: munge's socket path must stay < 108
-    env = dict(os.environ, PATH=PATH, SLURM_CONF=str(folder / "slurm.conf"), KILL_WAIT="1", HYDRA_FULL_ERROR="0")
+    env = dict(os.environ, PATH=PATH, SLURM_CONF=str(folder / "slurm.conf"), KILL_WAIT="1", HYDRA_FULL_ERROR="0",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))  # this ctrl_exp
     try:
         started = subprocess.run(["bash", str(SLURM_DIR / "start.sh"), str(folder), PARTITION], env=env,
                                  capture_output=True, text=True, timeout=180)
@@ -183,24 +184,29 @@ def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_pat
 
 
 class _Watcher(threading.Thread):
-    """Looks at the store every few milliseconds: any visible folder must be a complete set-up, i.e. hold
-    meta.json (written last, before the folder is renamed into place) and every file of a complete one."""
+    """Looks at the store every few milliseconds and records the files of every visible set-up folder it sees
+    (``seen``): each must be those of the complete set-up, meta.json (written last, before the folder is
+    renamed into place) included."""
 
-    def __init__(self, results: Path, files: set[str]):
+    def __init__(self, results: Path):
         super().__init__(daemon=True)
-        self.results, self.files, self.looks, self.partial, self.halt = results, files, 0, [], threading.Event()
+        self.results, self.looks, self.seen, self.halt = results, 0, set(), threading.Event()
 
     def run(self):
         while not self.halt.is_set():
             for name in visible(self.results):
                 try:
-                    files = {f.name for f in (self.results / name).iterdir()}
+                    self.seen.add((name, frozenset(f.name for f in (self.results / name).iterdir())))
                 except FileNotFoundError:
                     continue
-                if files != self.files:
-                    self.partial.append((name, sorted(files)))
             self.looks += 1
             time.sleep(0.005)
+
+    def partial(self) -> list:
+        """What it saw that was not a complete set-up, judged by the store as it is now."""
+        return sorted((name, sorted(files)) for name, files in self.seen
+                      if not (self.results / name / "meta.json").is_file()
+                      or files != {f.name for f in (self.results / name).iterdir()})
 
 
 def _lock_held(lock: Path) -> bool:
@@ -216,67 +222,76 @@ def _lock_held(lock: Path) -> bool:
         return False
 
 
-def _kill_task(job: str, index: str) -> list[int]:
-    """SIGKILL the processes of one array task (found by Slurm's environment variables in /proc)."""
-    killed = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
+def _locks_of_task(results: Path, task: str) -> list[Path]:
+    """The store's set-up locks that a Slurm array task's process holds (flock holders from /proc/locks,
+    the task from their SLURM_ARRAY_JOB_ID and SLURM_ARRAY_TASK_ID)."""
+    job, index = task.split("_")
+    inodes = {p.stat().st_ino: p for p in (results / ".locks").glob("*.lock")} if (results / ".locks").is_dir() else {}
+    held = []
+    for line in Path("/proc/locks").read_text().splitlines():
+        f = line.split()  # 1: FLOCK ADVISORY WRITE <pid> <major>:<minor>:<inode> 0 EOF (waiters have "->")
+        if len(f) < 6 or f[1] != "FLOCK" or "->" in f or int(f[5].rsplit(":", 1)[1]) not in inodes:
             continue
         try:
-            env = dict(kv.split("=", 1) for kv in (proc / "environ").read_bytes().decode(errors="replace")
-                       .split("\0") if "=" in kv)
-            cmd = (proc / "cmdline").read_bytes().decode(errors="replace")
+            env = (Path("/proc") / f[4] / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if env.get("SLURM_ARRAY_JOB_ID") == job and env.get("SLURM_ARRAY_TASK_ID") == index and "python" in cmd:
-            try:
-                os.kill(int(proc.name), signal.SIGKILL)
-                killed.append(int(proc.name))
-            except ProcessLookupError:
-                pass
-    return killed
+        if f"SLURM_ARRAY_JOB_ID={job}".encode() in env and f"SLURM_ARRAY_TASK_ID={index}".encode() in env:
+            held.append(inodes[int(f[5].rsplit(":", 1)[1])])
+    return held
 
 
 def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
-    # job 0's sessions take seconds, so that its task dies mid-session: SIGKILL comes KillWait = 1 s after
-    # scancel's SIGTERM (which submitit ignores, as on a preempted node); job 1 is small and lands
-    args = ["agent=ql", "episodes=40000,300", "sessions=2", "steps=400", "robustness.setups=5", "progress=false"]
-    ref = ctrl_exp(slurm, args, tmp_path / "uninterrupted", tmp_path / "sweep-joblib", launcher="cores")
-    assert ref.returncode == 0, ref.stderr[-3000:]
-    (big,) = [n for n in visible(tmp_path / "uninterrupted") if '"episodes": 40000' in
-              (tmp_path / "uninterrupted" / n / "meta.json").read_text()]
-
+    # Job 0's set-up computes for many seconds, so that a real `scancel` of its task lands mid-session.
+    # scancel makes Slurm send SIGCONT and SIGTERM, which submitit's task bypasses (it logs "Bypassing signal
+    # SIGTERM"), and SIGKILL max(KillWait, 5) = 5 s later (slurmd's _rpc_terminate_job, Slurm 22.05); sacct
+    # says CANCELLED at once. Job 1 is small and lands.
+    args = ["agent=ql", "episodes=50000,300", "sessions=4", "steps=400", "robustness.setups=5", "progress=false"]
     store, sweep = tmp_path / "store", tmp_path / "sweep"
-    lock = store / ".locks" / f"{big}.lock"
-    watcher = _Watcher(store, {f.name for f in (tmp_path / "uninterrupted" / big).iterdir()})
+    watcher = _Watcher(store)
     watcher.start()
     with open(tmp_path / "first.err", "w") as err:
         first = subprocess.Popen(_command(args, store, sweep, "slurm"), cwd=tmp_path, env=slurm.env,
                                  stdout=subprocess.DEVNULL, stderr=err)
-    deadline = time.time() + 120
-    while time.time() < deadline and first.poll() is None and not _lock_held(lock):
+    deadline, locks = time.time() + 120, []
+    while time.time() < deadline and first.poll() is None and not locks:
+        ids = task_ids(sweep)
+        locks = _locks_of_task(store, ids[0]) if ids else []
         time.sleep(0.01)
-    assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
-    # the big set-up is job 0 of the sweep; the small one's task may have started (and ended) first
-    task0 = f"{task_ids(sweep)[0].split('_')[0]}_0"
-    # The task's Python is killed outright, as on a node that fails or is preempted without grace. (scancel was
-    # tried first: submitit bypasses its SIGTERM, and on this single-node cluster the task then often finished
-    # its set-up before Slurm's SIGKILL reached it, so the test could not rely on it.)
-    job, index = task0.split("_")
-    killed = _kill_task(job, index)
-    assert killed, f"no process of task {task0} found"
-    assert first.wait(timeout=120) == 1  # the launcher reports the failed task, and ends
-    state = array_tasks(slurm, sweep)[task0]
-    assert state.split()[0] in ("FAILED", "CANCELLED", "NODE_FAIL"), state
-    assert big not in visible(store)  # killed mid-session: nothing of it visible
+    assert first.poll() is None and len(locks) == 1, "task 0 never started computing its set-up"
+    (lock,), task0 = locks, task_ids(sweep)[0]
+    big = lock.stem
+    assert task0.endswith("_0"), task0
 
-    again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")  # the same command
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert sorted(result_lines(tmp_path / "sweep-again")) == sorted(
-        [("computed", big), ("stored", next(n for n in visible(store) if n != big))])
+    slurm.cmd("scancel", task0)  # as a user, a preemption or a time limit does: SIGTERM, then SIGKILL
+    cancelled = time.time()
+    while time.time() < cancelled + 60 and _lock_held(lock):  # the lock goes with the task's process
+        time.sleep(0.01)
+    died = time.time() - cancelled
+    assert not _lock_held(lock), "task 0 still computing a minute after scancel"
+    # it died before completing: nothing of it visible, not even a hidden temporary folder (it was mid-session)
+    assert big not in visible(store) and not list(store.glob(f".tmp-{big}-*")), (
+        f"task 0 completed its set-up in the {died:.1f} s between scancel and its end: make job 0 longer")
+    log = sweep / ".submitit" / task0 / f"{task0}_0_log"
+    assert "Bypassing signal SIGTERM" in Path(f"{log}.err").read_text()  # it died of the SIGKILL
+    assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED"), array_tasks(slurm, sweep)
+
+    # the same command again (submitit's launcher of the first takes 15 s more to give up on the cancelled
+    # task's result), and meanwhile an uninterrupted run of it through the joblib launcher
+    runs = {name: subprocess.Popen(_command(args, tmp_path / store_, tmp_path / f"sweep-{name}", launcher),
+                                   cwd=tmp_path, env=slurm.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True)
+            for name, store_, launcher in (("again", "store", "slurm"), ("uninterrupted", "uninterrupted", "cores"))}
+    outs = {name: proc.communicate(timeout=300) for name, proc in runs.items()}
+    assert first.wait(timeout=120) == 1  # the first command reports the cancelled task, and ends
+    assert f"{task0}" in (tmp_path / "first.err").read_text() and "CANCELLED" in (tmp_path / "first.err").read_text()
+    assert [runs[n].returncode for n in runs] == [0, 0], {n: o[1][-2000:] for n, o in outs.items()}
+    assert '"episodes": 50000' in (store / big / "meta.json").read_text()  # job 0's set-up, the big one
+    small = next(n for n in visible(store) if n != big)
+    assert sorted(result_lines(tmp_path / "sweep-again")) == sorted([("computed", big), ("stored", small)])
     watcher.halt.set()
     watcher.join()
-    assert watcher.looks > 100 and not watcher.partial, watcher.partial
+    assert watcher.looks > 100 and not watcher.partial(), watcher.partial()
     assert contents(store) == contents(tmp_path / "uninterrupted")
 
 
