@@ -11,7 +11,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from . import CONF_DIR
-from .errors import ConfigError
+from .errors import ConfigError, TaskFailed
 from .preflight import preflight
 
 
@@ -37,11 +37,10 @@ def main(cfg: DictConfig) -> None:
 
 def _task_failed(cfg: DictConfig, num: int, err: Exception) -> Exception:
     """A job that failed inside a submitit task: the traceback goes to the task's log, and the launching
-    process prints one line naming the set-up and that log (Hydra prints a compact exception alone)."""
+    process prints one line naming the set-up and that log."""
     import traceback
 
     import submitit
-    from hydra.errors import CompactHydraException
 
     traceback.print_exc()
     grid, cell = cfg.get("grid"), cfg.get("cell")
@@ -52,7 +51,7 @@ def _task_failed(cfg: DictConfig, num: int, err: Exception) -> Exception:
         names.append(f"{agent}-{reward}" + (f"-w{spec.get('omega', cfg.omega):g}" if agent == "pctql" else ""))
     env = submitit.JobEnvironment()
     what = (str(err).strip().splitlines() or [""])[0]
-    return CompactHydraException(
+    return TaskFailed(
         f"error: job {num} (set-up {', '.join(names)}) failed in {env.cluster} task {env.job_id}: "
         f"{type(err).__name__}: {what}; traceback in {env.paths.stderr}")
 

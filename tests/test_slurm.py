@@ -325,12 +325,12 @@ def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, 
     (store / ".locks" / f"{ctql}.lock").mkdir(parents=True)  # a folder where CTQL's lock file goes: it cannot start
     res = ctrl_exp(slurm, ["experiment=smoke", "cell=0,1", *SMALL], store, sweep)
     assert res.returncode == 1
-    errors = [line for line in res.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1, res.stderr[-3000:]
     task1 = task_ids(sweep)[1]
     log = sweep / ".submitit" / task1 / f"{task1}_0_log.err"
-    assert errors[0] == (f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: "
-                         f"[Errno 21] Is a directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}")
+    # that line alone: without Hydra's "Error executing job with overrides: [...]" and HYDRA_FULL_ERROR hint
+    assert [line for line in res.stderr.splitlines() if line.strip()] == [
+        f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: [Errno 21] Is a "
+        f"directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}"], res.stderr[-3000:]
     assert "Traceback (most recent call last)" in log.read_text()
     assert visible(store) == [ql]  # the other set-up landed
     assert contents(store) == contents(reference, [ql])
