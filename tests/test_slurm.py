@@ -8,6 +8,7 @@ Skipped with one line where Slurm is not installed (.ci/run installs it) or with
 from __future__ import annotations
 
 import fcntl
+import functools
 import os
 import re
 import shutil
@@ -159,12 +160,24 @@ def array_tasks(cluster: Cluster, sweep: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def reference(slurm, tmp_path_factory):
-    """The smoke grid through the default (joblib) launcher: the store every launcher must reproduce."""
+    """The smoke grid through the default (joblib) launcher: the store every launcher must reproduce,
+    computed once for the module, in the background while the first test's Slurm run goes on;
+    reference() waits for it and returns the store."""
     tmp = tmp_path_factory.mktemp("joblib")
-    res = ctrl_exp(slurm, ["experiment=smoke", *SMALL], tmp / "store", tmp / "sweep", launcher="cores")
-    assert res.returncode == 0, res.stderr[-3000:]
-    assert len(visible(tmp / "store")) == 5
-    return tmp / "store"
+    proc = subprocess.Popen(_command(["experiment=smoke", *SMALL], tmp / "store", tmp / "sweep", "cores"), cwd=tmp,
+                            env=slurm.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    @functools.cache
+    def store() -> Path:
+        err = proc.communicate(timeout=300)[1]
+        assert proc.returncode == 0, err[-3000:]
+        assert len(visible(tmp / "store")) == 5
+        return tmp / "store"
+
+    yield store
+    if proc.poll() is None:  # a test failed before it was needed
+        proc.kill()
+        proc.wait()
 
 
 def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_path):
@@ -179,8 +192,8 @@ def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_pat
     assert sorted(tasks) == sorted(f"{job}_{i}" for i in range(5))
     assert set(tasks.values()) == {"COMPLETED"}, tasks
     lines = result_lines(sweep)
-    assert sorted(name for origin, name in lines if origin == "computed") == visible(reference)
-    assert contents(tmp_path / "store") == contents(reference)
+    assert sorted(name for origin, name in lines if origin == "computed") == visible(reference())
+    assert contents(tmp_path / "store") == contents(reference())
 
 
 class _Watcher(threading.Thread):
@@ -241,18 +254,30 @@ def _locks_of_task(results: Path, task: str) -> list[Path]:
     return held
 
 
-def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
+def _end_on_failure(request, proc: subprocess.Popen) -> None:
+    """Kill a command this test started if the test ends before it does."""
+    request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait()))
+
+
+def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path, request):
     # Job 0's set-up computes for many seconds, so that a real `scancel` of its task lands mid-session.
     # scancel makes Slurm send SIGCONT and SIGTERM, which submitit's task bypasses (it logs "Bypassing signal
     # SIGTERM"), and SIGKILL max(KillWait, 5) = 5 s later (slurmd's _rpc_terminate_job, Slurm 22.05); sacct
     # says CANCELLED at once. Job 1 is small and lands.
     args = ["agent=ql", "episodes=50000,300", "sessions=4", "steps=400", "robustness.setups=5", "progress=false"]
     store, sweep = tmp_path / "store", tmp_path / "sweep"
+    # an uninterrupted run of the same command through the joblib launcher, all along (it takes the longest)
+    with open(tmp_path / "uninterrupted.err", "w") as err:
+        uninterrupted = subprocess.Popen(_command(args, tmp_path / "uninterrupted", tmp_path / "sweep-joblib",
+                                                  "cores"), cwd=tmp_path, env=slurm.env, stdout=subprocess.DEVNULL,
+                                         stderr=err)
+    _end_on_failure(request, uninterrupted)
     watcher = _Watcher(store)
     watcher.start()
     with open(tmp_path / "first.err", "w") as err:
         first = subprocess.Popen(_command(args, store, sweep, "slurm"), cwd=tmp_path, env=slurm.env,
                                  stdout=subprocess.DEVNULL, stderr=err)
+    _end_on_failure(request, first)
     deadline, locks = time.time() + 120, []
     while time.time() < deadline and first.poll() is None and not locks:
         ids = task_ids(sweep)
@@ -277,15 +302,13 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
     assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED"), array_tasks(slurm, sweep)
 
     # the same command again (submitit's launcher of the first takes 15 s more to give up on the cancelled
-    # task's result), and meanwhile an uninterrupted run of it through the joblib launcher
-    runs = {name: subprocess.Popen(_command(args, tmp_path / store_, tmp_path / f"sweep-{name}", launcher),
-                                   cwd=tmp_path, env=slurm.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                   text=True)
-            for name, store_, launcher in (("again", "store", "slurm"), ("uninterrupted", "uninterrupted", "cores"))}
-    outs = {name: proc.communicate(timeout=300) for name, proc in runs.items()}
+    # task's result file)
+    again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")
+    assert again.returncode == 0, again.stderr[-3000:]
     assert first.wait(timeout=120) == 1  # the first command reports the cancelled task, and ends
-    assert f"{task0}" in (tmp_path / "first.err").read_text() and "CANCELLED" in (tmp_path / "first.err").read_text()
-    assert [runs[n].returncode for n in runs] == [0, 0], {n: o[1][-2000:] for n, o in outs.items()}
+    first_err = (tmp_path / "first.err").read_text()
+    assert task0 in first_err and "CANCELLED" in first_err, first_err[-3000:]
+    assert uninterrupted.wait(timeout=300) == 0, (tmp_path / "uninterrupted.err").read_text()[-3000:]
     assert '"episodes": 50000' in (store / big / "meta.json").read_text()  # job 0's set-up, the big one
     small = next(n for n in visible(store) if n != big)
     assert sorted(result_lines(tmp_path / "sweep-again")) == sorted([("computed", big), ("stored", small)])
@@ -311,7 +334,7 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
     assert len(lines) == 4 and len(names) == 2, (lines, names)
     for name in names:
         assert sorted(o for o, n in lines if n == name) == ["computed", "stored"], (name, lines)
-    assert contents(store) == contents(reference, names)
+    assert contents(store) == contents(reference(), names)
     # Slurm's record: the two sweeps' tasks for each set-up ran at the same time
     for index in (0, 1):
         (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
@@ -320,7 +343,7 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
 
 
 def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, reference, tmp_path):
-    ql, ctql = (next(n for n in visible(reference) if n.startswith(p)) for p in ("ql-distance-", "ctql-distance-"))
+    ql, ctql = (next(n for n in visible(reference()) if n.startswith(p)) for p in ("ql-distance-", "ctql-distance-"))
     store, sweep = tmp_path / "store", tmp_path / "sweep"
     (store / ".locks" / f"{ctql}.lock").mkdir(parents=True)  # a folder where CTQL's lock file goes: it cannot start
     res = ctrl_exp(slurm, ["experiment=smoke", "cell=0,1", *SMALL], store, sweep)
@@ -333,4 +356,4 @@ def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, 
         f"directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}"], res.stderr[-3000:]
     assert "Traceback (most recent call last)" in log.read_text()
     assert visible(store) == [ql]  # the other set-up landed
-    assert contents(store) == contents(reference, [ql])
+    assert contents(store) == contents(reference(), [ql])
