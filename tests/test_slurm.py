@@ -8,10 +8,10 @@ Skipped with one line where Slurm is not installed (.ci/run installs it) or with
 from __future__ import annotations
 
 import fcntl
+import functools
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 import pytest
 
 SLURM_DIR = Path(__file__).resolve().parent / "slurm"
+ROOT = SLURM_DIR.parent.parent  # the clone under test: commands and Slurm tasks import its ctrl_exp
 PARTITION = "ctrlexp"
 DAEMONS = ("munged", "mariadbd", "slurmdbd", "slurmctld", "slurmd")
 SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false"]
@@ -61,7 +62,8 @@ def _alive(pid: int) -> bool:
 def slurm():
     """A single-node Slurm of this host for the whole session; its daemons are gone afterwards."""
     folder = Path(tempfile.mkdtemp(prefix="ctrlexp-slurm-"))  # short: munge's socket path must stay < 108
-    env = dict(os.environ, PATH=PATH, SLURM_CONF=str(folder / "slurm.conf"), KILL_WAIT="1", HYDRA_FULL_ERROR="0")
+    env = dict(os.environ, PATH=PATH, SLURM_CONF=str(folder / "slurm.conf"), KILL_WAIT="1", HYDRA_FULL_ERROR="0",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))  # this ctrl_exp
     try:
         started = subprocess.run(["bash", str(SLURM_DIR / "start.sh"), str(folder), PARTITION], env=env,
                                  capture_output=True, text=True, timeout=180)
@@ -158,12 +160,24 @@ def array_tasks(cluster: Cluster, sweep: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def reference(slurm, tmp_path_factory):
-    """The smoke grid through the default (joblib) launcher: the store every launcher must reproduce."""
+    """The smoke grid through the default (joblib) launcher: the store every launcher must reproduce,
+    computed once for the module, in the background while the first test's Slurm run goes on;
+    reference() waits for it and returns the store."""
     tmp = tmp_path_factory.mktemp("joblib")
-    res = ctrl_exp(slurm, ["experiment=smoke", *SMALL], tmp / "store", tmp / "sweep", launcher="cores")
-    assert res.returncode == 0, res.stderr[-3000:]
-    assert len(visible(tmp / "store")) == 5
-    return tmp / "store"
+    proc = subprocess.Popen(_command(["experiment=smoke", *SMALL], tmp / "store", tmp / "sweep", "cores"), cwd=tmp,
+                            env=slurm.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    @functools.cache
+    def store() -> Path:
+        err = proc.communicate(timeout=300)[1]
+        assert proc.returncode == 0, err[-3000:]
+        assert len(visible(tmp / "store")) == 5
+        return tmp / "store"
+
+    yield store
+    if proc.poll() is None:  # a test failed before it was needed
+        proc.kill()
+        proc.wait()
 
 
 def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_path):
@@ -178,29 +192,34 @@ def test_smoke_grid_through_sbatch_array_equals_joblib(slurm, reference, tmp_pat
     assert sorted(tasks) == sorted(f"{job}_{i}" for i in range(5))
     assert set(tasks.values()) == {"COMPLETED"}, tasks
     lines = result_lines(sweep)
-    assert sorted(name for origin, name in lines if origin == "computed") == visible(reference)
-    assert contents(tmp_path / "store") == contents(reference)
+    assert sorted(name for origin, name in lines if origin == "computed") == visible(reference())
+    assert contents(tmp_path / "store") == contents(reference())
 
 
 class _Watcher(threading.Thread):
-    """Looks at the store every few milliseconds: any visible folder must be a complete set-up, i.e. hold
-    meta.json (written last, before the folder is renamed into place) and every file of a complete one."""
+    """Looks at the store every few milliseconds and records the files of every visible set-up folder it sees
+    (``seen``): each must be those of the complete set-up, meta.json (written last, before the folder is
+    renamed into place) included."""
 
-    def __init__(self, results: Path, files: set[str]):
+    def __init__(self, results: Path):
         super().__init__(daemon=True)
-        self.results, self.files, self.looks, self.partial, self.halt = results, files, 0, [], threading.Event()
+        self.results, self.looks, self.seen, self.halt = results, 0, set(), threading.Event()
 
     def run(self):
         while not self.halt.is_set():
             for name in visible(self.results):
                 try:
-                    files = {f.name for f in (self.results / name).iterdir()}
+                    self.seen.add((name, frozenset(f.name for f in (self.results / name).iterdir())))
                 except FileNotFoundError:
                     continue
-                if files != self.files:
-                    self.partial.append((name, sorted(files)))
             self.looks += 1
             time.sleep(0.005)
+
+    def partial(self) -> list:
+        """What it saw that was not a complete set-up, judged by the store as it is now."""
+        return sorted((name, sorted(files)) for name, files in self.seen
+                      if not (self.results / name / "meta.json").is_file()
+                      or files != {f.name for f in (self.results / name).iterdir()})
 
 
 def _lock_held(lock: Path) -> bool:
@@ -216,67 +235,86 @@ def _lock_held(lock: Path) -> bool:
         return False
 
 
-def _kill_task(job: str, index: str) -> list[int]:
-    """SIGKILL the processes of one array task (found by Slurm's environment variables in /proc)."""
-    killed = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
+def _locks_of_task(results: Path, task: str) -> list[Path]:
+    """The store's set-up locks that a Slurm array task's process holds (flock holders from /proc/locks,
+    the task from their SLURM_ARRAY_JOB_ID and SLURM_ARRAY_TASK_ID)."""
+    job, index = task.split("_")
+    inodes = {p.stat().st_ino: p for p in (results / ".locks").glob("*.lock")} if (results / ".locks").is_dir() else {}
+    held = []
+    for line in Path("/proc/locks").read_text().splitlines():
+        f = line.split()  # 1: FLOCK ADVISORY WRITE <pid> <major>:<minor>:<inode> 0 EOF (waiters have "->")
+        if len(f) < 6 or f[1] != "FLOCK" or "->" in f or int(f[5].rsplit(":", 1)[1]) not in inodes:
             continue
         try:
-            env = dict(kv.split("=", 1) for kv in (proc / "environ").read_bytes().decode(errors="replace")
-                       .split("\0") if "=" in kv)
-            cmd = (proc / "cmdline").read_bytes().decode(errors="replace")
+            env = (Path("/proc") / f[4] / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if env.get("SLURM_ARRAY_JOB_ID") == job and env.get("SLURM_ARRAY_TASK_ID") == index and "python" in cmd:
-            try:
-                os.kill(int(proc.name), signal.SIGKILL)
-                killed.append(int(proc.name))
-            except ProcessLookupError:
-                pass
-    return killed
+        if f"SLURM_ARRAY_JOB_ID={job}".encode() in env and f"SLURM_ARRAY_TASK_ID={index}".encode() in env:
+            held.append(inodes[int(f[5].rsplit(":", 1)[1])])
+    return held
 
 
-def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path):
-    # job 0's sessions take seconds, so that its task dies mid-session: SIGKILL comes KillWait = 1 s after
-    # scancel's SIGTERM (which submitit ignores, as on a preempted node); job 1 is small and lands
-    args = ["agent=ql", "episodes=40000,300", "sessions=2", "steps=400", "robustness.setups=5", "progress=false"]
-    ref = ctrl_exp(slurm, args, tmp_path / "uninterrupted", tmp_path / "sweep-joblib", launcher="cores")
-    assert ref.returncode == 0, ref.stderr[-3000:]
-    (big,) = [n for n in visible(tmp_path / "uninterrupted") if '"episodes": 40000' in
-              (tmp_path / "uninterrupted" / n / "meta.json").read_text()]
+def _end_on_failure(request, proc: subprocess.Popen) -> None:
+    """Kill a command this test started if the test ends before it does."""
+    request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait()))
 
+
+def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path, request):
+    # Job 0's set-up computes for many seconds, so that a real `scancel` of its task lands mid-session.
+    # scancel makes Slurm send SIGCONT and SIGTERM, which submitit's task bypasses (it logs "Bypassing signal
+    # SIGTERM"), and SIGKILL max(KillWait, 5) = 5 s later (slurmd's _rpc_terminate_job, Slurm 22.05); sacct
+    # says CANCELLED at once. Job 1 is small and lands.
+    args = ["agent=ql", "episodes=50000,300", "sessions=4", "steps=400", "robustness.setups=5", "progress=false"]
     store, sweep = tmp_path / "store", tmp_path / "sweep"
-    lock = store / ".locks" / f"{big}.lock"
-    watcher = _Watcher(store, {f.name for f in (tmp_path / "uninterrupted" / big).iterdir()})
+    # an uninterrupted run of the same command through the joblib launcher, all along (it takes the longest)
+    with open(tmp_path / "uninterrupted.err", "w") as err:
+        uninterrupted = subprocess.Popen(_command(args, tmp_path / "uninterrupted", tmp_path / "sweep-joblib",
+                                                  "cores"), cwd=tmp_path, env=slurm.env, stdout=subprocess.DEVNULL,
+                                         stderr=err)
+    _end_on_failure(request, uninterrupted)
+    watcher = _Watcher(store)
     watcher.start()
     with open(tmp_path / "first.err", "w") as err:
         first = subprocess.Popen(_command(args, store, sweep, "slurm"), cwd=tmp_path, env=slurm.env,
                                  stdout=subprocess.DEVNULL, stderr=err)
-    deadline = time.time() + 120
-    while time.time() < deadline and first.poll() is None and not _lock_held(lock):
+    _end_on_failure(request, first)
+    deadline, locks = time.time() + 120, []
+    while time.time() < deadline and first.poll() is None and not locks:
+        ids = task_ids(sweep)
+        locks = _locks_of_task(store, ids[0]) if ids else []
         time.sleep(0.01)
-    assert first.poll() is None and _lock_held(lock), "task 0 never started computing its set-up"
-    # the big set-up is job 0 of the sweep; the small one's task may have started (and ended) first
-    task0 = f"{task_ids(sweep)[0].split('_')[0]}_0"
-    # The task's Python is killed outright, as on a node that fails or is preempted without grace. (scancel was
-    # tried first: submitit bypasses its SIGTERM, and on this single-node cluster the task then often finished
-    # its set-up before Slurm's SIGKILL reached it, so the test could not rely on it.)
-    job, index = task0.split("_")
-    killed = _kill_task(job, index)
-    assert killed, f"no process of task {task0} found"
-    assert first.wait(timeout=120) == 1  # the launcher reports the failed task, and ends
-    state = array_tasks(slurm, sweep)[task0]
-    assert state.split()[0] in ("FAILED", "CANCELLED", "NODE_FAIL"), state
-    assert big not in visible(store)  # killed mid-session: nothing of it visible
+    assert first.poll() is None and len(locks) == 1, "task 0 never started computing its set-up"
+    (lock,), task0 = locks, task_ids(sweep)[0]
+    big = lock.stem
+    assert task0.endswith("_0"), task0
 
-    again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")  # the same command
+    slurm.cmd("scancel", task0)  # as a user, a preemption or a time limit does: SIGTERM, then SIGKILL
+    cancelled = time.time()
+    while time.time() < cancelled + 60 and _lock_held(lock):  # the lock goes with the task's process
+        time.sleep(0.01)
+    died = time.time() - cancelled
+    assert not _lock_held(lock), "task 0 still computing a minute after scancel"
+    # it died before completing: nothing of it visible, not even a hidden temporary folder (it was mid-session)
+    assert big not in visible(store) and not list(store.glob(f".tmp-{big}-*")), (
+        f"task 0 completed its set-up in the {died:.1f} s between scancel and its end: make job 0 longer")
+    log = sweep / ".submitit" / task0 / f"{task0}_0_log"
+    assert "Bypassing signal SIGTERM" in Path(f"{log}.err").read_text()  # it died of the SIGKILL
+    assert array_tasks(slurm, sweep)[task0].startswith("CANCELLED"), array_tasks(slurm, sweep)
+
+    # the same command again (submitit's launcher of the first takes 15 s more to give up on the cancelled
+    # task's result file)
+    again = ctrl_exp(slurm, args, store, tmp_path / "sweep-again")
     assert again.returncode == 0, again.stderr[-3000:]
-    assert sorted(result_lines(tmp_path / "sweep-again")) == sorted(
-        [("computed", big), ("stored", next(n for n in visible(store) if n != big))])
+    assert first.wait(timeout=120) == 1  # the first command reports the cancelled task, and ends
+    first_err = (tmp_path / "first.err").read_text()
+    assert task0 in first_err and "CANCELLED" in first_err, first_err[-3000:]
+    assert uninterrupted.wait(timeout=300) == 0, (tmp_path / "uninterrupted.err").read_text()[-3000:]
+    assert '"episodes": 50000' in (store / big / "meta.json").read_text()  # job 0's set-up, the big one
+    small = next(n for n in visible(store) if n != big)
+    assert sorted(result_lines(tmp_path / "sweep-again")) == sorted([("computed", big), ("stored", small)])
     watcher.halt.set()
     watcher.join()
-    assert watcher.looks > 100 and not watcher.partial, watcher.partial
+    assert watcher.looks > 100 and not watcher.partial(), watcher.partial()
     assert contents(store) == contents(tmp_path / "uninterrupted")
 
 
@@ -296,7 +334,7 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
     assert len(lines) == 4 and len(names) == 2, (lines, names)
     for name in names:
         assert sorted(o for o, n in lines if n == name) == ["computed", "stored"], (name, lines)
-    assert contents(store) == contents(reference, names)
+    assert contents(store) == contents(reference(), names)
     # Slurm's record: the two sweeps' tasks for each set-up ran at the same time
     for index in (0, 1):
         (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
@@ -305,17 +343,17 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
 
 
 def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, reference, tmp_path):
-    ql, ctql = (next(n for n in visible(reference) if n.startswith(p)) for p in ("ql-distance-", "ctql-distance-"))
+    ql, ctql = (next(n for n in visible(reference()) if n.startswith(p)) for p in ("ql-distance-", "ctql-distance-"))
     store, sweep = tmp_path / "store", tmp_path / "sweep"
     (store / ".locks" / f"{ctql}.lock").mkdir(parents=True)  # a folder where CTQL's lock file goes: it cannot start
     res = ctrl_exp(slurm, ["experiment=smoke", "cell=0,1", *SMALL], store, sweep)
     assert res.returncode == 1
-    errors = [line for line in res.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1, res.stderr[-3000:]
     task1 = task_ids(sweep)[1]
     log = sweep / ".submitit" / task1 / f"{task1}_0_log.err"
-    assert errors[0] == (f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: "
-                         f"[Errno 21] Is a directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}")
+    # that line alone: without Hydra's "Error executing job with overrides: [...]" and HYDRA_FULL_ERROR hint
+    assert [line for line in res.stderr.splitlines() if line.strip()] == [
+        f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: [Errno 21] Is a "
+        f"directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}"], res.stderr[-3000:]
     assert "Traceback (most recent call last)" in log.read_text()
     assert visible(store) == [ql]  # the other set-up landed
-    assert contents(store) == contents(reference, [ql])
+    assert contents(store) == contents(reference(), [ql])
