@@ -57,8 +57,42 @@ def _task_failed(cfg: DictConfig, num: int, err: Exception) -> Exception:
         f"{type(err).__name__}: {what}; traceback in {env.paths.stderr}")
 
 
+def _no_second_check() -> None:
+    """Hydra's basic sweeper composes every job of a batch before launching it (``validate_batch_is_legal``), to
+    fail early; the launcher then composes each job again where it runs it. After a preflight that composed and
+    checked every job of this command line, the sweeper's check repeats it (~0.15 s a job, in the launching
+    process): skip it in this process."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    BasicSweeper.validate_batch_is_legal = lambda self, batch: None
+
+
+def _quick_help() -> None:
+    """Hydra's --help lists the config groups by asking its config loader for each group's options, and each
+    question copies the whole config repository anew (~1.5 s in all here). Nothing changes between the questions
+    of one --help: the copy is made once per (config name, overrides) and asked every question."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.core.object_type import ObjectType
+
+    repos = {}
+
+    def get_group_options(self, group_name, results_filter=ObjectType.CONFIG, config_name=None, overrides=None):
+        key = (id(self), config_name, tuple(overrides or ()))
+        if key not in repos:
+            repos[key] = self._parse_overrides_and_create_caching_repo(config_name, list(overrides or ()))[1]
+        return repos[key].get_group_options(group_name, results_filter)
+
+    ConfigLoaderImpl.get_group_options = get_group_options
+
+
 def cli() -> None:
+    import ctrl_exp.preflight as checked
+
+    if any(a in ("-h", "--help", "--hydra-help") for a in sys.argv[1:]):
+        _quick_help()
     preflight(sys.argv[1:], "config")
+    if checked.CHECKED:
+        _no_second_check()
     try:
         main()
     except KeyboardInterrupt:

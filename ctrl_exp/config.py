@@ -143,14 +143,50 @@ def is_group_override(override: str) -> bool:
     return key in GROUPS or key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
+# composed configs of the group choices alone, per process: (search path, config name, group overrides) -> config
+_SKELETONS: dict[tuple, DictConfig] = {}
+
+
+def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
+    """Hydra's compose (Hydra initialised), as Hydra does it in two steps: the defaults list (the config groups'
+    choices) is composed and merged, then the value overrides are applied in order to the merged config. The first
+    step is the costly one (~0.15 s); here it is done once per distinct set of group overrides in a process and
+    copied, and the second step is Hydra's own (``ConfigLoaderImpl._apply_overrides_to_config``), so the config is
+    the one compose gives. Anything but plain value overrides of keys that are not config groups (groups, hydra.*,
+    packages, sweeps) is part of the first step's key, which keeps those cases exactly Hydra's."""
+    import copy
+
+    from hydra import compose
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    loader = GlobalHydra.instance().hydra.config_loader
+    parsed = OverridesParser.create().parse_overrides(list(overrides))
+
+    def plain(o) -> bool:
+        key = o.key_or_group
+        return (o.package is None and not o.is_sweep_override() and not key.startswith("hydra")
+                and not isinstance(o.value(), dict) and not is_group_override(o.input_line)
+                and not loader.repository.group_exists(key))
+
+    groups = tuple(o.input_line for o in parsed if not plain(o))
+    key = (str(loader.get_search_path()), config_name, groups)
+    if key not in _SKELETONS:
+        _SKELETONS[key] = compose(config_name=config_name, overrides=list(groups))
+    cfg = copy.deepcopy(_SKELETONS[key])
+    ConfigLoaderImpl._apply_overrides_to_config([o for o in parsed if plain(o)], cfg)
+    return cfg
+
+
 @contextlib.contextmanager
 def composer(config_name: str = "config"):
-    """Hydra's compose, inside the running app (which initialised Hydra) or on its own."""
-    from hydra import compose, initialize_config_dir
+    """Hydra's compose (cached_compose), inside the running app (which initialised Hydra) or on its own."""
+    from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     def _compose(overrides):
-        return compose(config_name=config_name, overrides=list(overrides))
+        return cached_compose(config_name, list(overrides))
 
     if GlobalHydra.instance().is_initialized():
         yield _compose

@@ -29,6 +29,7 @@ _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p
               "--shell-completion", "--resolve", "--version", "--experimental-rerun"}
 _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-dir"}
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
+CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
 
 
 def _bool(name, value):
@@ -225,6 +226,7 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
     validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report)."""
+    global CHECKED
     try:
         a = Args(args)
         if a.hands_off:
@@ -248,15 +250,19 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
             for i, overrides in enumerate(jobs):
-                cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=i == 0)
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
+                    cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
                     _check_output_dir(cfg, a.multirun)
                     with open_dict(cfg):
                         del cfg["hydra"]
+                else:  # the jobs of a sweep share their config groups' composition (config.cached_compose)
+                    from .config import cached_compose
+                    cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
                     validator(cfg, extra + overrides)
             if validator is not None:
                 validator.finish()
+            CHECKED = True
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

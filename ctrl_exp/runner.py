@@ -18,7 +18,6 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-import joblib
 import numpy as np
 import pyarrow as pa
 from tqdm.auto import tqdm
@@ -226,6 +225,8 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
     if workers == 1:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
     else:
+        import joblib  # ~0.2 s to import: only for sessions over several workers
+
         outs = []
         gen = joblib.Parallel(n_jobs=min(workers, opts.sessions), return_as="generator")(
             joblib.delayed(run_session)(setup, opts.seed, s, design) for s in range(opts.sessions))
