@@ -9,6 +9,7 @@ defaults:
   - _self_
   - experiment: null
   - override hydra/launcher: cores
+  - override hydra/job_logging: ctrl_exp  # log file per job; warnings on stderr, results alone on stdout
 
 omega: 0.01          # pCTQL: probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]
 sessions: 10         # S: independent sessions per set-up

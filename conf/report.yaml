@@ -1,4 +1,8 @@
 # python -m ctrl_exp.report: the results store -> reports/<name>.html (+ tables in reports/<name>/)
+defaults:
+  - override hydra/job_logging: ctrl_exp  # warnings on stderr and in the log file; the result on stdout
+  - _self_
+
 results_dir: outputs/results
 report_dir: reports
 name: null       # null = the results folder's name

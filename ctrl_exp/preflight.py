@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -203,8 +204,8 @@ class Validator:
             check(not path.exists() or path.is_dir(), "results_dir", d, "a folder (this is a file)")
             from .store import prepare
             prepare(d)
-        for note in dict.fromkeys(self.notes):
-            print(note, file=sys.stderr)
+        for note in dict.fromkeys(self.notes):  # before Hydra configures logging: Python's last resort prints it
+            logging.getLogger(__name__).warning(note)
 
 
 def _check_output_dir(cfg, multirun: bool) -> None:

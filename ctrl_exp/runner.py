@@ -7,6 +7,7 @@ the process, the number of workers or the launcher that runs it.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import platform
@@ -28,6 +29,7 @@ from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
 from .evaluation import nominal_setup, robustness_design, rollouts, tutor_competence
 
+log = logging.getLogger(__name__)  # a job's notices: Hydra's job log file (conf/hydra/job_logging/ctrl_exp.yaml)
 PACKAGES = ("ctrl-exp", "numpy", "numba", "llvmlite", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf",
             "joblib", "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3")  # the design's library on this Python
 
@@ -206,7 +208,9 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     dirs = [results_dir / k for k in unique]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "
-        sys.stdout.write(f"{origin} {summary_line(d)}\n")  # one write: lines of parallel jobs stay whole
+        line = f"{origin} {summary_line(d)}"
+        log.info(line)
+        sys.stdout.write(line + "\n")  # the command's result; one write: lines of parallel jobs stay whole
         sys.stdout.flush()
     return dirs
 
@@ -214,6 +218,9 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
 def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, workers: int, progress: bool,
                job: int | None) -> Path:
     start = time.time()
+    log.info("computing %s (%s reward): %d session(s) x %d episodes x %d steps, %d robustness set-ups, %d worker(s)",
+             setup.label, setup.reward.name, opts.sessions, setup.episodes, setup.steps, opts.robustness_setups,
+             min(workers, opts.sessions))
     design = robustness_design(opts.robustness_setups, opts.robustness_seed, setup.plant, opts.perturbation)
     # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
     position = None if job is None else job % (os.cpu_count() or 1)
@@ -236,7 +243,9 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, worker
     bar.close()
     meta = meta_for(setup, k, opts, outs, start, workers)
     q = np.stack([o.q for o in outs])
-    return store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)
+    path = store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)
+    log.info("wrote %s in %.2f s", path, time.time() - start)
+    return path
 
 
 def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], start: float, workers: int) -> dict:

@@ -2,6 +2,7 @@
 apart, tests computed whenever they can be, and the same bytes from the same store."""
 
 import json
+import logging
 import os
 import shutil
 
@@ -63,16 +64,18 @@ def test_no_baseline_said_once_at_the_top(mixed_page):
     assert "Not tested (distance): CTQL (E=60)" in top
 
 
-def test_skipped_entries_are_listed(mixed, tmp_path, capsys):
+def test_skipped_entries_are_listed(mixed, tmp_path, caplog):
     store = tmp_path / "store"
     shutil.copytree(mixed, store)
     (store / "half-done").mkdir()
     (store / "notes.txt").write_text("mine")
-    _, html = _build(store, tmp_path / "r")
+    with caplog.at_level(logging.WARNING, logger="ctrl_exp.report"):
+        _, html = _build(store, tmp_path / "r")
     top = html.split('<h2 id="glossary">')[0]
     assert "Skipped store entry half-done: no meta.json" in top and "Skipped store entry notes.txt: a file" in top
-    err = capsys.readouterr().err
-    assert "skipped" in err and "half-done" in err
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING and r.name == "ctrl_exp.report"]
+    assert any("skipped" in m and "half-done" in m for m in warned)
+    assert any("skipped" in m and "notes.txt" in m for m in warned)
 
 
 @pytest.mark.parametrize("damage,needle", [

@@ -87,6 +87,22 @@ def test_smoke_multirun_through_joblib(smoke_store):
     assert pq.read_table(ql / "episodes.parquet").to_pandas().omega.isna().all()
 
 
+def test_job_logs_have_the_notices_and_stdout_the_results(smoke_store):
+    store, res = smoke_store
+    # stdout: the result lines (and Hydra's own launcher lines); what each job did is in its log file
+    results = [line for line in res.stdout.splitlines() if not line.startswith("[")]
+    assert len(results) == 5 and all(line.startswith("computed ") for line in results), res.stdout
+    assert "computing" not in res.stdout + res.stderr and "INFO" not in res.stderr
+    logs = sorted((store.parent / "sweep").glob("*/*.log"))
+    assert len(logs) == 5
+    for path in logs:
+        text = path.read_text()
+        assert "[INFO] - computing " in text and " 2 session(s) x 30 episodes x 50 steps" in text, text
+        assert "[INFO] - wrote " in text and "[INFO] - computed " in text, text
+        (line,) = [x for x in text.splitlines() if "[INFO] - computed " in x]
+        assert line.split("[INFO] - ", 1)[1] in results
+
+
 def test_rerun_skips_and_force_recomputes(smoke_store, tmp_path):
     store, _ = smoke_store
     before = store_digest(store)

@@ -8,6 +8,7 @@ code only: no build time, no absolute timestamps in the figures.
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from pathlib import Path
 
@@ -153,7 +154,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
               key, value, "null, a glob pattern or a list of glob patterns")
     setups, skipped = load(results_dir, select)
     for entry, why in skipped:
-        print(f"warning: skipped {results_dir / entry}: {why}", file=sys.stderr)
+        logging.getLogger(__name__).warning("skipped %s: %s", results_dir / entry, why)
     per_session = pd.concat([session_metrics(sd) for sd in setups], ignore_index=True)
     summary = summarise(setups, per_session)
     shown = setups
