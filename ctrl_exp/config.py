@@ -153,7 +153,8 @@ def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
     step is the costly one (~0.15 s); here it is done once per distinct set of group overrides in a process and
     copied, and the second step is Hydra's own (``ConfigLoaderImpl._apply_overrides_to_config``), so the config is
     the one compose gives. Anything but plain value overrides of keys that are not config groups (groups, hydra.*,
-    packages, sweeps) is part of the first step's key, which keeps those cases exactly Hydra's."""
+    packages, sweeps) is part of the first step's key, which keeps those cases exactly Hydra's; so is the newest
+    modification time of conf/'s files, so that a long-lived process (a notebook) sees an edited YAML."""
     import copy
 
     from hydra import compose
@@ -171,7 +172,8 @@ def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
                 and not loader.repository.group_exists(key))
 
     groups = tuple(o.input_line for o in parsed if not plain(o))
-    key = (str(loader.get_search_path()), config_name, groups)
+    edited = max((p.stat().st_mtime_ns for p in CONF_DIR.rglob("*.yaml")), default=0)  # a YAML edited since
+    key = (str(loader.get_search_path()), edited, config_name, groups)
     if key not in _SKELETONS:
         _SKELETONS[key] = compose(config_name=config_name, overrides=list(groups))
     cfg = copy.deepcopy(_SKELETONS[key])

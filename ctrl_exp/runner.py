@@ -7,6 +7,7 @@ the process, the number of workers or the launcher that runs it.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -145,6 +146,7 @@ def _git_commit() -> str:
     return (sha + ("+dirty" if dirty else "")) if sha else "unknown"
 
 
+@functools.cache  # per process: a multirun's worker writes many set-ups (~0.05 s for the lookups)
 def _versions() -> dict:
     out = {"python": platform.python_version()}
     for name in PACKAGES:
@@ -261,7 +263,7 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "x_max": setup.plant.x_max, "eta": setup.eta, "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
         "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
-        "versions": _versions(),
+        "versions": dict(_versions()),
         "provenance": {
             "git_commit": _git_commit(), "host": platform.node(),
             "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),
