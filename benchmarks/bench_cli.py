@@ -2,7 +2,8 @@
 
     python benchmarks/bench_cli.py [--repeats 5] [--grid-repeats 3] [--no-grid] [--baseline DIR]
 
-Each figure is the median of --repeats runs of a fresh process (the paper grid: of --grid-repeats runs):
+Each figure is the median wall time of --repeats runs of a fresh process (the paper grid: of --grid-repeats runs);
+the median CPU seconds of the same runs are printed after them. The figures:
 
 - ``--help``: ``python -m ctrl_exp --help``; target <= 1 s.
 - a trivial run: one set-up computed anew, ``agent=ql sessions=1 episodes=10 steps=10 metrics.n_minus=5
@@ -23,6 +24,7 @@ times, and other work on the machine shows in them.
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -34,12 +36,22 @@ HERE = Path(__file__).resolve().parent.parent
 TRIVIAL = ["sessions=1", "episodes=10", "steps=10", "metrics.n_minus=5", "robustness.setups=0", "progress=false"]
 
 
-def timed(checkout: Path, args: list[str]) -> float:
+CPU: dict[tuple, list[float]] = {}  # (checkout, figure) -> CPU seconds of the command's processes
+
+
+def timed(checkout: Path, args: list[str], figure: tuple | None = None) -> float:
+    """Wall seconds of one command; its CPU seconds (user + system of the process and the workers it waited for)
+    go to CPU[figure], a figure that other work on the machine inflates much less than the wall time."""
     env = dict(os.environ, PYTHONPATH=str(checkout))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "ctrl_exp", *args], cwd=checkout, env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if figure:
+        CPU.setdefault(figure, []).append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    return wall
 
 
 def figures(checkout: Path, tmp: Path, grid: bool) -> dict[str, float]:
@@ -49,17 +61,18 @@ def figures(checkout: Path, tmp: Path, grid: bool) -> dict[str, float]:
     sweep = [f"hydra.sweep.dir={tmp}/sweep"]
     one = ["agent=ql", *TRIVIAL, f"results_dir={tmp}/one"]
     many = ["-m", "experiment=paper", *TRIVIAL, f"results_dir={tmp}/many", "force=true", *sweep]
+    c = str(checkout)
     out = {
-        "help": timed(checkout, ["--help"]),
-        "run": timed(checkout, [*one, "force=true", *run]),
-        "stored": timed(checkout, [*one, *run]),
-        "multirun13": timed(checkout, many),
-        "multirun1": timed(checkout, [*many, "cell=0"]),
+        "help": timed(checkout, ["--help"], (c, "help")),
+        "run": timed(checkout, [*one, "force=true", *run], (c, "run")),
+        "stored": timed(checkout, [*one, *run], (c, "stored")),
+        "multirun13": timed(checkout, many, (c, "multirun13")),
+        "multirun1": timed(checkout, [*many, "cell=0"], (c, "multirun1")),
     }
     if grid:
         with tempfile.TemporaryDirectory(dir=tmp) as store:
             out["grid"] = timed(checkout, ["-m", "experiment=paper", f"results_dir={store}/results", *sweep,
-                                           "progress=false"])
+                                           "progress=false"], (c, "grid"))
     return out
 
 
@@ -116,6 +129,12 @@ def main():
         if target is not None:
             text += f"  target <= {target:g} s: {'met' if now <= target else 'NOT met'}"
         print(text)
+    print("CPU seconds (user + system, the command's processes; medians), less sensitive to other work:")
+    for fig in ("help", "run", "stored", "multirun13", "multirun1", "grid"):
+        cpu = {n: statistics.median(CPU[(str(c), fig)]) for n, c in checkouts.items() if (str(c), fig) in CPU}
+        if cpu:
+            print(f"  {fig:<11} this code {cpu['this code']:7.2f} s"
+                  + (f"  baseline {cpu['baseline']:7.2f} s" if "baseline" in cpu else ""))
 
 
 if __name__ == "__main__":

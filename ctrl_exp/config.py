@@ -143,7 +143,7 @@ def is_group_override(override: str) -> bool:
     return key in GROUPS or key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
-# composed configs of the group choices alone, per process: (search path, config name, group overrides) -> config
+# composed configs of the group choices alone, per process: (search path, conf/ edited, name, group overrides) -> config
 _SKELETONS: dict[tuple, DictConfig] = {}
 
 
