@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from ctrl_exp.agents import Reward, Setup, train
 from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
@@ -44,6 +45,39 @@ def test_defaults_are_the_paper():
     assert (s.agent, s.omega, s.reward.name, s.episodes, s.steps) == ("pctql", 0.01, "distance", 10000, 400)
     assert cfg.sessions == 10 and s.k == (5.83, 1.83) and s.plant.integrator == "semi_implicit"
     assert np.allclose(build_setup(setup_configs(poles)[0]).k, [5.8333, 1.8333], atol=1e-4)
+
+
+COMPOSED = [[], ["agent=ql"], ["experiment=paper", "cell=3", "sessions=2"],
+            ["experiment=paper", "agent=ql", "omega=0.5", "reward=gym"], ["+learning.extra=1"], ["~learning.q_init"],
+            ["tutor=energy", "tutor.switch_angle=0.3"],
+            ["env.m=2.0", "agent=ctql", "agent.eps_rl=0.1"], ["experiment=smoke", "sessions=5", "robustness.setups=3"],
+            ["reward=gym", "reward.velocity_weight=0.3"], ["discretization.angles=[-3.14,0,3.14]"],
+            ["omega=0.2", "omega=0.3"], ["hydra.job.name=x", "seed=4"]]
+REFUSED = [["reward=gym", "reward.prize=3"], ["learning.gama=1"], ["agent=nope"], ["sessions=1,2"], ["~learning.nope"],
+           ["+omega=1"]]
+
+
+def test_cached_compose_is_hydras_compose():
+    """config.cached_compose (a sweep's jobs share their config groups' composition) gives compose's config, and
+    compose's error, for every kind of override; twice in a row (the second from the cache) too."""
+    from hydra.errors import HydraException
+
+    from ctrl_exp.config import cached_compose
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for overrides in COMPOSED:
+            want = compose(config_name="config", overrides=overrides)
+            for _ in range(2):
+                got = cached_compose("config", overrides)
+                assert got == want and OmegaConf.to_yaml(got) == OmegaConf.to_yaml(want), overrides
+                assert OmegaConf.is_struct(got)
+        for overrides in REFUSED:
+            with pytest.raises(HydraException) as want:
+                compose(config_name="config", overrides=overrides)
+            for _ in range(2):
+                with pytest.raises(type(want.value)) as got:
+                    cached_compose("config", overrides)
+                assert str(got.value) == str(want.value), overrides
 
 
 @pytest.fixture(scope="module")
