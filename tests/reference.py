@@ -212,3 +212,13 @@ def session(setup, rng):
         goal = k_bar <= setup.n_minus and not ended
         episodes.append((total, tutor_steps / steps, goal, k_bar if goal else -1))
     return episodes, q
+
+
+def table(q, shape, init=0.0):
+    """The reference's Q-table (a dict of rows by cell) as the kernel's array: unvisited cells keep init."""
+    import numpy as np
+
+    out = np.full(shape, float(init))
+    for key, row in q.items():
+        out[key] = row
+    return out

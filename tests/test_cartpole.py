@@ -117,9 +117,7 @@ def test_kernel_equals_reference(agent, reward, learner):
     j, tutor, goal, settle = map(np.array, zip(*episodes))
     assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
     assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
-    q_ref = np.zeros(fast.q.shape)
-    for key, row in q.items():
-        q_ref[key] = row
+    q_ref = reference.table(q, fast.q.shape)
     assert np.array_equal(fast.q, q_ref) and np.count_nonzero(q_ref) > 0
     if reward == "gym":
         assert np.all(fast.j == np.round(fast.j)) and fast.j.max() <= setup.steps  # +1 per step
@@ -261,9 +259,7 @@ def test_a_finer_force_grid_equals_the_reference():
         fast = train(setup, seed=3, session=1)
         episodes, q = reference.session(setup, session_rng(3, 1))
         assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-        q_ref = np.zeros(fast.q.shape)
-        for key, row in q.items():
-            q_ref[key] = row
+        q_ref = reference.table(q, fast.q.shape)
         assert np.array_equal(fast.q, q_ref) and fast.q.shape[-1] == 5
 
 

@@ -161,9 +161,7 @@ def test_kernel_equals_reference(agent, reward, learner, tutor):
     j, tutor, goal, settle = map(np.array, zip(*episodes))
     assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
     assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
-    q_ref = np.zeros(fast.q.shape)
-    for key, row in q.items():
-        q_ref[key] = row
+    q_ref = reference.table(q, fast.q.shape)
     assert np.array_equal(fast.q, q_ref)
     assert np.count_nonzero(q_ref) > 0
 
@@ -315,9 +313,7 @@ def test_kernel_equals_reference_on_a_custom_grid():
         fast = train(setup, 2, 1)
         episodes, q = reference.session(setup, session_rng(2, 1))
         assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-        q_ref = np.zeros(fast.q.shape)
-        for key, row in q.items():
-            q_ref[key] = row
+        q_ref = reference.table(q, fast.q.shape)
         assert np.array_equal(fast.q, q_ref)
 
 
@@ -414,9 +410,7 @@ def test_ablation_switches_equal_the_reference(switch, agent, reward):
     fast = train(setup, seed=5, session=2)
     episodes, q = reference.session(setup, session_rng(5, 2))
     assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-    q_ref = np.full(fast.q.shape, setup.q_init)
-    for key, row in q.items():
-        q_ref[key] = row
+    q_ref = reference.table(q, fast.q.shape, setup.q_init)
     assert np.array_equal(fast.q, q_ref)
 
 
