@@ -66,6 +66,7 @@ INTS = ("plant", "ndims", "circular", "scheme", "learner", "reward", "tutor", "n
  F_MODEL_L, F_MODEL_G, F_STATE_THRESHOLD) = range(len(FLOATS))
 (I_PLANT, I_NDIMS, I_CIRCULAR, I_SCHEME, I_LEARNER, I_REWARD, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
  I_CONTINUOUS_TUTOR) = range(len(INTS))
+MAX_PLANT_PARAMS = 10
 PLANT_PARAMS = {
     "pendulum": ("m", "l", "g", "dt", "max_speed", "max_torque", "integrator"),
     "cartpole": ("gravity", "masscart", "masspole", "length", "force_mag", "tau", "x_threshold",
@@ -91,7 +92,15 @@ def pack_plant(plant: str, params: dict) -> np.ndarray:
     if set(params) != set(names):
         raise TypeError(f"{plant} parameters: missing {sorted(set(names) - set(params))}, "
                         f"unknown {sorted(set(params) - set(names))}")
-    return np.array([float(params[n]) for n in names], dtype=np.float64)
+    values = [float(params[n]) for n in names]
+    return np.array(values + [0.0] * (MAX_PLANT_PARAMS - len(values)), dtype=np.float64)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def plant_tuple(pp):
+    """The plant's parameters as a tuple of floats: passed by value to the plant's functions in the loop (an
+    array passed there costs reference counting at every call)."""
+    return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9])
 
 
 # ---- the plants' compiled dynamics. They live here, not in the plants' modules: numba's cache is keyed on
@@ -113,30 +122,30 @@ def pendulum_step(theta, theta_dot, u, m, l, g, dt, max_speed, max_torque, integ
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cartpole_step(pp, x, x_dot, theta, theta_dot, u):
+def cartpole_step(P, x, x_dot, theta, theta_dot, u):
     """Gymnasium's CartPole-v1 with a force u clipped to +-force_mag (ctrl_exp/plants/cartpole.py); its
     operations in its order, so that the bits agree."""
-    force = min(max(u, -pp[C_FORCE_MAG]), pp[C_FORCE_MAG])
-    total_mass = pp[C_MASSPOLE] + pp[C_MASSCART]
-    polemass_length = pp[C_MASSPOLE] * pp[C_LENGTH]
+    force = min(max(u, -P[C_FORCE_MAG]), P[C_FORCE_MAG])
+    total_mass = P[C_MASSPOLE] + P[C_MASSCART]
+    polemass_length = P[C_MASSPOLE] * P[C_LENGTH]
     costheta = math.cos(theta)
     sintheta = math.sin(theta)
     temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass
-    thetaacc = (pp[C_GRAVITY] * sintheta - costheta * temp) / (
-        pp[C_LENGTH] * (4.0 / 3.0 - pp[C_MASSPOLE] * (costheta * costheta) / total_mass))
+    thetaacc = (P[C_GRAVITY] * sintheta - costheta * temp) / (
+        P[C_LENGTH] * (4.0 / 3.0 - P[C_MASSPOLE] * (costheta * costheta) / total_mass))
     xacc = temp - polemass_length * thetaacc * costheta / total_mass
-    tau = pp[C_TAU]
+    tau = P[C_TAU]
     return x + tau * x_dot, x_dot + tau * xacc, theta + tau * theta_dot, theta_dot + tau * thetaacc
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def advance(plant, pp, s0, s1, s2, s3, u):
+def advance(plant, P, s0, s1, s2, s3, u):
     """One sampling period of the plant."""
     if plant == 0:
-        a, b = pendulum_step(s0, s1, u, pp[P_M], pp[P_L], pp[P_G], pp[P_DT], pp[P_MAX_SPEED], pp[P_MAX_TORQUE],
-                             int(pp[P_INTEGRATOR]))
+        a, b = pendulum_step(s0, s1, u, P[P_M], P[P_L], P[P_G], P[P_DT], P[P_MAX_SPEED], P[P_MAX_TORQUE],
+                             int(P[P_INTEGRATOR]))
         return a, b, 0.0, 0.0
-    return cartpole_step(pp, s0, s1, s2, s3, u)
+    return cartpole_step(P, s0, s1, s2, s3, u)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -148,32 +157,32 @@ def observe(plant, s0, s1, s2, s3):
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def terminal(plant, pp, s0, s1, s2, s3):
+def terminal(plant, P, s0, s1, s2, s3):
     """The pendulum never terminates; the cart-pole when |x| > x_threshold or |theta| > theta_threshold."""
     if plant == 0:
         return False
-    return (s0 < -pp[C_X_THRESHOLD] or s0 > pp[C_X_THRESHOLD] or s2 < -pp[C_THETA_THRESHOLD]
-            or s2 > pp[C_THETA_THRESHOLD])
+    return (s0 < -P[C_X_THRESHOLD] or s0 > P[C_X_THRESHOLD] or s2 < -P[C_THETA_THRESHOLD]
+            or s2 > P[C_THETA_THRESHOLD])
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def distance(plant, pp, w, o0, o1, o2, o3):
+def distance(plant, P, w, o0, o1, o2, o3):
     """The distance reward's d(x): squared angle plus w times squared velocity (the cart-pole's coordinates
     scaled by their bounds first)."""
     if plant == 0:
         return o0 * o0 + w * o1 * o1
-    z0, z1 = o0 / pp[C_X_THRESHOLD], o1 / pp[C_X_DOT_SCALE]
-    z2, z3 = o2 / pp[C_THETA_THRESHOLD], o3 / pp[C_THETA_DOT_SCALE]
+    z0, z1 = o0 / P[C_X_THRESHOLD], o1 / P[C_X_DOT_SCALE]
+    z2, z3 = o2 / P[C_THETA_THRESHOLD], o3 / P[C_THETA_DOT_SCALE]
     return z0 * z0 + w * z1 * z1 + z2 * z2 + w * z3 * z3
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def norm(plant, pp, o0, o1, o2, o3):
+def norm(plant, P, o0, o1, o2, o3):
     """||x||, for the goal set and the prize (the cart-pole's coordinates scaled by their bounds)."""
     if plant == 0:
         return math.sqrt(o0 * o0 + o1 * o1)
-    z0, z1 = o0 / pp[C_X_THRESHOLD], o1 / pp[C_X_DOT_SCALE]
-    z2, z3 = o2 / pp[C_THETA_THRESHOLD], o3 / pp[C_THETA_DOT_SCALE]
+    z0, z1 = o0 / P[C_X_THRESHOLD], o1 / P[C_X_DOT_SCALE]
+    z2, z3 = o2 / P[C_THETA_THRESHOLD], o3 / P[C_THETA_DOT_SCALE]
     return math.sqrt(z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3)
 
 
@@ -204,19 +213,25 @@ def nearest(values, lut, x):
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cell(dims, luts, ndims, circular, o0, o1, o2, o3):
-    """The Q-table row of an observation: nearest value per state variable, row-major. dims, luts: four value
-    arrays and their bucket tables (unused ones of length 1). circular: the first variable is an angle whose
-    two ends (-pi and pi) are one cell."""
-    i = nearest(dims[0], luts[0], o0)
-    if circular == 1 and i == dims[0].shape[0] - 1:
-        i = 0
-    c = i * dims[1].shape[0] + nearest(dims[1], luts[1], o1)
-    if ndims > 2:
-        c = c * dims[2].shape[0] + nearest(dims[2], luts[2], o2)
-    if ndims > 3:
-        c = c * dims[3].shape[0] + nearest(dims[3], luts[3], o3)
-    return c
+def cell2(v0, l0, v1, l1, wrap_index, o0, o1):
+    """The Q-table row of a 2-variable observation: nearest value of each, row-major. v0, l0, v1, l1: the value
+    arrays and their bucket tables. The first variable's last value maps to wrap_index: 0 for an angle whose two
+    ends (-pi and pi) are one cell, else itself."""
+    i = nearest(v0, l0, o0)
+    if i == v0.shape[0] - 1:
+        i = wrap_index
+    return i * v1.shape[0] + nearest(v1, l1, o1)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3):
+    """As cell2, for 4 variables. The callers pick cell2 or cell4 by the plant's number of variables, at the call:
+    one function with a branch per variable, or a wrapper choosing between these two, made a pendulum session
+    80% slower (measured); the callers also unpack ``Grid.kernel_arrays`` once (arrays read out of a tuple in the
+    loop cost reference counting)."""
+    c = cell2(v0, l0, v1, l1, wrap_index, o0, o1)
+    c = c * v2.shape[0] + nearest(v2, l2, o2)
+    return c * v3.shape[0] + nearest(v3, l3, o3)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -249,135 +264,147 @@ def tutor_action(fp, ndims, tutor, o0, o1, o2, o3):
 
 
 # ---- one learning session -------------------------------------------------------------------------------------
-@njit(cache=CACHE, error_model="numpy")
-def train_session(q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out, settle_out):
-    """Runs len(j_out) episodes of at most ip[I_STEPS] steps on the flat Q-table q (cells x actions), in place,
-    the first being episode ip[I_FIRST_EPISODE] of the session (for the learning rate). fp, ip: ``pack``;
-    pp: ``pack_plant``; dims, luts: see ``cell``.
+def _train_session_for(PLANT, NDIMS):
+    """One compiled session per plant: PLANT (its kernel code) and NDIMS are constants of the closure, so the
+    compiler drops the other plants' code (one session function for all plants ran a pendulum session 40% slower)."""
 
-    Learners: Q-learning (target max_u Q(s', u)), SARSA (target Q(s', a'), a' the next action taken, chosen
-    before the update) and Expected SARSA (target the mean of Q(s', .) under the epsilon-greedy RL policy); at a
-    terminal state the target is the reward alone. Per episode e it writes J_e, the fraction of its steps that
-    used the tutor, the goal flag and the settling step (-1 when the goal is not reached; always after a
-    termination).
-    """
-    plant, ndims, circular = ip[I_PLANT], ip[I_NDIMS], ip[I_CIRCULAR]
-    scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
-    n_minus, steps, first_episode = ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
-    continuous = ip[I_CONTINUOUS_TUTOR]
-    # scalars, not array reads in the loop: q is written every step and could alias fp for the compiler
-    beta, eps_c, threshold, bound = fp[F_BETA], fp[F_EPS_C], fp[F_STATE_THRESHOLD], fp[F_ACTION_BOUND]
-    gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
-    velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
-    prize, prize_radius = fp[F_PRIZE], fp[F_PRIZE_RADIUS]
-    n_actions = actions.shape[0]
-    # best[c] = argmax_u q[c, u] (lowest index on ties), kept up to date so a step costs no row scan
-    best = np.empty(q.shape[0], dtype=np.int64)
-    for c in range(q.shape[0]):
-        best[c] = argmax_row(q, c)
-    for e in range(j_out.shape[0]):
-        alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
-        s0, s1, s2, s3 = fp[F_S0], fp[F_S1], fp[F_S2], fp[F_S3]
-        o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-        s = cell(dims, luts, ndims, circular, o0, o1, o2, o3)
-        total = 0.0
-        tutor_steps = 0
-        taken = steps
-        done = False
-        last_out = -1  # last k with ||x_k|| > eta
-        d_prev = distance(plant, pp, velocity_weight, o0, o1, o2, o3)  # distance reward's d(x_k)
-        if norm(plant, pp, o0, o1, o2, o3) > eta:
-            last_out = 0
-        s_prev, a_prev, r_prev = 0, 0, 0.0
-        # SARSA's update of step k-1 needs the action of step k: it waits until that action is chosen (before
-        # Q changes), and one more choice at the last state closes the episode
-        for k in range(steps + (1 if learner == 1 else 0)):
-            # the behaviour policy; draws: pCTQL's zeta, then the chosen policy's epsilon, then a uniform action
-            # when it explores
-            by_tutor = False
-            if scheme == 1:
-                by_tutor = not (q[s, best[s]] > threshold)
-            elif scheme == 2:
-                by_tutor = not (rng.random() < beta)
-            if by_tutor:
-                if rng.random() < eps_c:
+    @njit(cache=CACHE, error_model="numpy")
+    def train_session(q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out, settle_out):
+        """Runs len(j_out) episodes of at most ip[I_STEPS] steps on the flat Q-table q (cells x actions), in place,
+        the first being episode ip[I_FIRST_EPISODE] of the session (for the learning rate). fp, ip: ``pack``;
+        pp: ``pack_plant``; dims, luts: see ``cell``.
+
+        Learners: Q-learning (target max_u Q(s', u)), SARSA (target Q(s', a'), a' the next action taken, chosen
+        before the update) and Expected SARSA (target the mean of Q(s', .) under the epsilon-greedy RL policy); at a
+        terminal state the target is the reward alone. Per episode e it writes J_e, the fraction of its steps that
+        used the tutor, the goal flag and the settling step (-1 when the goal is not reached; always after a
+        termination).
+        """
+        plant, ndims, circular = PLANT, NDIMS, ip[I_CIRCULAR]
+        scheme, learner, reward, tutor = ip[I_SCHEME], ip[I_LEARNER], ip[I_REWARD], ip[I_TUTOR]
+        n_minus, steps, first_episode = ip[I_N_MINUS], ip[I_STEPS], ip[I_FIRST_EPISODE]
+        continuous = ip[I_CONTINUOUS_TUTOR]
+        # scalars, not array reads in the loop: q is written every step and could alias fp for the compiler
+        beta, eps_c, threshold, bound = fp[F_BETA], fp[F_EPS_C], fp[F_STATE_THRESHOLD], fp[F_ACTION_BOUND]
+        gamma, alpha_scale, eps_rl, eta = fp[F_GAMMA], fp[F_ALPHA_SCALE], fp[F_EPS_RL], fp[F_ETA]
+        velocity_weight, torque_weight = fp[F_VELOCITY_WEIGHT], fp[F_TORQUE_WEIGHT]
+        prize, prize_radius = fp[F_PRIZE], fp[F_PRIZE_RADIUS]
+        n_actions = actions.shape[0]
+        v0, v1, v2, v3 = dims
+        l0, l1, l2, l3 = luts
+        P = plant_tuple(pp)
+        wrap_index = 0 if circular == 1 else v0.shape[0] - 1
+        # best[c] = argmax_u q[c, u] (lowest index on ties), kept up to date so a step costs no row scan
+        best = np.empty(q.shape[0], dtype=np.int64)
+        for c in range(q.shape[0]):
+            best[c] = argmax_row(q, c)
+        for e in range(j_out.shape[0]):
+            alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
+            s0, s1, s2, s3 = fp[F_S0], fp[F_S1], fp[F_S2], fp[F_S3]
+            o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+            s = (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
+                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3))
+            total = 0.0
+            tutor_steps = 0
+            taken = steps
+            done = False
+            last_out = -1  # last k with ||x_k|| > eta
+            d_prev = distance(plant, P, velocity_weight, o0, o1, o2, o3)  # distance reward's d(x_k)
+            if norm(plant, P, o0, o1, o2, o3) > eta:
+                last_out = 0
+            s_prev, a_prev, r_prev = 0, 0, 0.0
+            # SARSA's update of step k-1 needs the action of step k: it waits until that action is chosen (before
+            # Q changes), and one more choice at the last state closes the episode
+            for k in range(steps + (1 if learner == 1 else 0)):
+                # the behaviour policy; draws: pCTQL's zeta, then the chosen policy's epsilon, then a uniform action
+                # when it explores
+                by_tutor = False
+                if scheme == 1:
+                    by_tutor = not (q[s, best[s]] > threshold)
+                elif scheme == 2:
+                    by_tutor = not (rng.random() < beta)
+                if by_tutor:
+                    if rng.random() < eps_c:
+                        a = int(rng.random() * n_actions)
+                        u = actions[a]
+                    else:
+                        v = tutor_action(fp, ndims, tutor, o0, o1, o2, o3)
+                        a = nearest(actions, action_lut, v)
+                        # continuous: the tutor's own saturated action acts, its nearest grid action is credited
+                        u = min(max(v, -bound), bound) if continuous == 1 else actions[a]
+                elif rng.random() < eps_rl:
                     a = int(rng.random() * n_actions)
                     u = actions[a]
                 else:
-                    v = tutor_action(fp, ndims, tutor, o0, o1, o2, o3)
-                    a = nearest(actions, action_lut, v)
-                    # continuous: the tutor's own saturated action acts, its nearest grid action is credited
-                    u = min(max(v, -bound), bound) if continuous == 1 else actions[a]
-            elif rng.random() < eps_rl:
-                a = int(rng.random() * n_actions)
-                u = actions[a]
-            else:
-                a = best[s]
-                u = actions[a]
-            if learner == 1 and k > 0:  # SARSA's update of the previous step (written out: see below)
-                target = r_prev + gamma * q[s, a]
-                old = q[s_prev, a_prev]
-                new = (1.0 - alpha) * old + alpha * target
-                q[s_prev, a_prev] = new
-                b = best[s_prev]
-                if a_prev == b:
-                    if new < old:
-                        best[s_prev] = argmax_row(q, s_prev)
-                elif new > q[s_prev, b] or (new == q[s_prev, b] and a_prev < b):
-                    best[s_prev] = a_prev
-            if k == steps:
-                break
-            if by_tutor:
-                tutor_steps += 1
-            s0, s1, s2, s3 = advance(plant, pp, s0, s1, s2, s3, u)
-            o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-            done = terminal(plant, pp, s0, s1, s2, s3)
-            n_k = norm(plant, pp, o0, o1, o2, o3)
-            if n_k > eta:
-                last_out = k + 1
-            if reward == 0:
-                d = distance(plant, pp, velocity_weight, o0, o1, o2, o3)
-                r = d_prev - d
-                d_prev = d
-                if n_k < prize_radius:
-                    r += prize
-            else:
-                r = gym_reward(plant, velocity_weight, torque_weight, o0, o1, u)
-            s_next = cell(dims, luts, ndims, circular, o0, o1, o2, o3)
-            if learner == 1 and not done:
-                s_prev, a_prev, r_prev = s, a, r
-            else:
+                    a = best[s]
+                    u = actions[a]
+                if learner == 1 and k > 0:  # SARSA's update of the previous step (written out: see below)
+                    target = r_prev + gamma * q[s, a]
+                    old = q[s_prev, a_prev]
+                    new = (1.0 - alpha) * old + alpha * target
+                    q[s_prev, a_prev] = new
+                    b = best[s_prev]
+                    if a_prev == b:
+                        if new < old:
+                            best[s_prev] = argmax_row(q, s_prev)
+                    elif new > q[s_prev, b] or (new == q[s_prev, b] and a_prev < b):
+                        best[s_prev] = a_prev
+                if k == steps:
+                    break
+                if by_tutor:
+                    tutor_steps += 1
+                s0, s1, s2, s3 = advance(plant, P, s0, s1, s2, s3, u)
+                o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+                done = terminal(plant, P, s0, s1, s2, s3)
+                n_k = norm(plant, P, o0, o1, o2, o3)
+                if n_k > eta:
+                    last_out = k + 1
+                if reward == 0:
+                    d = distance(plant, P, velocity_weight, o0, o1, o2, o3)
+                    r = d_prev - d
+                    d_prev = d
+                    if n_k < prize_radius:
+                        r += prize
+                else:
+                    r = gym_reward(plant, velocity_weight, torque_weight, o0, o1, u)
+                s_next = (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
+                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3))
+                if learner == 1 and not done:
+                    s_prev, a_prev, r_prev = s, a, r
+                else:
+                    if done:
+                        target = r
+                    elif learner == 0:
+                        target = r + gamma * q[s_next, best[s_next]]
+                    else:  # Expected SARSA under the epsilon-greedy RL policy
+                        mean = 0.0
+                        for b_ in range(n_actions):
+                            mean += q[s_next, b_]
+                        mean /= n_actions
+                        target = r + gamma * ((1.0 - eps_rl) * q[s_next, best[s_next]] + eps_rl * mean)
+                    # Q(s, a) a step alpha towards the target; best[s] follows. Written out twice (SARSA's above):
+                    # as an inlined function it costs 12% of a session's time
+                    old = q[s, a]
+                    new = (1.0 - alpha) * old + alpha * target
+                    q[s, a] = new
+                    b = best[s]
+                    if a == b:
+                        if new < old:
+                            best[s] = argmax_row(q, s)
+                    elif new > q[s, b] or (new == q[s, b] and a < b):
+                        best[s] = a
+                s = s_next
+                total += r
                 if done:
-                    target = r
-                elif learner == 0:
-                    target = r + gamma * q[s_next, best[s_next]]
-                else:  # Expected SARSA under the epsilon-greedy RL policy
-                    mean = 0.0
-                    for b_ in range(n_actions):
-                        mean += q[s_next, b_]
-                    mean /= n_actions
-                    target = r + gamma * ((1.0 - eps_rl) * q[s_next, best[s_next]] + eps_rl * mean)
-                # Q(s, a) a step alpha towards the target; best[s] follows. Written out twice (SARSA's above):
-                # as an inlined function it costs 12% of a session's time
-                old = q[s, a]
-                new = (1.0 - alpha) * old + alpha * target
-                q[s, a] = new
-                b = best[s]
-                if a == b:
-                    if new < old:
-                        best[s] = argmax_row(q, s)
-                elif new > q[s, b] or (new == q[s, b] and a < b):
-                    best[s] = a
-            s = s_next
-            total += r
-            if done:
-                taken = k + 1
-                break
-        j_out[e] = total
-        tutor_out[e] = tutor_steps / taken
-        k_g = last_out + 1
-        goal_out[e] = k_g <= n_minus and not done
-        settle_out[e] = k_g if k_g <= n_minus and not done else -1
+                    taken = k + 1
+                    break
+            j_out[e] = total
+            tutor_out[e] = tutor_steps / taken
+            k_g = last_out + 1
+            goal_out[e] = k_g <= n_minus and not done
+            settle_out[e] = k_g if k_g <= n_minus and not done else -1
+
+    return train_session
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -398,57 +425,67 @@ def settle(norms, eta, n_minus, i, k_out, e_out, goal_out):
         goal_out[i] = False
 
 
-@njit(cache=CACHE, error_model="numpy")
-def rollouts(q, dims, luts, actions, action_lut, fp, ip, pp, perturbed, rows, by_tutor, k_out, e_out, goal_out,
-             trajectory):
-    """From each row of rows, ip[I_STEPS] steps of the greedy policy argmax_u Q (no exploration, no tutor) or,
-    with by_tutor, of the tutor alone (its nominal action: the grid action nearest to it). A row holds the
-    plant parameters perturbed[0], perturbed[1], ... (indices into pp) and then the initial state.
+def _rollouts_for(PLANT, NDIMS):
+    """The rollouts compiled per plant, as the session."""
 
-    Writes the settling step k_g (-1 if the goal is not reached, always after a termination), the steady-state
-    error e_g (NaN then) and the goal flag. When trajectory has rows, row 0's rollout goes there as (observed
-    state, u) per k = 0..steps (u of the last row is NaN; after a termination every entry is NaN).
-    """
-    plant, ndims, circular, steps, n_minus, tutor = (ip[I_PLANT], ip[I_NDIMS], ip[I_CIRCULAR], ip[I_STEPS],
-                                                     ip[I_N_MINUS], ip[I_TUTOR])
-    eta = fp[F_ETA]
-    norms = np.empty(steps + 1)
-    record = trajectory.shape[0] > 0
-    local = pp.copy()
-    n_p = perturbed.shape[0]
-    for i in range(rows.shape[0]):
-        for j in range(n_p):
-            local[perturbed[j]] = rows[i, j]
-        s0 = rows[i, n_p]
-        s1 = rows[i, n_p + 1]
-        s2 = rows[i, n_p + 2] if ndims > 2 else 0.0
-        s3 = rows[i, n_p + 3] if ndims > 3 else 0.0
-        o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-        norms[0] = norm(plant, local, o0, o1, o2, o3)
-        dead = False
-        for k in range(steps):
-            if dead:
-                norms[k + 1] = np.inf
-                if record and i == 0:
-                    trajectory[k + 1, :] = np.nan
-                continue
-            if by_tutor:
-                a = nearest(actions, action_lut, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
-            else:
-                a = argmax_row(q, cell(dims, luts, ndims, circular, o0, o1, o2, o3))
-            if record and i == 0:
-                _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
-            s0, s1, s2, s3 = advance(plant, local, s0, s1, s2, s3, actions[a])
+    @njit(cache=CACHE, error_model="numpy")
+    def rollouts(q, dims, luts, actions, action_lut, fp, ip, pp, perturbed, rows, by_tutor, k_out, e_out, goal_out,
+                 trajectory):
+        """From each row of rows, ip[I_STEPS] steps of the greedy policy argmax_u Q (no exploration, no tutor) or,
+        with by_tutor, of the tutor alone (its nominal action: the grid action nearest to it). A row holds the
+        plant parameters perturbed[0], perturbed[1], ... (indices into pp) and then the initial state.
+
+        Writes the settling step k_g (-1 if the goal is not reached, always after a termination), the steady-state
+        error e_g (NaN then) and the goal flag. When trajectory has rows, row 0's rollout goes there as (observed
+        state, u) per k = 0..steps (u of the last row is NaN; after a termination every entry is NaN).
+        """
+        plant, ndims, circular, steps, n_minus, tutor = (PLANT, NDIMS, ip[I_CIRCULAR], ip[I_STEPS], ip[I_N_MINUS],
+                                                         ip[I_TUTOR])
+        eta = fp[F_ETA]
+        norms = np.empty(steps + 1)
+        record = trajectory.shape[0] > 0
+        local = pp.copy()
+        n_p = perturbed.shape[0]
+        v0, v1, v2, v3 = dims
+        l0, l1, l2, l3 = luts
+        wrap_index = 0 if circular == 1 else v0.shape[0] - 1
+        for i in range(rows.shape[0]):
+            for j in range(n_p):
+                local[perturbed[j]] = rows[i, j]
+            P = plant_tuple(local)
+            s0 = rows[i, n_p]
+            s1 = rows[i, n_p + 1]
+            s2 = rows[i, n_p + 2] if ndims > 2 else 0.0
+            s3 = rows[i, n_p + 3] if ndims > 3 else 0.0
             o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-            norms[k + 1] = norm(plant, local, o0, o1, o2, o3)
-            if terminal(plant, local, s0, s1, s2, s3):
-                dead = True
-                norms[k + 1] = np.inf
+            norms[0] = norm(plant, P, o0, o1, o2, o3)
+            dead = False
+            for k in range(steps):
+                if dead:
+                    norms[k + 1] = np.inf
+                    if record and i == 0:
+                        trajectory[k + 1, :] = np.nan
+                    continue
+                if by_tutor:
+                    a = nearest(actions, action_lut, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
+                else:
+                    a = argmax_row(q, (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
+                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3)))
                 if record and i == 0:
-                    trajectory[k + 1, :] = np.nan
-        if record and i == 0 and not dead:
-            _record(trajectory, steps, ndims, o0, o1, o2, o3, np.nan)
-        settle(norms, eta, n_minus, i, k_out, e_out, goal_out)
+                    _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
+                s0, s1, s2, s3 = advance(plant, P, s0, s1, s2, s3, actions[a])
+                o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
+                norms[k + 1] = norm(plant, P, o0, o1, o2, o3)
+                if terminal(plant, P, s0, s1, s2, s3):
+                    dead = True
+                    norms[k + 1] = np.inf
+                    if record and i == 0:
+                        trajectory[k + 1, :] = np.nan
+            if record and i == 0 and not dead:
+                _record(trajectory, steps, ndims, o0, o1, o2, o3, np.nan)
+            settle(norms, eta, n_minus, i, k_out, e_out, goal_out)
+
+    return rollouts
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -459,3 +496,22 @@ def _record(trajectory, k, ndims, o0, o1, o2, o3, u):
     if ndims > 3:
         trajectory[k, 3] = o3
     trajectory[k, ndims] = u
+
+
+# the compiled session and rollouts of each plant, by its kernel code (compiled on first use, then cached)
+PLANT_DIMS = {"pendulum": 2, "cartpole": 4}
+TRAIN_SESSION = {PLANTS[n]: _train_session_for(PLANTS[n], PLANT_DIMS[n]) for n in PLANTS}
+ROLLOUTS = {PLANTS[n]: _rollouts_for(PLANTS[n], PLANT_DIMS[n]) for n in PLANTS}
+
+
+def train_session(q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out, settle_out):
+    """One session (see ``_train_session_for``) with the compiled code of the plant ip[I_PLANT]."""
+    TRAIN_SESSION[int(ip[I_PLANT])](q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out,
+                                    settle_out)
+
+
+def rollouts(q, dims, luts, actions, action_lut, fp, ip, pp, perturbed, rows, by_tutor, k_out, e_out, goal_out,
+             trajectory):
+    """Rollouts (see ``_rollouts_for``) with the compiled code of the plant ip[I_PLANT]."""
+    ROLLOUTS[int(ip[I_PLANT])](q, dims, luts, actions, action_lut, fp, ip, pp, perturbed, rows, by_tutor, k_out, e_out,
+                               goal_out, trajectory)

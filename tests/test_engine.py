@@ -80,7 +80,7 @@ def test_nearest_cell_at_borders_and_wraparound():
     dims, luts = g.kernel_arrays()
     for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
         for v in (-8.0, -0.55, 0.0, 3.3):
-            fast = kernel.cell(dims, luts, 2, 1, theta, v, 0.0, 0.0)
+            fast = kernel.cell2(dims[0], luts[0], dims[1], luts[1], 0, theta, v)
             assert fast == angle_cell(theta) * 37 + velocity_cell(v)
 
 

@@ -54,10 +54,16 @@ def test_kernel_goal_flags_agree_with_metrics():
 
 
 def test_second_process_loads_the_compiled_kernel_from_disk():
-    code = ("from ctrl_exp.agents import Setup, train; from ctrl_exp import kernel;"
-            "train(Setup(episodes=2, steps=5, n_minus=2), 0, 0);"
-            "s = kernel.train_session.stats; print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))")
+    """Every plant's compiled session and rollouts (closures of the plant's code) come from the cache."""
+    code = ("import numpy as np; from ctrl_exp.agents import Setup, train; from ctrl_exp import kernel;"
+            "from ctrl_exp.plants import CartPole; from ctrl_exp.grid import Grid;"
+            "from ctrl_exp.evaluation import nominal_setup, rollouts;"
+            "cp = CartPole(); small = dict(episodes=2, steps=5, n_minus=2);"
+            "setups = [Setup(**small), Setup(plant=cp, grid=Grid.of(cp), k=(0.0,) * 4, **small)];"
+            "[rollouts(s, train(s, 0, 0).q, nominal_setup(s)) for s in setups];"
+            "fs = [*kernel.TRAIN_SESSION.values(), *kernel.ROLLOUTS.values()];"
+            "print(*(sum(sum(getattr(f.stats, k).values()) for f in fs) for k in ('cache_hits', 'cache_misses')))")
     for _ in range(2):  # the first run may have to compile and write the cache
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     hits, misses = map(int, out.split())
-    assert hits >= 1 and misses == 0
+    assert hits >= 4 and misses == 0

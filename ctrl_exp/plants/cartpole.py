@@ -149,8 +149,8 @@ class CartPole:
         """One sampling period: the compiled step itself."""
         from .. import kernel
 
-        pp = kernel.pack_plant(self.name, self.kernel_params())
-        return kernel.cartpole_step(pp, float(x), float(x_dot), float(theta), float(theta_dot), float(u))
+        params = tuple(map(float, kernel.pack_plant(self.name, self.kernel_params())))
+        return kernel.cartpole_step(params, float(x), float(x_dot), float(theta), float(theta_dot), float(u))
 
     def terminated(self, x: float, theta: float) -> bool:
         return x < -self.x_threshold or x > self.x_threshold or theta < -self.theta_threshold \
