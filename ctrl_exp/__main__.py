@@ -98,7 +98,14 @@ def cli() -> None:
         # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
         print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",
               file=sys.stderr)
-        raise SystemExit(130) from None
+        # exit now with 130: SystemExit(130) here was seen to end as a death by SIGINT (status -2) in about one run
+        # of three when the signal had landed in compiled code; the store's locks are released by now
+        import logging
+
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
 
 
 if __name__ == "__main__":

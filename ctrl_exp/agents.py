@@ -12,15 +12,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernel
+from . import codes
 from .errors import check, integer, number, positive, probability
 from .grid import Grid
 from .plants import PLANTS, Pendulum
 
-AGENTS = tuple(kernel.AGENTS)
-REWARDS = tuple(kernel.REWARDS)
-LEARNERS = tuple(kernel.LEARNERS)
-TUTORS = tuple(kernel.TUTORS)
+AGENTS = tuple(codes.AGENTS)
+REWARDS = tuple(codes.REWARDS)
+LEARNERS = tuple(codes.LEARNERS)
+TUTORS = tuple(codes.TUTORS)
 # how a set-up is called: the scheme's prefix and the learner's name
 NAMES = {"q": ("QL", "CTQL", "pCTQL"), "sarsa": ("SARSA", "CT-SARSA", "pCT-SARSA"),
          "expected_sarsa": ("Expected SARSA", "CT-Expected-SARSA", "pCT-Expected-SARSA")}
@@ -189,6 +189,8 @@ def kernel_grid(setup: Setup) -> tuple:
 
 
 def plant_parameters(setup: Setup) -> np.ndarray:
+    from . import kernel  # numba: only where a session or rollout runs
+
     return kernel.pack_plant(setup.plant.name, setup.plant.kernel_params())
 
 
@@ -207,6 +209,8 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
     out = Session(np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64),
                   q.reshape(grid.shape))
     fp, ip = kernel_parameters(setup, first_episode)
+    from . import kernel
+
     kernel.train_session(q, *kernel_grid(setup), fp, ip, plant_parameters(setup), rng, out.j, out.tutor_fraction,
                          out.goal, out.settling)
     return out
@@ -216,6 +220,8 @@ def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray,
     """The kernel's two parameter arrays for a set-up, every entry by name."""
     p = setup.plant
     m_, l_, g_ = setup.believed
+    from . import kernel
+
     state = (*p.initial, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
     k = (*setup.k, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
     return kernel.pack(

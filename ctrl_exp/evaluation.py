@@ -14,7 +14,6 @@ import warnings
 
 import numpy as np
 
-from . import kernel
 from .agents import Setup
 from .errors import check, integer, number
 
@@ -60,6 +59,7 @@ def nominal_setup(setup: Setup) -> np.ndarray:
 
 
 def _run(setup: Setup, q, setups: np.ndarray, by_tutor: bool, trajectory: bool):
+    from . import kernel  # numba: imported where it runs, not by whoever validates a set-up
     from .agents import kernel_grid, kernel_parameters, plant_parameters
 
     p = setup.plant

@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+# the components' codes (plain Python, so that validating a set-up needs no numba), re-exported here
+from .codes import AGENTS, LEARNERS, MAX_DIMS, PLANTS, REWARDS, TUTORS  # noqa: F401
+
 
 def _cache_usable() -> bool:
     """numba caches next to this file, in NUMBA_CACHE_DIR, or in the user's cache folder; where none can be
@@ -42,18 +45,6 @@ def _cache_usable() -> bool:
 
 
 CACHE = _cache_usable()
-
-REWARDS = {"distance": 0, "gym": 1}
-
-
-# ---- codes behind names -------------------------------------------------------------------------------
-REWARDS = {"distance": 0, "gym": 1}
-# the tutoring schemes, by the paper's names: never the tutor (QL), where max Q <= 0 (CTQL), with 1 - beta (pCTQL)
-AGENTS = {"ql": 0, "ctql": 1, "pctql": 2}
-LEARNERS = {"q": 0, "sarsa": 1, "expected_sarsa": 2}
-TUTORS = {"linear": 0, "energy": 1, "near_top": 2}  # near_top: -K x within switch_angle of the top, 0 elsewhere
-PLANTS = {"pendulum": 0, "cartpole": 1}
-MAX_DIMS = 4  # state variables a plant may have: the kernel carries s0..s3 (unused ones stay 0)
 
 # ---- named parameters: float arrays fp (learning) and pp (plant), int array ip; packed by name only -------
 FLOATS = ("s0", "s1", "s2", "s3", "action_bound", "gamma", "alpha_scale", "eps_rl", "eps_c", "beta", "k0", "k1",

@@ -199,6 +199,8 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     for k in unique:
         store.check_slot(results_dir, k, force)
     todo = [k for k in unique if force or not store.is_complete(results_dir, k)]
+    if todo:  # the compiled kernel (numba) loads before the lock is taken, only when there is something to compute
+        from . import kernel  # noqa: F401
     with store.locked(results_dir, todo):
         # another job may have completed some of them while this one waited for the lock
         todo = [k for k in todo if force or not store.is_complete(results_dir, k)]

@@ -174,7 +174,8 @@ def test_preset_override_reaches_the_store(tmp_path, capsys):
     assert "nan" not in capsys.readouterr().out  # a single value prints as such, never "± nan"
 
 
-def test_ctrl_c_is_one_line_and_leaves_nothing_half_written(tmp_path):
+@pytest.mark.parametrize("delay", [0.1, 1.0])  # in the kernel's first call (seen to end as status -2), mid-session
+def test_ctrl_c_is_one_line_and_leaves_nothing_half_written(tmp_path, delay):
     import signal
     import subprocess
     import sys
@@ -189,7 +190,7 @@ def test_ctrl_c_is_one_line_and_leaves_nothing_half_written(tmp_path):
     deadline = time.time() + 60
     while time.time() < deadline and not (results / ".locks").is_dir():  # computing has begun
         time.sleep(0.05)
-    time.sleep(1.0)
+    time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
