@@ -56,14 +56,13 @@ class Reward:
         for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
             number(f"reward.{name}", getattr(self, name))
 
-    def identity(self, plant: str = "pendulum") -> dict:
-        if self.name == "gym" and plant == "cartpole":
-            return {"name": self.name}
+    def identity(self, gym_weights: tuple = ("velocity_weight", "torque_weight")) -> dict:
+        """What changes the numbers; gym_weights: the weights the plant's gym reward reads
+        (``Plant.gym_reward_weights``: the cart-pole's reads none)."""
         if self.name == "distance":
             return {"name": self.name, "velocity_weight": self.velocity_weight, "prize": self.prize,
                     "prize_radius": self.prize_radius}
-        return {"name": self.name, "velocity_weight": self.velocity_weight,
-                "torque_weight": self.torque_weight}
+        return {"name": self.name, **{w: getattr(self, w) for w in gym_weights}}
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,16 +156,19 @@ class Setup:
     @property
     def believed(self) -> tuple[float, float, float]:
         """The model (m, l, g) the energy tutor is synthesised on."""
-        if self.model is not None:
-            return self.model
-        return tuple(float(getattr(self.plant, n, 0.0)) for n in ("m", "l", "g"))  # 0: a plant without them
+        return self.model if self.model is not None else self._true_model
+
+    @property
+    def _true_model(self) -> tuple[float, float, float]:
+        """The plant's own (m, l, g); 0 for a plant without them."""
+        return tuple(float(getattr(self.plant, n, 0.0)) for n in ("m", "l", "g"))
 
     @property
     def label(self) -> str:
         name = NAMES[self.learner][AGENTS.index(self.agent)]
         if self.agent != "ql" and self.tutor != "linear":
-            true = tuple(float(getattr(self.plant, n, 0.0)) for n in ("m", "l", "g"))
-            wrong = [f"{n}={b:g}" for n, b, t in zip("mlg", self.believed, true) if self.tutor == "energy" and b != t]
+            wrong = [f"{n}={b:g}" for n, b, t in zip("mlg", self.believed, self._true_model)
+                     if self.tutor == "energy" and b != t]
             name += f" [{', '.join([f'{self.tutor} tutor', *wrong])}]"
         return f"{name} ω={self.omega:g}" if self.agent == "pctql" else name
 
@@ -233,7 +235,7 @@ def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray,
          "prize_radius": setup.reward.prize_radius, "eta": setup.eta, "switch_angle": setup.switch_angle,
          "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_,
          "state_threshold": setup.state_threshold},
-        {"plant": kernel.PLANTS[p.name], "ndims": len(p.state), "circular": int(p.circular),
+        {"plant": kernel.PLANTS[p.name], "circular": int(p.circular),
          "scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
          "reward": kernel.REWARDS[setup.reward.name], "tutor": kernel.TUTORS[setup.tutor],
          "n_minus": setup.n_minus, "steps": setup.steps, "first_episode": first_episode,

@@ -3,8 +3,8 @@
 The nominal set-up starts from the learning initial state on the nominal plant; the robustness set-ups
 are one Latin-hypercube design over the plant's box (``Plant.design_bounds``: the pendulum's m, l, theta0,
 theta_dot0), shared by every set-up and session so that their comparison is paired. The design comes from
-pyDOE2 on Python < 3.12 and from pyDOE3, its
-maintained fork, on 3.12+: the same ``lhs(..., random_state=seed)`` gives the same bits in both.
+pyDOE2 on Python < 3.12 and from pyDOE3, its maintained fork, on 3.12+: the same ``lhs(..., random_state=seed)``
+gives the same bits in both.
 """
 
 from __future__ import annotations

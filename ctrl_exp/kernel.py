@@ -21,6 +21,7 @@ from numba import njit
 
 # the components' codes (plain Python, so that validating a set-up needs no numba), re-exported here
 from .codes import AGENTS, LEARNERS, MAX_DIMS, PLANTS, REWARDS, TUTORS  # noqa: F401
+from .plants import PLANTS as PLANT_CLASSES  # their state sizes (plain Python modules: no import back here)
 
 
 def _cache_usable() -> bool:
@@ -50,12 +51,12 @@ CACHE = _cache_usable()
 FLOATS = ("s0", "s1", "s2", "s3", "action_bound", "gamma", "alpha_scale", "eps_rl", "eps_c", "beta", "k0", "k1",
           "k2", "k3", "velocity_weight", "torque_weight", "prize", "prize_radius", "eta", "switch_angle",
           "pump_gain", "model_m", "model_l", "model_g", "state_threshold")
-INTS = ("plant", "ndims", "circular", "scheme", "learner", "reward", "tutor", "n_minus", "steps", "first_episode",
+INTS = ("plant", "circular", "scheme", "learner", "reward", "tutor", "n_minus", "steps", "first_episode",
         "continuous_tutor")
 (F_S0, F_S1, F_S2, F_S3, F_ACTION_BOUND, F_GAMMA, F_ALPHA_SCALE, F_EPS_RL, F_EPS_C, F_BETA, F_K0, F_K1, F_K2, F_K3,
  F_VELOCITY_WEIGHT, F_TORQUE_WEIGHT, F_PRIZE, F_PRIZE_RADIUS, F_ETA, F_SWITCH_ANGLE, F_PUMP_GAIN, F_MODEL_M,
  F_MODEL_L, F_MODEL_G, F_STATE_THRESHOLD) = range(len(FLOATS))
-(I_PLANT, I_NDIMS, I_CIRCULAR, I_SCHEME, I_LEARNER, I_REWARD, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
+(I_PLANT, I_CIRCULAR, I_SCHEME, I_LEARNER, I_REWARD, I_TUTOR, I_N_MINUS, I_STEPS, I_FIRST_EPISODE,
  I_CONTINUOUS_TUTOR) = range(len(INTS))
 MAX_PLANT_PARAMS = 10
 PLANT_PARAMS = {
@@ -216,13 +217,20 @@ def cell2(v0, l0, v1, l1, wrap_index, o0, o1):
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3):
-    """As cell2, for 4 variables. The callers pick cell2 or cell4 by the plant's number of variables, at the call:
-    one function with a branch per variable, or a wrapper choosing between these two, made a pendulum session
-    80% slower (measured); the callers also unpack ``Grid.kernel_arrays`` once (arrays read out of a tuple in the
-    loop cost reference counting)."""
+    """As cell2, for 4 variables."""
     c = cell2(v0, l0, v1, l1, wrap_index, o0, o1)
     c = c * v2.shape[0] + nearest(v2, l2, o2)
     return c * v3.shape[0] + nearest(v3, l3, o3)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3):
+    """cell2 or cell4 by the plant's number of variables, a constant of the compiled session (with ndims read at run
+    time, one mapping for both made a pendulum session 80% slower, measured). The callers unpack
+    ``Grid.kernel_arrays`` once: arrays read out of a tuple in the loop cost reference counting."""
+    if ndims == 2:
+        return cell2(v0, l0, v1, l1, wrap_index, o0, o1)
+    return cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -293,8 +301,7 @@ def _train_session_for(PLANT, NDIMS):
             alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
             s0, s1, s2, s3 = fp[F_S0], fp[F_S1], fp[F_S2], fp[F_S3]
             o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-            s = (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
-                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3))
+            s = cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3)
             total = 0.0
             tutor_steps = 0
             taken = steps
@@ -358,8 +365,7 @@ def _train_session_for(PLANT, NDIMS):
                         r += prize
                 else:
                     r = gym_reward(plant, velocity_weight, torque_weight, o0, o1, u)
-                s_next = (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
-                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3))
+                s_next = cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3)
                 if learner == 1 and not done:
                     s_prev, a_prev, r_prev = s, a, r
                 else:
@@ -460,8 +466,7 @@ def _rollouts_for(PLANT, NDIMS):
                 if by_tutor:
                     a = nearest(actions, action_lut, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
                 else:
-                    a = argmax_row(q, (cell2(v0, l0, v1, l1, wrap_index, o0, o1) if ndims == 2
-                          else cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3)))
+                    a = argmax_row(q, cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3))
                 if record and i == 0:
                     _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
                 s0, s1, s2, s3 = advance(plant, P, s0, s1, s2, s3, actions[a])
@@ -490,9 +495,8 @@ def _record(trajectory, k, ndims, o0, o1, o2, o3, u):
 
 
 # the compiled session and rollouts of each plant, by its kernel code (compiled on first use, then cached)
-PLANT_DIMS = {"pendulum": 2, "cartpole": 4}
-TRAIN_SESSION = {PLANTS[n]: _train_session_for(PLANTS[n], PLANT_DIMS[n]) for n in PLANTS}
-ROLLOUTS = {PLANTS[n]: _rollouts_for(PLANTS[n], PLANT_DIMS[n]) for n in PLANTS}
+TRAIN_SESSION = {PLANTS[n]: _train_session_for(PLANTS[n], len(cls.state)) for n, cls in PLANT_CLASSES.items()}
+ROLLOUTS = {PLANTS[n]: _rollouts_for(PLANTS[n], len(cls.state)) for n, cls in PLANT_CLASSES.items()}
 
 
 def train_session(q, dims, luts, actions, action_lut, fp, ip, pp, rng, j_out, tutor_out, goal_out, settle_out):

@@ -39,7 +39,8 @@ def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
     """Everything that changes a set-up's numbers, and nothing else (omega only for pCTQL, the tutor
     only where it is used)."""
     d = {
-        "store_version": STORE_VERSION, "agent": setup.agent, "reward": setup.reward.identity(setup.plant.name),
+        "store_version": STORE_VERSION, "agent": setup.agent,
+        "reward": setup.reward.identity(setup.plant.gym_reward_weights),
         "plant": setup.plant.identity(),  # the pendulum's has no name: the paper's set-ups keep their keys
         "grid": setup.grid.named(),
         "eps_rl": setup.eps_rl, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,

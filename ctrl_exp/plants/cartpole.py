@@ -145,13 +145,17 @@ class CartPole:
                 f"|x| > {self.x_threshold:g} m or |θ| > {math.degrees(self.theta_threshold):.3g}°, "
                 f"x0 = [{', '.join(f'{v:g}' for v in self.initial)}]")
 
-    def step(self, x: float, x_dot: float, theta: float, theta_dot: float, u: float) -> tuple[float, ...]:
-        """One sampling period: the compiled step itself."""
+    def _compiled(self):
         from .. import kernel
 
-        params = tuple(map(float, kernel.pack_plant(self.name, self.kernel_params())))
+        return kernel, tuple(map(float, kernel.pack_plant(self.name, self.kernel_params())))
+
+    def step(self, x: float, x_dot: float, theta: float, theta_dot: float, u: float) -> tuple[float, ...]:
+        """One sampling period: the compiled step itself."""
+        kernel, params = self._compiled()
         return kernel.cartpole_step(params, float(x), float(x_dot), float(theta), float(theta_dot), float(u))
 
     def terminated(self, x: float, theta: float) -> bool:
-        return x < -self.x_threshold or x > self.x_threshold or theta < -self.theta_threshold \
-            or theta > self.theta_threshold
+        """|x| > x_threshold or |theta| > theta_threshold: the compiled test itself."""
+        kernel, params = self._compiled()
+        return bool(kernel.terminal(kernel.PLANTS[self.name], params, float(x), 0.0, float(theta), 0.0))

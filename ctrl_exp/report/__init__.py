@@ -19,6 +19,7 @@ from .. import CONF_DIR, stats
 from .. import claims as cl
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
+from ..grid import Grid
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
@@ -44,12 +45,9 @@ def _plants(setups) -> list[str]:
     lines = {}
     for sd in setups:
         plant = plant_of(sd)
-        g = sd.meta["identity"]["grid"]
-        sizes = [len(g[n]) for n in (*plant.grid_names, "actions")]
-        sizes[0] -= int(plant.circular)
-        default = {n: np.asarray(v).tolist() for n, v in plant.default_grid().items()}
-        text = (f"{plant.name}: {plant.describe()}; grid {' × '.join(map(str, sizes))}"
-                + (" (the default)" if all(default[n] == g[n] for n in g) else " (custom)"))
+        grid = Grid.of(plant, {n: np.asarray(v) for n, v in sd.meta["identity"]["grid"].items()})
+        text = (f"{plant.name}: {plant.describe()}; grid {' × '.join(map(str, grid.shape))}"
+                + (" (the default)" if grid.named() == Grid.of(plant).named() else " (custom)"))
         lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
     if len(lines) == 1:
         return [next(iter(lines))]

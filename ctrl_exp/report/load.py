@@ -173,12 +173,12 @@ def _unique_labels(setups: list[SetupData]) -> None:
             sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
 
 
-__all__ = ["SetupData", "load", "matches", "patterns", "ConfigError"]
-
-
 def plant_of(sd):
     """The plant of a stored set-up, rebuilt from its identity (the pendulum's has no name)."""
     from ..plants import PLANTS
 
     fields = dict(sd.meta["identity"]["plant"])
     return PLANTS[fields.pop("name", "pendulum")](**fields)
+
+
+__all__ = ["SetupData", "load", "matches", "patterns", "ConfigError"]
