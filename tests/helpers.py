@@ -56,3 +56,23 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
         store.write_setup(results_dir, k, {"agent": agent}, tables(setup, outs, np.empty((0, 4))),
                           np.stack([o.q for o in outs]), meta_for(setup, k, opts, outs, _time.time(), 1))
     return results_dir
+
+
+def assert_kernel_equals_reference(setup, seed: int, session: int):
+    """One session of the compiled kernel against the plain-Python reference (tests/reference.py): every
+    episode's (J, tutor fraction, goal, settling step) and the final Q-table (unvisited cells keep q_init) equal
+    bit for bit. Returns the kernel's Session and the reference's Q-table."""
+    import numpy as np
+
+    from ctrl_exp.agents import session_rng, train
+
+    from . import reference
+
+    fast = train(setup, seed, session)
+    episodes, rows = reference.session(setup, session_rng(seed, session))
+    assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+    q_ref = np.full(fast.q.shape, float(setup.q_init))
+    for key, row in rows.items():
+        q_ref[key] = row
+    assert np.array_equal(fast.q, q_ref)
+    return fast, q_ref

@@ -213,12 +213,3 @@ def session(setup, rng):
         episodes.append((total, tutor_steps / steps, goal, k_bar if goal else -1))
     return episodes, q
 
-
-def table(q, shape, init=0.0):
-    """The reference's Q-table (a dict of rows by cell) as the kernel's array: unvisited cells keep init."""
-    import numpy as np
-
-    out = np.full(shape, float(init))
-    for key, row in q.items():
-        out[key] = row
-    return out

@@ -10,7 +10,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from ctrl_exp import CONF_DIR, kernel
-from ctrl_exp.agents import Reward, Setup, session_rng, train
+from ctrl_exp.agents import Reward, Setup
 from ctrl_exp.evaluation import nominal_setup, robustness_design, rollouts, tutor_competence
 from ctrl_exp.grid import Grid
 from ctrl_exp.plants import CartPole
@@ -18,6 +18,7 @@ from ctrl_exp.preflight import preflight
 from ctrl_exp.tutor import gain
 
 from . import reference
+from .helpers import assert_kernel_equals_reference
 
 PLANT = CartPole()
 K_LQR = tuple(gain(PLANT, "lqr", q=np.diag([1.0, 1.0, 10.0, 1.0]).tolist(), r=0.1))
@@ -112,13 +113,8 @@ def test_lqr_tutor_balances_gymnasiums_cartpole_and_the_pole_only_tutor_cannot()
 def test_kernel_equals_reference(agent, reward, learner):
     """Every scheme x reward x learner on the cart-pole, terminations included."""
     setup = _setup(agent=agent, omega=0.3, reward=Reward(reward), learner=learner)
-    fast = train(setup, seed=7, session=3)
-    episodes, q = reference.session(setup, session_rng(7, 3))
-    j, tutor, goal, settle = map(np.array, zip(*episodes))
-    assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
-    assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
-    q_ref = reference.table(q, fast.q.shape)
-    assert np.array_equal(fast.q, q_ref) and np.count_nonzero(q_ref) > 0
+    fast, q_ref = assert_kernel_equals_reference(setup, seed=7, session=3)
+    assert np.count_nonzero(q_ref) > 0
     if reward == "gym":
         assert np.all(fast.j == np.round(fast.j)) and fast.j.max() <= setup.steps  # +1 per step
     if agent == "ql":
@@ -128,9 +124,7 @@ def test_kernel_equals_reference(agent, reward, learner):
 def test_goal_episodes_match_reference():
     """With the LQR tutor most of the time the episodes reach the goal set: goal flags and settling steps."""
     setup = _setup(agent="pctql", omega=0.9, episodes=10, steps=200, n_minus=150)
-    fast = train(setup, seed=1, session=0)
-    episodes, _ = reference.session(setup, session_rng(1, 0))
-    assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+    fast, _ = assert_kernel_equals_reference(setup, seed=1, session=0)
     assert fast.goal.any()
 
 
@@ -256,11 +250,8 @@ def test_a_finer_force_grid_equals_the_reference():
     grid = Grid.of(PLANT, {"actions": np.array([-10.0, -5.0, 0.0, 5.0, 10.0])})
     for action in ("nearest", "continuous"):
         setup = _setup(agent="pctql", omega=0.5, grid=grid, tutor_action=action)
-        fast = train(setup, seed=3, session=1)
-        episodes, q = reference.session(setup, session_rng(3, 1))
-        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-        q_ref = reference.table(q, fast.q.shape)
-        assert np.array_equal(fast.q, q_ref) and fast.q.shape[-1] == 5
+        fast, _ = assert_kernel_equals_reference(setup, seed=3, session=1)
+        assert fast.q.shape[-1] == 5
 
 
 def test_weights_of_the_cartpoles_gym_reward_are_refused_not_ignored(capsys, tmp_path):

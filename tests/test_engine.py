@@ -15,6 +15,7 @@ from ctrl_exp.plants.pendulum import Pendulum
 from ctrl_exp.tutor import gain, lqr, place
 
 from . import reference
+from .helpers import assert_kernel_equals_reference
 
 
 # ---- plant -------------------------------------------------------------------------------------
@@ -156,13 +157,7 @@ def test_kernel_equals_reference(agent, reward, learner, tutor):
         pytest.skip("QL never asks the tutor")
     setup = Setup(agent=agent, omega=0.2, reward=Reward(reward), learner=learner, tutor=tutor,
                   model=(1.0, 1.3, 10.0) if tutor == "energy" else None, **SMALL)
-    fast = train(setup, seed=7, session=3)
-    episodes, q = reference.session(setup, session_rng(7, 3))
-    j, tutor, goal, settle = map(np.array, zip(*episodes))
-    assert np.array_equal(fast.j, j) and np.array_equal(fast.tutor_fraction, tutor)
-    assert np.array_equal(fast.goal, goal) and np.array_equal(fast.settling, settle)
-    q_ref = reference.table(q, fast.q.shape)
-    assert np.array_equal(fast.q, q_ref)
+    _, q_ref = assert_kernel_equals_reference(setup, seed=7, session=3)
     assert np.count_nonzero(q_ref) > 0
 
 
@@ -170,9 +165,7 @@ def test_kernel_equals_reference_with_goal_episodes():
     """Start next to the top so that goal flags and settling steps are exercised, forward Euler too."""
     for integrator in ("semi_implicit", "euler"):
         setup = Setup(agent="pctql", omega=0.5, plant=Pendulum(theta0=0.1, integrator=integrator), **SMALL)
-        fast = train(setup, seed=1, session=0)
-        episodes, _ = reference.session(setup, session_rng(1, 0))
-        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
+        fast, _ = assert_kernel_equals_reference(setup, seed=1, session=0)
         assert fast.goal.any()
 
 
@@ -310,11 +303,7 @@ def test_kernel_equals_reference_on_a_custom_grid():
                 np.array([-2.0, -0.5, 0.0, 0.7, 2.0]), True)
     for agent in ("ql", "ctql", "pctql"):
         setup = Setup(agent=agent, omega=0.3, grid=grid, **SMALL)
-        fast = train(setup, 2, 1)
-        episodes, q = reference.session(setup, session_rng(2, 1))
-        assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-        q_ref = reference.table(q, fast.q.shape)
-        assert np.array_equal(fast.q, q_ref)
+        assert_kernel_equals_reference(setup, 2, 1)
 
 
 def test_energy_tutor_swings_up_on_gymnasium_and_holds():
@@ -407,11 +396,7 @@ def test_tutor_rollouts_equal_a_plain_python_rollout(tutor):
 @pytest.mark.parametrize("reward", list(kernel.REWARDS))
 def test_ablation_switches_equal_the_reference(switch, agent, reward):
     setup = Setup(agent=agent, omega=0.3, reward=Reward(reward), **switch, **SMALL)
-    fast = train(setup, seed=5, session=2)
-    episodes, q = reference.session(setup, session_rng(5, 2))
-    assert [tuple(e) for e in episodes] == list(zip(fast.j, fast.tutor_fraction, fast.goal, fast.settling))
-    q_ref = reference.table(q, fast.q.shape, setup.q_init)
-    assert np.array_equal(fast.q, q_ref)
+    assert_kernel_equals_reference(setup, seed=5, session=2)
 
 
 def test_continuous_tutor_applies_its_own_torque():
