@@ -179,21 +179,70 @@ def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
 
     loader = GlobalHydra.instance().hydra.config_loader
     parsed = OverridesParser.create().parse_overrides(list(overrides))
-
-    def plain(o) -> bool:
-        key = o.key_or_group
-        return (o.package is None and not o.is_sweep_override() and not key.startswith("hydra")
-                and not isinstance(o.value(), dict) and not is_group_override(o.input_line)
-                and not loader.repository.group_exists(key))
-
-    groups = tuple(o.input_line for o in parsed if not plain(o))
-    edited = max((p.stat().st_mtime_ns for p in CONF_DIR.rglob("*.yaml")), default=0)  # a YAML edited since
-    key = (str(loader.get_search_path()), edited, config_name, groups)
+    # a value override of Hydra's own node (hydra.sweep.dir=...) leaves the app's config as it is, save the
+    # search path: the preflight's jobs (which have them) and the app's (which do not) share their composition
+    groups = tuple(o.input_line for o in parsed if not _plain(o, loader) and not _hydra_value(o))
+    key = (str(loader.get_search_path()), _conf_edited(), config_name, groups)
     if key not in _SKELETONS:
         _SKELETONS[key] = compose(config_name=config_name, overrides=list(groups))
     cfg = copy.deepcopy(_SKELETONS[key])
-    ConfigLoaderImpl._apply_overrides_to_config([o for o in parsed if plain(o)], cfg)
+    ConfigLoaderImpl._apply_overrides_to_config([o for o in parsed if _plain(o, loader)], cfg)
     return cfg
+
+
+def _plain(o, loader) -> bool:
+    """A value override that the config groups' composition does not depend on (see cached_compose)."""
+    key = o.key_or_group
+    return (o.package is None and not o.is_sweep_override() and not key.startswith("hydra")
+            and not isinstance(o.value(), dict) and not is_group_override(o.input_line)
+            and not loader.repository.group_exists(key))
+
+
+def _hydra_value(o) -> bool:
+    key = o.key_or_group
+    return key.startswith("hydra.") and not key.startswith("hydra.searchpath") and o.package is None
+
+
+def _conf_edited() -> int:
+    return max((p.stat().st_mtime_ns for p in CONF_DIR.rglob("*.yaml")), default=0)  # a YAML edited since
+
+
+def sweep_configs(loader, master: DictConfig, job_overrides) -> list[DictConfig]:
+    """Hydra's ``load_sweep_config(master, overrides)`` for every job of a batch (~0.3 s each), composing once per
+    distinct set of config-group choices: a job that differs from an earlier one only in the values of plain
+    ``key=value`` overrides (``cell=0`` ... ``cell=12`` of a preset) is that job's config with its own values set
+    as Hydra sets them (``_apply_overrides_to_config``), its own task overrides and its own override_dirname.
+    tests/test_launcher.py checks every job's config equals Hydra's own, for sweeps of values, of groups and of
+    both. Hydra internals of hydra-core 1.3 (pinned below 1.4)."""
+    import copy
+
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import OverrideType
+    from omegaconf import open_dict
+
+    parser = OverridesParser.create()
+    dirname = master.hydra.job.config.override_dirname
+    first: dict[tuple, DictConfig] = {}  # (everything but the values of plain key=value overrides) -> config
+    out = []
+    for overrides in job_overrides:
+        parsed = parser.parse_overrides(list(overrides))
+        values = [o.type == OverrideType.CHANGE and _plain(o, loader) for o in parsed]
+        shape = tuple(o.key_or_group if v else o.input_line for o, v in zip(parsed, values))
+        if shape not in first:
+            first[shape] = loader.load_sweep_config(master, list(overrides))
+            out.append(first[shape])
+            continue
+        cfg = copy.deepcopy(first[shape])
+        ConfigLoaderImpl._apply_overrides_to_config([o for o, v in zip(parsed, values) if v], cfg)
+        task = [o for o in parsed if not o.is_hydra_override()]
+        with open_dict(cfg.hydra):
+            cfg.hydra.overrides.task = [o.input_line for o in task]
+            cfg.hydra.job.override_dirname = get_overrides_dirname(
+                overrides=task, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep, exclude_keys=dirname.exclude_keys)
+        OmegaConf.copy_cache(from_config=master, to_config=cfg)
+        out.append(cfg)
+    return out
 
 
 @contextlib.contextmanager
@@ -251,14 +300,44 @@ def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, 
     return c
 
 
+# a job's set-up configs, per process: the preflight, the launcher's queue and the job itself ask for them
+_SETUP_CONFIGS: dict[tuple, list[dict]] = {}
+
+
 def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
                   config_name: str = "config") -> list[dict]:
     """The resolved per-set-up config dicts of a job: the config itself, or its grid (or one grid cell).
 
     overrides: the job's command-line overrides (Hydra's ``overrides.task``); needed for a grid, whose
     cells are composed anew from them."""
+    import copy
+    import json
+
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     c.pop("hydra", None)
+    if c.get("grid") is None:
+        return _setup_configs(c, overrides, config_name)
+    from hydra.core.global_hydra import GlobalHydra
+
+    # Hydra's own values (hydra.sweep.dir) do not change the cells; the search path does (see cached_compose)
+    task = [o for o in overrides or () if not o.startswith("hydra.") or o.startswith("hydra.searchpath")]
+    hydra = GlobalHydra.instance()
+    where = str(hydra.hydra.config_loader.get_search_path()) if hydra.is_initialized() else None
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    # as parsed: the sweeper writes progress=False where the command line had progress=false
+    task = [(o.type.name, o.key_or_group, o.package, repr(o.value()))
+            for o in OverridesParser.create().parse_overrides(task)]
+    keys = [t[1] for t in task]
+    if len(set(keys)) == len(keys) and not any(a.startswith(b + ".") for a in keys for b in keys):
+        task = sorted(task)  # no override can undo another: their order changes nothing (the preflight's differs)
+    key = (json.dumps(c, sort_keys=True, default=repr), tuple(task), config_name, where, _conf_edited())
+    if key not in _SETUP_CONFIGS:
+        _SETUP_CONFIGS[key] = _setup_configs(c, overrides, config_name)
+    return copy.deepcopy(_SETUP_CONFIGS[key])
+
+
+def _setup_configs(c: dict, overrides: list[str] | None, config_name: str) -> list[dict]:
     grid, cell = c.get("grid"), c.get("cell")
     if grid is None:
         check(cell is None, "cell", cell, "null when no grid is given")

@@ -15,6 +15,17 @@ class ConfigError(ValueError):
         self.parameter, self.value, self.allowed = parameter, value, allowed
         super().__init__(message or f"{parameter}={value!r} is not allowed: expected {allowed}")
 
+    def __reduce__(self):
+        # from a worker process (a session in the pool) the same error arrives, whatever the subclass's __init__ takes
+        return _rebuilt, (type(self), self.args, self.__dict__)
+
+
+def _rebuilt(cls, args, state):
+    err = cls.__new__(cls, *args)
+    err.args = args
+    err.__dict__.update(state)
+    return err
+
 
 class TaskFailed(CompactHydraException):
     """A job that failed inside a submitit (Slurm) task, as one line naming its set-up and the task's log.

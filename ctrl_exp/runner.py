@@ -24,7 +24,7 @@ import numpy as np
 import pyarrow as pa
 from tqdm.auto import tqdm
 
-from . import metrics, store
+from . import metrics, pool, store
 from .agents import Setup, session_rng, train
 from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
@@ -182,34 +182,74 @@ def _workers(jobs: int | None, multirun: bool) -> int:
     return (os.cpu_count() or 1) if jobs == -1 else jobs
 
 
+@dataclass
+class Plan:
+    """What one job's config asks for, checked, before anything is computed: its set-ups by store key."""
+    opts: Options
+    results_dir: Path
+    setups: dict[str, tuple[Setup, dict]]  # key -> (set-up, its config); a grid may name one set-up twice
+    force: bool
+    progress: bool
+
+    def todo(self) -> list[str]:
+        return [k for k in self.setups if self.force or not store.is_complete(self.results_dir, k)]
+
+    def design(self, setup: Setup) -> np.ndarray:
+        o = self.opts
+        return robustness_design(o.robustness_setups, o.robustness_seed, setup.plant, o.perturbation)
+
+    def queue(self, pool, keys: list[str]) -> None:
+        """Queue the sessions of these set-ups in a SessionPool (all at once: no core waits between set-ups)."""
+        for k in keys:
+            setup = self.setups[k][0]
+            pool.submit(self.results_dir, k, setup, self.opts.seed, self.opts.sessions, self.design(setup))
+
+
+def plan(cfg, overrides: list[str] | None = None) -> Plan:
+    configs = setup_configs(cfg, overrides)
+    opts: Options = options(configs[0])
+    setups = [build_setup(c) for c in configs]
+    c0 = configs[0]
+    results_dir = store.prepare(c0["results_dir"])
+    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
+    force = bool(c0.get("force", False))
+    p = Plan(opts, results_dir, {k: (s, c) for k, s, c in zip(keys, setups, configs)}, force,
+             bool(c0.get("progress", True)))
+    for k in p.setups:
+        store.check_slot(results_dir, k, force)
+    return p
+
+
 def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: int | None = None) -> list[Path]:
     """Run every set-up of the job the config describes; returns the set-up folders.
 
     overrides: the job's command-line overrides (a grid's cells are composed from them);
     job: the job's number in a multirun, to label its progress bar and give it a line of its own."""
-    configs = setup_configs(cfg, overrides)
-    opts: Options = options(configs[0])
-    setups = [build_setup(c) for c in configs]
-    c0 = configs[0]
-    workers = _workers(opts.jobs, multirun)
-    results_dir = store.prepare(c0["results_dir"])
-    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
-    unique = {k: (s, c) for k, s, c in zip(keys, setups, configs)}  # a grid may name one set-up twice
-    force = bool(c0.get("force", False))
-    for k in unique:
-        store.check_slot(results_dir, k, force)
-    todo = [k for k in unique if force or not store.is_complete(results_dir, k)]
+    p = plan(cfg, overrides)
+    opts, results_dir = p.opts, p.results_dir
+    todo = p.todo()
     if todo:  # the compiled kernel (numba) loads before the lock is taken, only when there is something to compute
         from . import kernel  # noqa: F401
+    shared = pool.current()  # a multirun through hydra/launcher=cores: one pool for every job's sessions
+    workers = shared.workers if shared else _workers(opts.jobs, multirun)
     with store.locked(results_dir, todo):
         # another job may have completed some of them while this one waited for the lock
-        todo = [k for k in todo if force or not store.is_complete(results_dir, k)]
-        for k in todo:
-            setup, config = unique[k]
-            # config.yaml holds the set-up's identity: the same bytes whichever job computes it
-            ident = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
-            _run_setup(results_dir, k, setup, ident, opts, workers, bool(c0.get("progress", True)), job)
-    dirs = [results_dir / k for k in unique]
+        todo = p.todo()
+        sessions = shared
+        if sessions is None and workers > 1 and opts.sessions * len(todo) > 1:
+            sessions = pool.SessionPool(min(workers, opts.sessions * len(todo)))
+        try:
+            if sessions is not None:
+                p.queue(sessions, todo)
+            for k in todo:
+                setup, _ = p.setups[k]
+                # config.yaml holds the set-up's identity: the same bytes whichever job computes it
+                ident = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
+                _run_setup(results_dir, k, setup, ident, p, workers, sessions, job)
+        finally:
+            if sessions is not None and sessions is not shared:
+                sessions.close()
+    dirs = [results_dir / k for k in p.setups]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "
         line = f"{origin} {summary_line(d)}"
@@ -219,30 +259,27 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     return dirs
 
 
-def _run_setup(results_dir, k, setup: Setup, config: dict, opts: Options, workers: int, progress: bool,
-               job: int | None) -> Path:
+def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int, sessions, job: int | None) -> Path:
+    """One set-up: its sessions (inline, or from the SessionPool that has them queued), then its store folder."""
+    opts = p.opts
     start = time.time()
     log.info("computing %s (%s reward): %d session(s) x %d episodes x %d steps, %d robustness set-ups, %d worker(s)",
              setup.label, setup.reward.name, opts.sessions, setup.episodes, setup.steps, opts.robustness_setups,
              min(workers, opts.sessions))
-    design = robustness_design(opts.robustness_setups, opts.robustness_seed, setup.plant, opts.perturbation)
+    design = p.design(setup)
     # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
     position = None if job is None else job % (os.cpu_count() or 1)
     bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
                desc=("" if job is None else f"[job {job}] ") + f"{setup.label} {setup.reward.name}",
                # None: off when stderr is not a terminal, so bars never glue onto result lines in a log
-               position=position, disable=None if progress else True, file=sys.stderr,
+               position=position, disable=None if p.progress else True, file=sys.stderr,
                dynamic_ncols=True)
-    if workers == 1:
+    if sessions is None:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
     else:
-        import joblib  # ~0.2 s to import: only for sessions over several workers
-
         outs = []
-        gen = joblib.Parallel(n_jobs=min(workers, opts.sessions), return_as="generator")(
-            joblib.delayed(run_session)(setup, opts.seed, s, design) for s in range(opts.sessions))
-        for out in gen:
-            outs.append(out)
+        for future in sessions.take(results_dir, k, setup, opts.seed, opts.sessions, design):
+            outs.append(future.result())
             bar.update(setup.episodes)
     bar.close()
     meta = meta_for(setup, k, opts, outs, start, workers)

@@ -89,9 +89,9 @@ def smoke_store(tmp_path_factory):
     return tmp / "store", res
 
 
-def test_smoke_multirun_through_joblib(smoke_store):
+def test_smoke_multirun_through_cores(smoke_store):
     store, res = smoke_store
-    assert "Joblib.Parallel" in res.stderr + res.stdout  # the joblib launcher ran the jobs
+    assert "ctrl-exp cores launcher: 5 jobs" in res.stdout  # the default launcher ran the jobs
     dirs = sorted(d for d in store.iterdir() if not d.name.startswith("."))
     assert len(dirs) == 5 and res.stdout.count("computed") == 5
     d = next(d for d in dirs if d.name.startswith("pctql-distance"))
@@ -241,7 +241,8 @@ def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):
 
 
 @pytest.mark.parametrize("launcher,target,n_jobs", [
-    (None, "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", -1),
+    (None, "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher", -1),
+    ("joblib", "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", -1),
     ("slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher", None),
     ("local", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher", None),
 ])
@@ -251,7 +252,7 @@ def test_launcher_configs_compose(launcher, target, n_jobs):
         cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
     assert cfg.hydra.launcher._target_ == target
     if n_jobs is not None:
-        assert cfg.hydra.launcher.n_jobs == n_jobs  # the joblib default uses every core
+        assert cfg.hydra.launcher.n_jobs == n_jobs  # cores and joblib use every core by default
     if launcher == "slurm":
         assert cfg.hydra.launcher.timeout_min == 120 and cfg.hydra.launcher.mem_gb == 4
 

@@ -1,4 +1,4 @@
-# joblib on this machine's cores (the default launcher of a multirun)
-defaults:
-  - joblib
-n_jobs: -1
+# ctrl-exp's launcher on this machine's cores (the default of a multirun): the jobs run in turn in the launching
+# process, the sessions of all of them in one pool of n_jobs worker processes (hydra_plugins/ctrl_exp_launcher)
+_target_: hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher
+n_jobs: -1   # workers: -1 = every core

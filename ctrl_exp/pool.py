@@ -1,0 +1,67 @@
+"""The worker processes that compute sessions: one pool per command, shared by every set-up it computes.
+
+A session is a pure function of (set-up, seed, session index, robustness design) (``runner.run_session``), so
+where and when it runs changes no bit. Queuing the sessions of every set-up of a command at once, before the
+first is needed, keeps every core busy to the end: waiting at the end of each set-up (or, in a multirun, of each
+job) for its slowest session is what left a core idle. The pool only computes; the process that owns the store
+(its locks, its writes) takes the results in the set-ups' order and writes each set-up as before.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from concurrent.futures import Future
+from pathlib import Path
+
+_CURRENT: SessionPool | None = None  # the pool of a running multirun launcher (hydra/launcher=cores)
+
+
+class SessionPool:
+    """Sessions queued per set-up, ``where`` = (results folder, set-up key): the key is a hash of everything the
+    numbers depend on (store.identity), so two set-ups with one key are one computation."""
+
+    def __init__(self, workers: int):
+        # loky (joblib's process executor): workers that survive a crashed task and stop with the process
+        from joblib.externals.loky import get_reusable_executor
+
+        self.workers = workers
+        self._executor = get_reusable_executor(max_workers=workers)
+        self._queued: dict[tuple[str, str], list[Future]] = {}
+
+    def submit(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design) -> None:
+        """Queue the sessions of one set-up, unless they are queued already."""
+        from .runner import run_session
+
+        where = (str(results_dir), key)
+        if where not in self._queued:
+            self._queued[where] = [self._executor.submit(run_session, setup, seed, s, design)
+                                   for s in range(sessions)]
+
+    def take(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design) -> list[Future]:
+        """The sessions of one set-up, in order (queued now if they were not)."""
+        self.submit(results_dir, key, setup, seed, sessions, design)
+        return self._queued.pop((str(results_dir), key))
+
+    def close(self) -> None:
+        """Drop what nobody took (a set-up another process completed meanwhile)."""
+        for futures in self._queued.values():
+            for f in futures:
+                f.cancel()
+        self._queued.clear()
+
+
+def current() -> SessionPool | None:
+    return _CURRENT
+
+
+@contextlib.contextmanager
+def shared(workers: int):
+    """The pool of a multirun's jobs while they run in this process."""
+    global _CURRENT
+    pool = SessionPool(workers)
+    _CURRENT = pool
+    try:
+        yield pool
+    finally:
+        _CURRENT = None
+        pool.close()

@@ -1,0 +1,87 @@
+"""``hydra/launcher=cores``: a multirun's jobs on this machine's cores, with one pool of sessions for all of them.
+
+Hydra's joblib launcher runs each job whole in a worker: a worker composes its job's config anew (~0.3 s), and
+the cores wait at the end for the last jobs (13 set-ups on 2 cores: one core idles through the 13th). Here the
+jobs run in turn in the launching process, as Hydra's basic launcher runs them (each its own output folder,
+.hydra/ files, log file and JobReturn), but before the first job runs the sessions of every job are queued in
+one pool of worker processes (ctrl_exp.pool): the cores stay busy up to the last session, and a job only writes
+its set-ups as their sessions arrive. The configs of jobs that differ only in values are composed once
+(ctrl_exp.config.sweep_configs). The numbers are the same bits as with any launcher (the sessions are pure).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from hydra.core.utils import JobReturn, configure_log, filter_overrides, run_job, setup_globals
+from hydra.plugins.launcher import Launcher
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+log = logging.getLogger(__name__)
+
+
+class CoresLauncher(Launcher):
+    def __init__(self, n_jobs: int = -1) -> None:
+        self.n_jobs = n_jobs
+        self.config: DictConfig | None = None
+        self.task_function: TaskFunction | None = None
+        self.hydra_context: HydraContext | None = None
+
+    def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
+        self.config, self.hydra_context, self.task_function = config, hydra_context, task_function
+
+    def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
+        from ctrl_exp import pool
+        from ctrl_exp.config import sweep_configs
+        from ctrl_exp.errors import ConfigError, check
+
+        setup_globals()
+        assert self.config is not None and self.hydra_context is not None and self.task_function is not None
+        configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
+        configs = sweep_configs(self.hydra_context.config_loader, self.config, job_overrides)
+        try:  # a user mistake: one line and exit 2, before any job runs
+            n = self.n_jobs
+            check(isinstance(n, int) and not isinstance(n, bool) and (n >= 1 or n == -1), "hydra.launcher.n_jobs",
+                  n, "-1 (every core) or an integer >= 1")
+            for cfg in configs:
+                check(cfg.get("jobs") is None, "jobs", cfg.get("jobs"), "null in a multirun through "
+                      "hydra/launcher=cores, whose jobs share its workers: set hydra.launcher.n_jobs instead")
+        except ConfigError as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            raise SystemExit(2) from None
+        workers = (os.cpu_count() or 1) if n == -1 else n
+        log.info(f"ctrl-exp cores launcher: {len(job_overrides)} jobs, their sessions on {workers} worker(s)")
+        for idx, cfg in enumerate(configs, start=initial_job_idx):
+            with open_dict(cfg):
+                cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
+                cfg.hydra.job.num = idx
+        runs: list[JobReturn] = []
+        with pool.shared(workers) as sessions:
+            for cfg in configs:  # every job's sessions queued before the first job runs
+                _queue(cfg, sessions)
+            for idx, (overrides, cfg) in enumerate(zip(job_overrides, configs), start=initial_job_idx):
+                log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
+                runs.append(run_job(hydra_context=self.hydra_context, task_function=self.task_function, config=cfg,
+                                    job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir"))
+                configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        return runs
+
+
+def _queue(cfg: DictConfig, sessions) -> None:
+    """Queue a job's sessions. A job whose set-ups cannot be planned here (its config names its own output folder,
+    which exists only once it runs) queues nothing: it computes its sessions in the pool when it runs, or fails
+    then with its own error, as with any launcher."""
+    from ctrl_exp.runner import plan
+
+    task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    try:
+        p = plan(task, list(cfg.hydra.overrides.task))
+    except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
+        return
+    p.queue(sessions, p.todo())
