@@ -30,23 +30,27 @@ class SessionPool:
 
     def submit(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design) -> None:
         """Queue the sessions of one set-up, unless they are queued already."""
-        from .runner import run_session
+        from .runner import run_session, tutor_alone
 
         where = (str(results_dir), key)
         if where not in self._queued:
-            self._queued[where] = [self._executor.submit(run_session, setup, seed, s, design)
-                                   for s in range(sessions)]
+            self._queued[where] = (
+                [self._executor.submit(run_session, setup, seed, s, design) for s in range(sessions)],
+                # the tutor alone (once per set-up): the launching process then never loads the compiled kernel
+                self._executor.submit(tutor_alone, setup, design) if setup.agent != "ql" else None)
 
-    def take(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design) -> list[Future]:
-        """The sessions of one set-up, in order (queued now if they were not)."""
+    def take(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design):
+        """The sessions of one set-up, in order, and its tutor-alone evaluation (None for QL); queued now if they
+        were not."""
         self.submit(results_dir, key, setup, seed, sessions, design)
         return self._queued.pop((str(results_dir), key))
 
     def close(self) -> None:
         """Drop what nobody took (a set-up another process completed meanwhile)."""
-        for futures in self._queued.values():
-            for f in futures:
-                f.cancel()
+        for futures, tutor in self._queued.values():
+            for f in [*futures, tutor]:
+                if f is not None:
+                    f.cancel()
         self._queued.clear()
 
 

@@ -90,7 +90,14 @@ def _nullable(values: np.ndarray, missing: np.ndarray, type_) -> pa.Array:
     return pa.array(values, mask=missing, type=type_)
 
 
-def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[str, pa.Table]:
+def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
+    """How good the tutor is alone, from the nominal start and every design row (evaluation.tutor_competence)."""
+    return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))
+
+
+def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
+           tutor: tuple | None = None) -> dict[str, pa.Table]:
+    """The set-up's Parquet tables; tutor: tutor_alone's result if computed elsewhere (a pool worker)."""
     e, s = setup.episodes, len(outs)
     session = np.repeat(np.arange(s, dtype=np.int32), e)
     settle = np.concatenate([o.settling for o in outs])
@@ -126,7 +133,7 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray) -> dict[
     })
     out = {"episodes": episodes, "control": control, "trajectories": trajectories}
     if setup.agent != "ql":  # how good the tutor is alone: once per set-up (it has no session)
-        tk, te, tg = tutor_competence(setup, rows)
+        tk, te, tg = tutor if tutor is not None else tutor_alone(setup, design)
         out["tutor"] = pa.table({
             "setup": pa.array(ids, pa.string()), **{name: rows[:, i] for i, name in enumerate(names)},
             "k_g": _nullable(tk.astype(np.int32), tk < 0, pa.int32()),
@@ -159,8 +166,9 @@ def _versions() -> dict:
 
 def summary_line(setup_dir: Path) -> str:
     """E_t, J_avg and censored sessions of a stored set-up, read back from the store."""
-    ep = store.read_table(setup_dir, "episodes", ["session", "J", "goal"]).to_pandas()
-    rows = [metrics.learning_metrics(g["J"].to_numpy(), g["goal"].to_numpy()) for _, g in ep.groupby("session")]
+    ep = store.read_table(setup_dir, "episodes", ["session", "J", "goal"])  # numpy: pandas costs a command ~0.5 s
+    session, j_all, goal = (ep.column(c).to_numpy() for c in ("session", "J", "goal"))
+    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in np.unique(session)]
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
     label = store.read_meta(setup_dir)["label"]
@@ -228,15 +236,16 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     p = plan(cfg, overrides)
     opts, results_dir = p.opts, p.results_dir
     todo = p.todo()
-    if todo:  # the compiled kernel (numba) loads before the lock is taken, only when there is something to compute
-        from . import kernel  # noqa: F401
     shared = pool.current()  # a multirun through hydra/launcher=cores: one pool for every job's sessions
     workers = shared.workers if shared else _workers(opts.jobs, multirun)
+    in_pool = shared is not None or (workers > 1 and opts.sessions * len(todo) > 1)
+    if todo and not in_pool:  # the compiled kernel (numba) loads before the lock is taken, only if it runs here
+        from . import kernel  # noqa: F401
     with store.locked(results_dir, todo):
         # another job may have completed some of them while this one waited for the lock
         todo = p.todo()
         sessions = shared
-        if sessions is None and workers > 1 and opts.sessions * len(todo) > 1:
+        if sessions is None and in_pool and todo:
             sessions = pool.SessionPool(min(workers, opts.sessions * len(todo)))
         try:
             if sessions is not None:
@@ -274,17 +283,20 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int
                # None: off when stderr is not a terminal, so bars never glue onto result lines in a log
                position=position, disable=None if p.progress else True, file=sys.stderr,
                dynamic_ncols=True)
+    tutor = None
     if sessions is None:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
     else:
         outs = []
-        for future in sessions.take(results_dir, k, setup, opts.seed, opts.sessions, design):
+        futures, alone = sessions.take(results_dir, k, setup, opts.seed, opts.sessions, design)
+        for future in futures:
             outs.append(future.result())
             bar.update(setup.episodes)
+        tutor = alone.result() if alone is not None else None
     bar.close()
     meta = meta_for(setup, k, opts, outs, start, workers)
     q = np.stack([o.q for o in outs])
-    path = store.write_setup(results_dir, k, config, tables(setup, outs, design), q, meta)
+    path = store.write_setup(results_dir, k, config, tables(setup, outs, design, tutor), q, meta)
     log.info("wrote %s in %.2f s", path, time.time() - start)
     return path
 

@@ -88,8 +88,9 @@ def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):
     object.__setattr__(bad, "plant", plant)
     pool = SessionPool(2)
     pool.submit(tmp_path, "good", good, 0, 2, np.empty((0, 4)))
-    (future,) = pool.take(tmp_path, "bad", bad, 0, 1, np.empty((0, 4)))
+    (future,), _ = pool.take(tmp_path, "bad", bad, 0, 1, np.empty((0, 4)))
     with pytest.raises(NonFiniteError, match=r"QL \(distance\), session 0: episode 1 has J = nan"):
         future.result()
-    assert [f.result().session for f in pool.take(tmp_path, "good", good, 0, 2, np.empty((0, 4)))] == [0, 1]
+    futures, alone = pool.take(tmp_path, "good", good, 0, 2, np.empty((0, 4)))
+    assert [f.result().session for f in futures] == [0, 1] and alone is None  # QL has no tutor to evaluate
     pool.close()
