@@ -18,9 +18,10 @@ stages:
         - conf/metrics/default.yaml:     # eta_fraction, n_minus
         - conf/experiment/${item}.yaml:  # every key of the preset: sizes, grid
       deps:
-        # the whole package and its pinned dependencies: no hand-kept list of modules to forget one of
+        # the whole package (with its Hydra launcher) and its pinned dependencies: no hand-kept list of modules
         - conf
         - ctrl_exp
+        - hydra_plugins
         - pyproject.toml
       outs:
         # the set-up folders; the store's .provenance/ (timings, host, commit) and .locks/ are in .dvcignore
