@@ -10,6 +10,8 @@ job) for its slowest session is what left a core idle. The pool only computes; t
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 from concurrent.futures import Future
 from pathlib import Path
 
@@ -25,6 +27,11 @@ class SessionPool:
         from joblib.externals.loky import get_reusable_executor
 
         self.workers = workers
+        # loky's resource tracker (a process it starts now, with this environment) notes on stderr the semaphores
+        # it frees after workers are killed on Ctrl-C (close): after the one "interrupted" line, nothing of ours
+        note = "ignore:resource_tracker:UserWarning"
+        if note not in os.environ.get("PYTHONWARNINGS", ""):
+            os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), note]))
         self._executor = get_reusable_executor(max_workers=workers)
         self._queued: dict[tuple[str, str], list[Future]] = {}
 
@@ -45,12 +52,20 @@ class SessionPool:
         self.submit(results_dir, key, setup, seed, sessions, design)
         return self._queued.pop((str(results_dir), key))
 
-    def close(self) -> None:
-        """Drop what nobody took (a set-up another process completed meanwhile)."""
-        for futures, tutor in self._queued.values():
-            for f in [*futures, tutor]:
-                if f is not None:
-                    f.cancel()
+    def close(self, interrupted: bool = False) -> None:
+        """Drop what nobody took (a set-up another process completed meanwhile). Interrupted (Ctrl-C, an error):
+        stop the workers now, which would otherwise go on with the sessions they hold after this process ends."""
+        if interrupted:
+            # the workers first, at once (loky's own shutdown(kill_workers=True) races with its manager thread,
+            # which then prints a KeyError); loky then fails the pending futures (never cancel them first)
+            for worker in list(getattr(self._executor, "_processes", {}).values()):
+                os.kill(worker.pid, signal.SIGKILL)
+            self._executor.shutdown(wait=True)
+        else:
+            for futures, tutor in self._queued.values():
+                for f in [*futures, tutor]:
+                    if f is not None:
+                        f.cancel()
         self._queued.clear()
 
 
@@ -66,6 +81,9 @@ def shared(workers: int):
     _CURRENT = pool
     try:
         yield pool
+    except BaseException:
+        pool.close(interrupted=True)
+        raise
     finally:
         _CURRENT = None
         pool.close()

@@ -255,9 +255,12 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
                 # config.yaml holds the set-up's identity: the same bytes whichever job computes it
                 ident = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
                 _run_setup(results_dir, k, setup, ident, p, workers, sessions, job)
-        finally:
+        except BaseException:
             if sessions is not None and sessions is not shared:
-                sessions.close()
+                sessions.close(interrupted=True)
+            raise
+        if sessions is not None and sessions is not shared:
+            sessions.close()
     dirs = [results_dir / k for k in p.setups]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "

@@ -94,3 +94,42 @@ def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):
     futures, alone = pool.take(tmp_path, "good", good, 0, 2, np.empty((0, 4)))
     assert [f.result().session for f in futures] == [0, 1] and alone is None  # QL has no tutor to evaluate
     pool.close()
+
+
+@pytest.mark.parametrize("to_group", [False, True])  # Ctrl-C in a terminal reaches the workers too
+def test_ctrl_c_of_a_cores_multirun_stops_its_workers(tmp_path, to_group):
+    """SIGINT mid-multirun: exit 130, the one "interrupted" line, nothing half-written, and the pool's workers
+    gone (they would go on with the sessions they hold)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    results = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", "-m", "experiment=smoke", "sessions=2", "episodes=20000",
+                             "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false",
+                             f"results_dir={results}", f"hydra.sweep.dir={tmp_path}/sw"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.time() + 60
+    while time.time() < deadline and not (results / ".locks").is_dir():  # the first job computes
+        time.sleep(0.05)
+    time.sleep(1.0)
+    children = {int(c) for t in Path(f"/proc/{proc.pid}/task").iterdir()
+                for c in (t / "children").read_text().split()}
+    os.killpg(proc.pid, signal.SIGINT) if to_group else proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]  # returns only once no process holds the pipe: the workers are gone
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == [err.strip()] and err.startswith("interrupted:"), err
+    assert not [p for p in results.iterdir() if not p.name.startswith(".")]
+    def running(pid):  # a zombie (reparented, not yet reaped) has ended
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            return stat.rsplit(")", 1)[1].split()[0] != "Z", Path(f"/proc/{pid}/cmdline").read_text()
+        except OSError:
+            return False, ""
+
+    time.sleep(0.5)
+    assert not [(c, running(c)[1]) for c in children if running(c)[0]], "a worker outlived the command"
