@@ -19,7 +19,7 @@ steps: 400           # N: steps per episode
 seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
 results_dir: outputs/results
 force: false         # recompute set-ups already complete in the store
-jobs: null           # workers for the sessions of this job; null = all cores (1 inside a parallel multirun)
+jobs: null           # workers for the sessions of this job; null = all cores (in a multirun: hydra.launcher.n_jobs)
 progress: true
 
 learning:
