@@ -1,10 +1,11 @@
 """The worker processes that compute sessions: one pool per command, shared by every set-up it computes.
 
-A session is a pure function of (set-up, seed, session index, robustness design) (``runner.run_session``), so
-where and when it runs changes no bit. Queuing the sessions of every set-up of a command at once, before the
-first is needed, keeps every core busy to the end: waiting at the end of each set-up (or, in a multirun, of each
-job) for its slowest session is what left a core idle. The pool only computes; the process that owns the store
-(its locks, its writes) takes the results in the set-ups' order and writes each set-up as before.
+The pool runs the calls the runner queues per set-up (its sessions, its tutor-alone evaluation) and knows nothing
+else of them. A session is a pure function of (set-up, seed, session index, robustness design)
+(``runner.run_session``), so where and when it runs changes no bit. Queuing the sessions of every set-up of a
+command at once, before the first is needed, keeps every core busy to the end: waiting at the end of each set-up
+(or, in a multirun, of each job) for its slowest session is what left a core idle. The pool only computes; the
+process that owns the store (its locks, its writes) takes the results in the set-ups' order and writes each set-up.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ _CURRENT: SessionPool | None = None  # the pool of a running multirun launcher (
 
 
 class SessionPool:
-    """Sessions queued per set-up, ``where`` = (results folder, set-up key): the key is a hash of everything the
+    """Calls queued per set-up, ``where`` = (results folder, set-up key): the key is a hash of everything the
     numbers depend on (store.identity), so two set-ups with one key are one computation."""
 
     def __init__(self, workers: int):
@@ -35,21 +36,15 @@ class SessionPool:
         self._executor = get_reusable_executor(max_workers=workers)
         self._queued: dict[tuple[str, str], list[Future]] = {}
 
-    def submit(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design) -> None:
-        """Queue the sessions of one set-up, unless they are queued already."""
-        from .runner import run_session, tutor_alone
-
+    def submit(self, results_dir: Path, key: str, calls: list[tuple]) -> None:
+        """Queue one set-up's calls, (function, *arguments) each, unless they are queued already."""
         where = (str(results_dir), key)
         if where not in self._queued:
-            self._queued[where] = (
-                [self._executor.submit(run_session, setup, seed, s, design) for s in range(sessions)],
-                # the tutor alone (once per set-up): the launching process then never loads the compiled kernel
-                self._executor.submit(tutor_alone, setup, design) if setup.agent != "ql" else None)
+            self._queued[where] = [self._executor.submit(fn, *args) for fn, *args in calls]
 
-    def take(self, results_dir: Path, key: str, setup, seed: int, sessions: int, design):
-        """The sessions of one set-up, in order, and its tutor-alone evaluation (None for QL); queued now if they
-        were not."""
-        self.submit(results_dir, key, setup, seed, sessions, design)
+    def take(self, results_dir: Path, key: str, calls: list[tuple]) -> list[Future]:
+        """One set-up's futures, in the order of its calls; queued now if they were not."""
+        self.submit(results_dir, key, calls)
         return self._queued.pop((str(results_dir), key))
 
     def close(self, interrupted: bool = False) -> None:
@@ -62,10 +57,9 @@ class SessionPool:
                 os.kill(worker.pid, signal.SIGKILL)
             self._executor.shutdown(wait=True)
         else:
-            for futures, tutor in self._queued.values():
-                for f in [*futures, tutor]:
-                    if f is not None:
-                        f.cancel()
+            for futures in self._queued.values():
+                for f in futures:
+                    f.cancel()
         self._queued.clear()
 
 

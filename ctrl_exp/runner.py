@@ -206,11 +206,18 @@ class Plan:
         o = self.opts
         return robustness_design(o.robustness_setups, o.robustness_seed, setup.plant, o.perturbation)
 
+    def calls(self, k: str) -> list[tuple]:
+        """What a pool computes for one set-up: its sessions in order, then (not for QL) its tutor alone, so that
+        the process that writes the store never loads the compiled kernel."""
+        setup = self.setups[k][0]
+        design = self.design(setup)
+        out = [(run_session, setup, self.opts.seed, s, design) for s in range(self.opts.sessions)]
+        return out + ([(tutor_alone, setup, design)] if setup.agent != "ql" else [])
+
     def queue(self, pool, keys: list[str]) -> None:
-        """Queue the sessions of these set-ups in a SessionPool (all at once: no core waits between set-ups)."""
+        """Queue these set-ups' calls in a SessionPool (all at once: no core waits between set-ups)."""
         for k in keys:
-            setup = self.setups[k][0]
-            pool.submit(self.results_dir, k, setup, self.opts.seed, self.opts.sessions, self.design(setup))
+            pool.submit(self.results_dir, k, self.calls(k))
 
 
 def plan(cfg, overrides: list[str] | None = None) -> Plan:
@@ -291,11 +298,11 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
     else:
         outs = []
-        futures, alone = sessions.take(results_dir, k, setup, opts.seed, opts.sessions, design)
-        for future in futures:
+        futures = sessions.take(results_dir, k, p.calls(k))
+        for future in futures[:opts.sessions]:
             outs.append(future.result())
             bar.update(setup.episodes)
-        tutor = alone.result() if alone is not None else None
+        tutor = futures[opts.sessions].result() if len(futures) > opts.sessions else None
     bar.close()
     meta = meta_for(setup, k, opts, outs, start, workers)
     q = np.stack([o.q for o in outs])

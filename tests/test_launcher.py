@@ -80,19 +80,19 @@ def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):
     from ctrl_exp.agents import Setup
     from ctrl_exp.plants.pendulum import Pendulum
     from ctrl_exp.pool import SessionPool
-    from ctrl_exp.runner import NonFiniteError
+    from ctrl_exp.runner import NonFiniteError, run_session
 
     plant = Pendulum()
     object.__setattr__(plant, "g", float("nan"))
     bad, good = Setup(agent="ql", episodes=5, steps=20, n_minus=10), Setup(agent="ql", episodes=5, steps=20, n_minus=10)
     object.__setattr__(bad, "plant", plant)
     pool = SessionPool(2)
-    pool.submit(tmp_path, "good", good, 0, 2, np.empty((0, 4)))
-    (future,), _ = pool.take(tmp_path, "bad", bad, 0, 1, np.empty((0, 4)))
+    empty = np.empty((0, 4))
+    pool.submit(tmp_path, "good", [(run_session, good, 0, s, empty) for s in range(2)])
+    (future,) = pool.take(tmp_path, "bad", [(run_session, bad, 0, 0, empty)])
     with pytest.raises(NonFiniteError, match=r"QL \(distance\), session 0: episode 1 has J = nan"):
         future.result()
-    futures, alone = pool.take(tmp_path, "good", good, 0, 2, np.empty((0, 4)))
-    assert [f.result().session for f in futures] == [0, 1] and alone is None  # QL has no tutor to evaluate
+    assert [f.result().session for f in pool.take(tmp_path, "good", [])] == [0, 1]  # queued before: taken as is
     pool.close()
 
 
