@@ -313,21 +313,19 @@ def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
     import copy
     import json
 
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     c.pop("hydra", None)
     if c.get("grid") is None:
         return _setup_configs(c, overrides, config_name)
-    from hydra.core.global_hydra import GlobalHydra
-
-    # Hydra's own values (hydra.sweep.dir) do not change the cells; the search path does (see cached_compose)
-    task = [o for o in overrides or () if not o.startswith("hydra.") or o.startswith("hydra.searchpath")]
+    # as parsed (the sweeper writes progress=False where the command line had progress=false), without Hydra's
+    # own values, which do not change the cells (see cached_compose)
+    task = [(o.type.name, o.key_or_group, o.package, repr(o.value()))
+            for o in OverridesParser.create().parse_overrides(list(overrides or ())) if not _hydra_value(o)]
     hydra = GlobalHydra.instance()
     where = str(hydra.hydra.config_loader.get_search_path()) if hydra.is_initialized() else None
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    # as parsed: the sweeper writes progress=False where the command line had progress=false
-    task = [(o.type.name, o.key_or_group, o.package, repr(o.value()))
-            for o in OverridesParser.create().parse_overrides(task)]
     keys = [t[1] for t in task]
     if len(set(keys)) == len(keys) and not any(a.startswith(b + ".") for a in keys for b in keys):
         task = sorted(task)  # no override can undo another: their order changes nothing (the preflight's differs)

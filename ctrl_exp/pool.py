@@ -36,15 +36,15 @@ class SessionPool:
         self._executor = get_reusable_executor(max_workers=workers)
         self._queued: dict[tuple[str, str], list[Future]] = {}
 
-    def submit(self, results_dir: Path, key: str, calls: list[tuple]) -> None:
-        """Queue one set-up's calls, (function, *arguments) each, unless they are queued already."""
-        where = (str(results_dir), key)
-        if where not in self._queued:
-            self._queued[where] = [self._executor.submit(fn, *args) for fn, *args in calls]
+    def queued(self, results_dir: Path, key: str) -> bool:
+        return (str(results_dir), key) in self._queued
 
-    def take(self, results_dir: Path, key: str, calls: list[tuple]) -> list[Future]:
-        """One set-up's futures, in the order of its calls; queued now if they were not."""
-        self.submit(results_dir, key, calls)
+    def submit(self, results_dir: Path, key: str, calls: list[tuple]) -> None:
+        """Queue one set-up's calls, (function, *arguments) each."""
+        self._queued[(str(results_dir), key)] = [self._executor.submit(fn, *args) for fn, *args in calls]
+
+    def take(self, results_dir: Path, key: str) -> list[Future]:
+        """One queued set-up's futures, in the order of its calls."""
         return self._queued.pop((str(results_dir), key))
 
     def close(self, interrupted: bool = False) -> None:
@@ -68,16 +68,24 @@ def current() -> SessionPool | None:
 
 
 @contextlib.contextmanager
-def shared(workers: int):
-    """The pool of a multirun's jobs while they run in this process."""
-    global _CURRENT
+def opened(workers: int):
+    """A pool for the duration of a block; its workers are killed if the block is interrupted."""
     pool = SessionPool(workers)
-    _CURRENT = pool
     try:
         yield pool
     except BaseException:
         pool.close(interrupted=True)
         raise
-    finally:
-        _CURRENT = None
-        pool.close()
+    pool.close()
+
+
+@contextlib.contextmanager
+def shared(workers: int):
+    """The pool of a multirun's jobs while they run in this process (``current()`` then returns it)."""
+    global _CURRENT
+    with opened(workers) as pool:
+        _CURRENT = pool
+        try:
+            yield pool
+        finally:
+            _CURRENT = None

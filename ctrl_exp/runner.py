@@ -7,6 +7,7 @@ the process, the number of workers or the launcher that runs it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
@@ -15,7 +16,7 @@ import platform
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -195,29 +196,30 @@ class Plan:
     """What one job's config asks for, checked, before anything is computed: its set-ups by store key."""
     opts: Options
     results_dir: Path
-    setups: dict[str, tuple[Setup, dict]]  # key -> (set-up, its config); a grid may name one set-up twice
+    setups: dict[str, Setup]  # key -> set-up; a grid may name one set-up twice
     force: bool
     progress: bool
+    designs: dict[str, np.ndarray] = field(default_factory=dict)  # key -> its robustness design, made once
 
     def todo(self) -> list[str]:
         return [k for k in self.setups if self.force or not store.is_complete(self.results_dir, k)]
 
-    def design(self, setup: Setup) -> np.ndarray:
-        o = self.opts
-        return robustness_design(o.robustness_setups, o.robustness_seed, setup.plant, o.perturbation)
-
-    def calls(self, k: str) -> list[tuple]:
-        """What a pool computes for one set-up: its sessions in order, then (not for QL) its tutor alone, so that
-        the process that writes the store never loads the compiled kernel."""
-        setup = self.setups[k][0]
-        design = self.design(setup)
-        out = [(run_session, setup, self.opts.seed, s, design) for s in range(self.opts.sessions)]
-        return out + ([(tutor_alone, setup, design)] if setup.agent != "ql" else [])
+    def design(self, k: str) -> np.ndarray:
+        if k not in self.designs:
+            o, plant = self.opts, self.setups[k].plant
+            self.designs[k] = robustness_design(o.robustness_setups, o.robustness_seed, plant, o.perturbation)
+        return self.designs[k]
 
     def queue(self, pool, keys: list[str]) -> None:
-        """Queue these set-ups' calls in a SessionPool (all at once: no core waits between set-ups)."""
+        """Queue in a SessionPool what these set-ups need, unless queued already (by the launcher): each one's
+        sessions in order, then (not for QL) its tutor alone, so that the process that writes the store never
+        loads the compiled kernel. All at once: no core waits between set-ups."""
         for k in keys:
-            pool.submit(self.results_dir, k, self.calls(k))
+            if not pool.queued(self.results_dir, k):
+                setup, design = self.setups[k], self.design(k)
+                calls = [(run_session, setup, self.opts.seed, s, design) for s in range(self.opts.sessions)]
+                pool.submit(self.results_dir, k, calls + ([(tutor_alone, setup, design)]
+                                                          if setup.agent != "ql" else []))
 
 
 def plan(cfg, overrides: list[str] | None = None) -> Plan:
@@ -228,7 +230,7 @@ def plan(cfg, overrides: list[str] | None = None) -> Plan:
     results_dir = store.prepare(c0["results_dir"])
     keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
     force = bool(c0.get("force", False))
-    p = Plan(opts, results_dir, {k: (s, c) for k, s, c in zip(keys, setups, configs)}, force,
+    p = Plan(opts, results_dir, dict(zip(keys, setups)), force,
              bool(c0.get("progress", True)))
     for k in p.setups:
         store.check_slot(results_dir, k, force)
@@ -248,26 +250,16 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     in_pool = shared is not None or (workers > 1 and opts.sessions * len(todo) > 1)
     if todo and not in_pool:  # the compiled kernel (numba) loads before the lock is taken, only if it runs here
         from . import kernel  # noqa: F401
-    with store.locked(results_dir, todo):
+    with store.locked(results_dir, todo), contextlib.ExitStack() as stack:
         # another job may have completed some of them while this one waited for the lock
         todo = p.todo()
         sessions = shared
         if sessions is None and in_pool and todo:
-            sessions = pool.SessionPool(min(workers, opts.sessions * len(todo)))
-        try:
-            if sessions is not None:
-                p.queue(sessions, todo)
-            for k in todo:
-                setup, _ = p.setups[k]
-                # config.yaml holds the set-up's identity: the same bytes whichever job computes it
-                ident = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
-                _run_setup(results_dir, k, setup, ident, p, workers, sessions, job)
-        except BaseException:
-            if sessions is not None and sessions is not shared:
-                sessions.close(interrupted=True)
-            raise
-        if sessions is not None and sessions is not shared:
-            sessions.close()
+            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo))))
+        if sessions is not None:
+            p.queue(sessions, todo)
+        for k in todo:
+            _run_setup(p, k, workers, sessions, job)
     dirs = [results_dir / k for k in p.setups]
     for d in dirs:
         origin = "computed" if d.name in todo else "stored  "
@@ -278,14 +270,14 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     return dirs
 
 
-def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int, sessions, job: int | None) -> Path:
+def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path:
     """One set-up: its sessions (inline, or from the SessionPool that has them queued), then its store folder."""
-    opts = p.opts
+    opts, setup = p.opts, p.setups[k]
     start = time.time()
     log.info("computing %s (%s reward): %d session(s) x %d episodes x %d steps, %d robustness set-ups, %d worker(s)",
              setup.label, setup.reward.name, opts.sessions, setup.episodes, setup.steps, opts.robustness_setups,
              min(workers, opts.sessions))
-    design = p.design(setup)
+    design = p.design(k)
     # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
     position = None if job is None else job % (os.cpu_count() or 1)
     bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
@@ -298,7 +290,7 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
     else:
         outs = []
-        futures = sessions.take(results_dir, k, p.calls(k))
+        futures = sessions.take(p.results_dir, k)
         for future in futures[:opts.sessions]:
             outs.append(future.result())
             bar.update(setup.episodes)
@@ -306,7 +298,9 @@ def _run_setup(results_dir, k, setup: Setup, config: dict, p: Plan, workers: int
     bar.close()
     meta = meta_for(setup, k, opts, outs, start, workers)
     q = np.stack([o.q for o in outs])
-    path = store.write_setup(results_dir, k, config, tables(setup, outs, design, tutor), q, meta)
+    # config.yaml holds the set-up's identity: the same bytes whichever job computes it
+    config = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
+    path = store.write_setup(p.results_dir, k, config, tables(setup, outs, design, tutor), q, meta)
     log.info("wrote %s in %.2f s", path, time.time() - start)
     return path
 

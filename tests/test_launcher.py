@@ -89,10 +89,13 @@ def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):
     pool = SessionPool(2)
     empty = np.empty((0, 4))
     pool.submit(tmp_path, "good", [(run_session, good, 0, s, empty) for s in range(2)])
-    (future,) = pool.take(tmp_path, "bad", [(run_session, bad, 0, 0, empty)])
+    pool.submit(tmp_path, "bad", [(run_session, bad, 0, 0, empty)])
+    assert pool.queued(tmp_path, "good") and pool.queued(tmp_path, "bad")
+    (future,) = pool.take(tmp_path, "bad")
     with pytest.raises(NonFiniteError, match=r"QL \(distance\), session 0: episode 1 has J = nan"):
         future.result()
-    assert [f.result().session for f in pool.take(tmp_path, "good", [])] == [0, 1]  # queued before: taken as is
+    assert [f.result().session for f in pool.take(tmp_path, "good")] == [0, 1]  # the pool still works
+    assert not pool.queued(tmp_path, "good")
     pool.close()
 
 
