@@ -87,10 +87,6 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
                          time.perf_counter() - start)
 
 
-def _nullable(values: np.ndarray, missing: np.ndarray, type_) -> pa.Array:
-    return pa.array(values, mask=missing, type=type_)
-
-
 def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
     """How good the tutor is alone, from the nominal start and every design row (evaluation.tutor_competence)."""
     return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))
@@ -102,31 +98,31 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
     e, s = setup.episodes, len(outs)
     session = np.repeat(np.arange(s, dtype=np.int32), e)
     settle = np.concatenate([o.settling for o in outs])
-    episodes = pa.table({
-        "agent": pa.array([setup.agent] * (e * s), pa.string()),
-        "reward": pa.array([setup.reward.name] * (e * s), pa.string()),
+    episodes = store.table({
+        "agent": [setup.agent] * (e * s), "reward": [setup.reward.name] * (e * s),
         "omega": np.full(e * s, setup.effective_omega), "beta": np.full(e * s, setup.beta),
         "session": session, "episode": np.tile(np.arange(1, e + 1, dtype=np.int32), s),
         "J": np.concatenate([o.j for o in outs]),
         "tutor_fraction": np.concatenate([o.tutor_fraction for o in outs]),
         "goal": np.concatenate([o.goal for o in outs]),
-        "settling_step": _nullable(settle.astype(np.int32), settle < 0, pa.int32()),
+        "settling_step": store.column(settle.astype(np.int32), missing=settle < 0),
     })
     rows = np.vstack([nominal_setup(setup), design])
     ids = ["nominal"] + [str(i) for i in range(len(design))]
     n = len(rows)
     k_g = np.concatenate([o.control[0] for o in outs])
     names = setup.plant.design_names  # the pendulum's m, l, theta0, theta_dot0
-    control = pa.table({
+    control = store.table({
         "session": np.repeat(np.arange(s, dtype=np.int32), n),
-        "setup": pa.array(ids * s, pa.string()),
+        "setup": ids * s,
         **{name: np.tile(rows[:, i], s) for i, name in enumerate(names)},
-        "k_g": _nullable(k_g.astype(np.int32), k_g < 0, pa.int32()),
-        "e_g_over_xmax": _nullable(np.concatenate([o.control[1] for o in outs]), k_g < 0, pa.float64()),
+        "k_g": store.column(k_g.astype(np.int32), missing=k_g < 0),
+        "e_g_over_xmax": store.column(np.concatenate([o.control[1] for o in outs]).astype(np.float64),
+                                      missing=k_g < 0),
         "goal": np.concatenate([o.control[2] for o in outs]),
     })
     t = setup.steps + 1
-    trajectories = pa.table({
+    trajectories = store.table({
         "session": np.repeat(np.arange(s, dtype=np.int32), t),
         "k": np.tile(np.arange(t, dtype=np.int32), s),
         **{name: np.concatenate([o.trajectory[:, i] for o in outs])
@@ -135,10 +131,11 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
     out = {"episodes": episodes, "control": control, "trajectories": trajectories}
     if setup.agent != "ql":  # how good the tutor is alone: once per set-up (it has no session)
         tk, te, tg = tutor if tutor is not None else tutor_alone(setup, design)
-        out["tutor"] = pa.table({
-            "setup": pa.array(ids, pa.string()), **{name: rows[:, i] for i, name in enumerate(names)},
-            "k_g": _nullable(tk.astype(np.int32), tk < 0, pa.int32()),
-            "e_g_over_xmax": _nullable(te, tk < 0, pa.float64()), "goal": tg})
+        out["tutor"] = store.table({
+            "setup": ids, **{name: rows[:, i] for i, name in enumerate(names)},
+            "k_g": store.column(tk.astype(np.int32), missing=tk < 0),
+            "e_g_over_xmax": store.column(np.asarray(te, np.float64), missing=tk < 0),
+            "goal": tg})
     return out
 
 
@@ -167,8 +164,8 @@ def _versions() -> dict:
 
 def summary_line(setup_dir: Path) -> str:
     """E_t, J_avg and censored sessions of a stored set-up, read back from the store."""
-    ep = store.read_table(setup_dir, "episodes", ["session", "J", "goal"])  # numpy: pandas costs a command ~0.5 s
-    session, j_all, goal = (ep.column(c).to_numpy() for c in ("session", "J", "goal"))
+    ep = store.read_columns(setup_dir, "episodes", ["session", "J", "goal"])  # no pandas (store.column)
+    session, j_all, goal = ep["session"], ep["J"], ep["goal"]
     rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in np.unique(session)]
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])

@@ -199,6 +199,68 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
     return final
 
 
+# ---- Arrow columns to and from numpy, without pandas ---------------------------------------------------
+# pyarrow imports pandas (~0.4 s, a fifth of a small command) the first time it converts numpy data (pa.array,
+# to_numpy) or reads through its dataset module (pq.read_table). Writing a set-up and printing its summary need
+# pandas nowhere, so the store builds and reads the columns of its tables from their Arrow buffers: the same
+# arrays, so the same Parquet bytes.
+def column(values, missing: np.ndarray | None = None) -> pa.Array:
+    """A numeric or boolean numpy array as an Arrow array; missing: True where the entry is null."""
+    v = np.ascontiguousarray(values)
+    if v.dtype == np.bool_:
+        type_, data = pa.bool_(), np.packbits(v, bitorder="little")
+    else:
+        type_, data = pa.from_numpy_dtype(v.dtype), v
+    validity, nulls = None, 0
+    if missing is not None and missing.any():
+        validity, nulls = pa.py_buffer(np.packbits(~missing, bitorder="little")), int(missing.sum())
+    return pa.Array.from_buffers(type_, len(v), [validity, pa.py_buffer(data)], null_count=nulls)
+
+
+def strings(values: list[str]) -> pa.Array:
+    """A list of str as an Arrow string array."""
+    encoded = [s.encode() for s in values]
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
+    np.cumsum([len(b) for b in encoded], out=offsets[1:])
+    return pa.Array.from_buffers(pa.string(), len(encoded), [None, pa.py_buffer(offsets),
+                                                              pa.py_buffer(b"".join(encoded))])
+
+
+def table(columns: dict) -> pa.Table:
+    """A table of named columns: Arrow arrays, lists of str, or numpy arrays (no nulls)."""
+    arrays = [c if isinstance(c, pa.Array) else strings(c) if isinstance(c, list) else column(c)
+              for c in columns.values()]
+    return pa.Table.from_arrays(arrays, names=list(columns))
+
+
+_NUMPY = {pa.int32(): np.int32, pa.int64(): np.int64, pa.float64(): np.float64}
+
+
+def read_columns(setup_dir: Path, name: str, columns: list[str]) -> dict[str, np.ndarray]:
+    """Numeric or boolean columns without nulls of a stored table, as numpy arrays (see column())."""
+    path = Path(setup_dir) / f"{name}.parquet"
+    if not path.is_file():
+        raise StoreError(path, "missing; delete the set-up folder or rerun with force=true")
+    try:
+        t = pq.ParquetFile(path).read(columns=columns)
+    except (pa.ArrowException, OSError) as err:
+        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); "
+                               "delete the set-up folder or rerun with force=true") from None
+    out = {}
+    for c in columns:
+        a = t.column(c).combine_chunks()
+        if a.null_count or (a.type != pa.bool_() and a.type not in _NUMPY):
+            raise StoreError(path, f"column {c} is {a.type} with {a.null_count} null(s), not the store's; "
+                                   "delete the set-up folder or rerun with force=true")
+        data = a.buffers()[1]
+        if a.type == pa.bool_():
+            bits = np.unpackbits(np.frombuffer(data, np.uint8), bitorder="little")
+            out[c] = bits[a.offset:a.offset + len(a)].astype(bool)
+        else:
+            out[c] = np.frombuffer(data, _NUMPY[a.type])[a.offset:a.offset + len(a)].copy()
+    return out
+
+
 def read_table(setup_dir: Path, name: str, columns=None) -> pa.Table:
     path = Path(setup_dir) / f"{name}.parquet"
     if not path.is_file():

@@ -277,3 +277,58 @@ def test_stale_folders_of_dead_processes_are_tidied(smoke_store, tmp_path):
     st.prepare(store)
     assert {p.name for p in store.iterdir() if not p.name.startswith(".")} == before
     assert sorted(p.name for p in store.glob(".tmp-*")) == [alive.name] and not list(store.glob(".old-*"))
+
+
+def test_store_columns_are_pyarrows_own_and_read_back(tmp_path):
+    """The store builds its columns from their buffers (no pandas): the arrays pyarrow's own pa.array gives,
+    nulls, booleans and strings included, and read_columns returns the numpy arrays written."""
+    import pyarrow as pa
+
+    from ctrl_exp import store
+
+    rng = np.random.default_rng(3)
+    ints = rng.integers(-5, 5, 37).astype(np.int32)
+    floats = np.append(rng.standard_normal(36), np.nan)
+    flags = rng.random(37) < 0.4
+    strided = rng.standard_normal((37, 3))[:, 1]  # a column of a design: not contiguous
+    missing = ints < 0
+    cases = [(store.column(ints), pa.array(ints)), (store.column(floats), pa.array(floats)),
+             (store.column(flags), pa.array(flags)), (store.column(strided), pa.array(np.array(strided))),
+             (store.column(ints, missing=missing), pa.array(ints, mask=missing, type=pa.int32())),
+             (store.column(floats, missing=missing), pa.array(floats, mask=missing, type=pa.float64())),
+             (store.strings(["ql", "pctql", "", "ω=0.1"]), pa.array(["ql", "pctql", "", "ω=0.1"], pa.string()))]
+
+    def same(a, b):  # Arrow's equals says NaN != NaN
+        a.validate(full=True)
+        values = [x.drop_null().to_numpy(zero_copy_only=False) for x in (a, b)]
+        return (a.type == b.type and a.is_null().to_pylist() == b.is_null().to_pylist()
+                and np.array_equal(*values, equal_nan=values[0].dtype.kind == "f"))
+
+    for ours, theirs in cases:
+        assert same(ours, theirs), (ours, theirs)
+    table = store.table({"i": ints, "f": floats, "b": flags, "s": ["x"] * 37, "n": store.column(ints, missing)})
+    ref = pa.table({"i": ints, "f": floats, "b": flags, "s": pa.array(["x"] * 37, pa.string()),
+                    "n": pa.array(ints, mask=missing, type=pa.int32())})
+    assert table.schema == ref.schema and all(same(table[c].chunk(0), ref[c].chunk(0)) for c in table.column_names)
+    for name, t in (("ours", table), ("ref", ref)):
+        pq.write_table(t, tmp_path / f"{name}.parquet", compression="zstd")
+    assert (tmp_path / "ours.parquet").read_bytes() == (tmp_path / "ref.parquet").read_bytes()
+    back = store.read_columns(tmp_path, "ours", ["i", "f", "b"])
+    assert back["i"].dtype == np.int32 and np.array_equal(back["i"], ints)
+    assert np.array_equal(back["f"], floats, equal_nan=True) and np.array_equal(back["b"], flags)
+    with pytest.raises(store.StoreError, match="column n is int32 with"):
+        store.read_columns(tmp_path, "ours", ["n"])
+
+
+def test_a_run_and_a_stored_rerun_never_import_pandas(tmp_path):
+    """pandas costs a small command ~0.4 s: writing a set-up and printing its summary must not need it."""
+    probe = ("import atexit, runpy, sys\n"
+             "atexit.register(lambda: print('pandas imported:', 'pandas' in sys.modules, file=sys.stderr))\n"
+             "sys.argv = ['ctrl_exp', *sys.argv[1:]]\n"
+             "runpy.run_module('ctrl_exp', run_name='__main__')\n")
+    args = ["agent=ctql", *TINY, "jobs=1", f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h"]
+    for expected in ("computed", "stored"):
+        res = subprocess.run([sys.executable, "-c", probe, *args], cwd=tmp_path, capture_output=True, text=True,
+                             timeout=240)
+        assert res.returncode == 0, res.stderr[-2000:]
+        assert res.stdout.startswith(expected) and "pandas imported: False" in res.stderr, res.stderr[-2000:]
