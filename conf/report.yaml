@@ -9,6 +9,8 @@ name: null       # null = the results folder's name
 select: null     # null = every set-up; else glob patterns on set-up folder names, e.g. [ql-*, pctql-gym-*]
 title: null
 curves: null     # null = every set-up in the learning-curve figures; else glob patterns, e.g. [ql-*, ctql-*, pctql-*-w0.01-*]
+figures: null    # null = every figure; else a list among [tutor_effects, tutor_study, curves, tutor_used, learning,
+                 # control, robustness, trajectories] ([] = none: the tables alone, a build in a fraction of the time)
 
 hydra:
   run:

@@ -108,8 +108,8 @@ def learned(tmp_path_factory):
 
 
 def test_exports_are_the_report_s_numbers_and_the_same_bytes_twice(learned, tmp_path):
-    page = report.build(learned, tmp_path / "a", name="r")
-    report.build(learned, tmp_path / "b", name="r")
+    page = report.build(learned, tmp_path / "a", name="r", figures=[])  # the exports do not depend on them
+    report.build(learned, tmp_path / "b", name="r", figures=[])
     files = exports.paths(tmp_path / "a", "r")
     assert [f.name for f in files] == ["r.metrics.json", "r.curves.csv", "r.setups.csv"]
     for f in files:
@@ -190,10 +190,36 @@ def _scratch_params(path: Path) -> None:
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 
 
+def _warm_kernel_cache() -> None:
+    """Compile (or load) the kernel's functions the smoke pipeline calls, in this process: numba caches them
+    beside ctrl_exp/kernel.py, whence _copy_kernel_cache takes them."""
+    from ctrl_exp.agents import Reward, Setup
+    from ctrl_exp.evaluation import robustness_design
+    from ctrl_exp.runner import run_session, tutor_alone
+
+    setup = Setup(agent="pctql", reward=Reward("distance"), omega=0.01, episodes=2, steps=5, n_minus=1)
+    design = robustness_design(2, 2022, setup.plant)
+    run_session(setup, 0, 0, design)
+    tutor_alone(setup, design)
+
+
+def _copy_kernel_cache(source: Path, repo: Path) -> None:
+    """numba's cached kernel into a scratch copy, to save its compile time (a minute here) in every process of
+    its pipeline: the cache is outside what DVC hashes (.dvcignore), and numba takes it when kernel.py has the
+    modification time and size it was compiled from."""
+    cache = source / "ctrl_exp" / "__pycache__"
+    (repo / "ctrl_exp" / "__pycache__").mkdir(exist_ok=True)
+    for f in [*cache.glob("kernel.*.nbi"), *cache.glob("kernel.*.nbc")]:
+        shutil.copy2(f, repo / "ctrl_exp" / "__pycache__" / f.name)
+    st = (source / "ctrl_exp" / "kernel.py").stat()
+    os.utime(repo / "ctrl_exp" / "kernel.py", ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
 @pytest.fixture(scope="module")
 def pipeline_repo(tmp_path_factory):
-    """A copy of the repository's files in a new git repo, tiny sizes in params.yaml, `dvc repro report@smoke`
-    run once and its dvc.lock, metrics and plots committed, as a maintainer commits them."""
+    """A copy of the repository's files in a new git repo, tiny sizes in params.yaml, no figures in its reports
+    (conf/report.yaml), numba's compiled kernel copied in, `dvc repro report@smoke` run once and its dvc.lock,
+    metrics and plots committed, as a maintainer commits them."""
     repo = tmp_path_factory.mktemp("dvc") / "repo"
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
                            text=True, check=True).stdout.split()
@@ -202,8 +228,13 @@ def pipeline_repo(tmp_path_factory):
             (repo / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / f, repo / f)
     _scratch_params(repo / "params.yaml")
+    report_conf = repo / "conf" / "report.yaml"  # its reports without figures: DVC's part is what is tested here
+    assert "\nfigures: null " in report_conf.read_text()
+    report_conf.write_text(report_conf.read_text().replace("\nfigures: null ", "\nfigures: [] "))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "copy"]):
         _ok(cmd, repo)
+    _warm_kernel_cache()
+    _copy_kernel_cache(ROOT, repo)
     assert (repo / ".dvc" / "config").is_file()  # committed, so dvc works in a fresh clone
     first = _ok(["dvc", "repro", "report@smoke"], repo)
     assert "episodes=200 steps=100 metrics.n_minus=50 robustness.setups=5  (from params.yaml)" in first.stderr
@@ -258,13 +289,7 @@ def test_a_fresh_clone_s_repro_leaves_git_clean(pipeline_repo, tmp_path):
     dvc.lock, the metrics and the plots it rewrites are the committed ones."""
     clone = tmp_path / "clone"
     _ok(["git", "clone", "-q", str(pipeline_repo), str(clone)], tmp_path)
-    # numba's compiled kernel only, to save its compile time (the cache is outside what DVC hashes, .dvcignore)
-    cache = pipeline_repo / "ctrl_exp" / "__pycache__"
-    (clone / "ctrl_exp" / "__pycache__").mkdir(exist_ok=True)
-    for f in [*cache.glob("kernel.*.nbi"), *cache.glob("kernel.*.nbc")]:
-        shutil.copy2(f, clone / "ctrl_exp" / "__pycache__" / f.name)
-    st = (pipeline_repo / "ctrl_exp" / "kernel.py").stat()
-    os.utime(clone / "ctrl_exp" / "kernel.py", ns=(st.st_atime_ns, st.st_mtime_ns))
+    _copy_kernel_cache(pipeline_repo, clone)
     res = _ok(["dvc", "repro", "report@smoke"], clone)
     assert "Running stage 'sweep@smoke'" in res.stdout and "Running stage 'report@smoke'" in res.stdout
     assert _ok(["git", "status", "--porcelain"], clone).stdout == ""

@@ -104,7 +104,7 @@ def test_single_session_no_invented_p(tmp_path):
     j = np.ones((1, E))
     store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, j, j > 0),
                                                  ("pctql", "distance", 0.01, j * 2, j > 0)])
-    report.build(store, tmp_path / "reports", name="one")
+    report.build(store, tmp_path / "reports", name="one", figures=[])
     summary = pd.read_csv(tmp_path / "reports" / "one" / "summary.csv")
     r = _row(summary, "pCTQL ω=0.01", "J_avg")
     assert np.isnan(r.p_welch) and "single session" in r.note and "fewer than 2 sessions" in r.comparison
@@ -136,7 +136,7 @@ def test_report_from_smoke_store_matches_scipy(tmp_path):
 def test_index_lists_every_report(synthetic, tmp_path):
     store = synthetic[0]
     for name in ("first", "second"):
-        report.build(store, tmp_path, name=name, select=["ql-*", "pctql-distance-*"])
+        report.build(store, tmp_path, name=name, select=["ql-*", "pctql-distance-*"], figures=[])
     index = (tmp_path / "index.html").read_text()
     assert 'href="first.html"' in index and 'href="second.html"' in index
     info = json.loads((tmp_path / "first" / "report.json").read_text())
@@ -145,11 +145,11 @@ def test_index_lists_every_report(synthetic, tmp_path):
 
 def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     store = synthetic[0]
-    full = report.build(store, tmp_path, name="all").read_text()
-    few = report.build(store, tmp_path, name="few", curves=["ql-*"]).read_text()
+    full = report.build(store, tmp_path, name="all", figures=["curves", "learning"]).read_text()
+    few = report.build(store, tmp_path, name="few", curves=["ql-*"], figures=["curves", "learning"]).read_text()
     img = re.compile(r'<img alt="Cumulative reward per episode J_e" src="([^"]+)"')
     assert img.search(few).group(1) != img.search(full).group(1)  # a different figure ...
-    assert few.count("<img ") == full.count("<img ")  # ... and every other figure still there
+    assert few.count("<img ") == full.count("<img ") == 2  # ... and the other figure still there
     with pytest.raises(report.ConfigError, match="^curves="):
         report.build(store, tmp_path, name="none", curves=["nothing-*"])
 
@@ -159,6 +159,7 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     (["select=[nothing-*]"], "error: select=['nothing-*'] is not allowed"),
     (["name=../evil"], "error: name='../evil' is not allowed"),
     (["bogus=1"], "error: Could not override 'bogus'"),
+    (["figures=[curves,bogus]"], "error: figures=['curves', 'bogus'] is not allowed: expected null (every figure)"),
 ])
 def test_report_bad_input(synthetic, args, message, tmp_path):
     store = synthetic[0]
@@ -206,7 +207,7 @@ def test_baseline_must_share_the_configuration(tmp_path):
     other = np.ones((3, 30)) * 5 + np.arange(3)[:, None]
     store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, ql, ql > 0),
                                                  ("pctql", "distance", 0.01, other, other > 0)])
-    report.build(store, tmp_path / "reports", name="mixed")
+    report.build(store, tmp_path / "reports", name="mixed", figures=[])
     summary = pd.read_csv(tmp_path / "reports" / "mixed" / "summary.csv")
     r = _row(summary, "pCTQL ω=0.01", "J_avg")
     assert np.isnan(r.p_welch) and "otherwise the same configuration" in r.comparison
@@ -221,3 +222,25 @@ def test_report_on_a_corrupt_store_is_one_line(synthetic, tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert res.stderr.startswith("error: results store: ") and "control.parquet" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthetic, tmp_path):
+    store, page, _, _ = synthetic
+    every = page.read_text()
+    captions = re.findall(r'<img alt="([^"]+)"', every)
+    assert "Not drawn" not in every and len(captions) >= 6
+    none = report.build(store, tmp_path, name="none", figures=[]).read_text()
+    assert "<img " not in none
+    assert f"Not drawn (the report's figures option): {', '.join(report.FIGURE_NAMES)}." in none
+    two = report.build(store, tmp_path, name="two", figures=["trajectories", "curves"]).read_text()
+    assert re.findall(r'<img alt="([^"]+)"', two) == ["Cumulative reward per episode J_e", "Nominal trajectories"]
+    left = [n for n in report.FIGURE_NAMES if n not in ("curves", "trajectories")]
+    assert f"Not drawn (the report's figures option): {', '.join(left)}." in two
+    # the tables and the tests are the full report's
+    for stem in ("summary", "session_metrics", "claims"):
+        assert (tmp_path / "two" / f"{stem}.csv").read_bytes() == \
+            (page.parent / "synthetic" / f"{stem}.csv").read_bytes(), stem
+    img = re.compile(r'<img alt="Nominal trajectories" src="([^"]+)"')
+    assert img.search(two).group(1) == img.search(every).group(1)  # the same figure, bit for bit
+    with pytest.raises(report.ConfigError, match=r"^figures=\['learn'\] is not allowed"):
+        report.build(store, tmp_path, name="bad", figures=["learn"])

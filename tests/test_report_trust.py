@@ -70,7 +70,7 @@ def test_skipped_entries_are_listed(mixed, tmp_path, caplog):
     (store / "half-done").mkdir()
     (store / "notes.txt").write_text("mine")
     with caplog.at_level(logging.WARNING, logger="ctrl_exp.report"):
-        _, html = _build(store, tmp_path / "r")
+        _, html = _build(store, tmp_path / "r", figures=[])
     top = html.split('<h2 id="glossary">')[0]
     assert "Skipped store entry half-done: no meta.json" in top and "Skipped store entry notes.txt: a file" in top
     warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING and r.name == "ctrl_exp.report"]
@@ -124,18 +124,19 @@ def test_page_defines_its_metrics_and_uses_the_runs_values(mixed_page):
     assert "1000 Latin-hypercube" not in html and "Definition learning_metrics" not in html
 
 
-def test_same_store_same_bytes_and_stale_temporaries_removed(mixed, tmp_path):
-    a, _ = _build(mixed, tmp_path / "a")
-    b, _ = _build(mixed, tmp_path / "b")
+def test_same_store_same_bytes_and_stale_temporaries_removed(mixed, mixed_page, tmp_path):
+    """A second build (into a folder a killed build left a temporary in) gives the first one's bytes."""
+    a = mixed_page[0] / "r.html"
+    folder = tmp_path / "b"
+    folder.mkdir()
+    stale = folder / f".r.html.{subprocess_pid()}.tmp"  # a dead process's
+    stale.write_text("half")
+    alive = folder / f".r.html.{os.getppid()}.tmp"  # a live process (not this one)
+    alive.write_text("being written")
+    b, _ = _build(mixed, folder)
     assert a.read_bytes() == b.read_bytes()
     for name in ("summary.csv", "summary.parquet", "session_metrics.csv", "report.json"):
         assert (a.parent / "r" / name).read_bytes() == (b.parent / "r" / name).read_bytes(), name
-    dead = subprocess_pid()
-    stale = tmp_path / "a" / f".r.html.{dead}.tmp"
-    stale.write_text("half")
-    alive = tmp_path / "a" / f".r.html.{os.getppid()}.tmp"  # a live process (not this one)
-    alive.write_text("being written")
-    _build(mixed, tmp_path / "a")
     assert not stale.exists() and alive.exists()
 
 
@@ -164,7 +165,7 @@ def test_point_figure_has_units_and_fitted_axis(mixed):
 
 
 def test_claims_section_and_index_side_by_side(mixed, tmp_path):
-    page, html = _build(mixed, tmp_path, name="gym_int")
+    page, html = _build(mixed, tmp_path, name="gym_int", figures=[])
     assert '<h2 id="claims">Paper claims</h2>' in html
     assert html.index('id="claims"') < html.index('id="setups"')  # at the top
     claims = pd.read_csv(tmp_path / "gym_int" / "claims.csv", keep_default_na=False)
@@ -289,5 +290,5 @@ def test_figures_as_a_reader_sees_them(mixed):
         assert legend is not None and legend.get_bbox_to_anchor().x0 > ax.get_window_extent().x1 - 1
     assert "different lengths" in fig.axes[0].get_title()
     # the section heading is words, not a LaTeX label
-    assert all("Definition" not in caption for caption, _ in report.FIGURES)
+    assert all("Definition" not in caption for _, caption, _ in report.FIGURES)
     plt.close("all")

@@ -28,16 +28,22 @@ from .load import SetupData, load, matches, patterns, plant_of
 
 _fmt = fmt  # the name the tests and older callers use
 
-# caption, function of (shown set-ups for curves, all set-ups, summary); None: the figure does not apply
+# name (the report's figures option), caption, function of (shown set-ups for curves, all set-ups, summary,
+# tutor effects); None: the figure does not apply. In the page's order.
 FIGURES = [
-    ("Cumulative reward per episode J_e", lambda shown, s, summ: fg.curves(shown, s, "J", "J_e")),
-    ("Steps that used the control tutor",
-     lambda shown, s, summ: fg.curves(shown, s, "tutor_fraction", "tutor used [% of steps]", 100)),
-    ("Learning metrics", lambda shown, s, summ: fg.points(s, summ, ["E_t", "J_avg", "J_avg_t"])),
-    ("Control metrics, nominal set-up", lambda shown, s, summ: fg.points(s, summ, ["k_g", "e_g"])),
-    ("Control metrics over the robustness set-ups", lambda shown, s, summ: fg.robustness(s)),
-    ("Nominal trajectories", lambda shown, s, summ: fg.trajectories(s)),
+    ("tutor_effects", "What the tutor changes: each tutored set-up minus QL",
+     lambda shown, s, summ, eff: fg.effects_forest(eff) if len(eff) else None),
+    ("tutor_study", "Tutor study: what a tutor changes against how good it is alone",
+     lambda shown, s, summ, eff: fg.tutor_study(eff) if len(eff) else None),
+    ("curves", "Cumulative reward per episode J_e", lambda shown, s, summ, eff: fg.curves(shown, s, "J", "J_e")),
+    ("tutor_used", "Steps that used the control tutor",
+     lambda shown, s, summ, eff: fg.curves(shown, s, "tutor_fraction", "tutor used [% of steps]", 100)),
+    ("learning", "Learning metrics", lambda shown, s, summ, eff: fg.points(s, summ, ["E_t", "J_avg", "J_avg_t"])),
+    ("control", "Control metrics, nominal set-up", lambda shown, s, summ, eff: fg.points(s, summ, ["k_g", "e_g"])),
+    ("robustness", "Control metrics over the robustness set-ups", lambda shown, s, summ, eff: fg.robustness(s)),
+    ("trajectories", "Nominal trajectories", lambda shown, s, summ, eff: fg.trajectories(s)),
 ]
+FIGURE_NAMES = [f[0] for f in FIGURES]
 
 
 def _plants(setups) -> list[str]:
@@ -134,9 +140,11 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
 
 
 def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None,
-          curves=None) -> Path:
+          curves=None, figures=None) -> Path:
     """curves: glob patterns on set-up folder names for the learning-curve figures (None: every set-up;
-    the paper shows QL, CTQL and pCTQL with omega = 0.01 only, for readability)."""
+    the paper shows QL, CTQL and pCTQL with omega = 0.01 only, for readability). figures: the names of the
+    figures to draw (FIGURE_NAMES; None: every one): drawing is most of a build's time, and the page says
+    which were left out."""
     import matplotlib
     matplotlib.use("Agg")  # files only: no display needed, none looked for
     results_dir, report_dir = Path(results_dir), Path(report_dir)
@@ -152,6 +160,9 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         check(value is None or isinstance(value, str) or (isinstance(value, list)
                                                           and all(isinstance(v, str) for v in value)),
               key, value, "null, a glob pattern or a list of glob patterns")
+    check(figures is None or (isinstance(figures, list) and set(figures) <= set(FIGURE_NAMES)), "figures", figures,
+          f"null (every figure) or a list of names among {FIGURE_NAMES}")
+    drawn = FIGURE_NAMES if figures is None else [n for n in FIGURE_NAMES if n in figures]
     setups, skipped = load(results_dir, select)
     for entry, why in skipped:
         logging.getLogger(__name__).warning("skipped %s: %s", results_dir / entry, why)
@@ -164,13 +175,9 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     claims, claims_frame = claim_tables(setups, per_session)
     competence = tutor_competence(setups)
     effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
-    figures = [(caption, src) for caption, f in FIGURES if (src := f(shown, setups, summary)) is not None]
-    study = fg.tutor_study(effects) if len(effects) else None
-    if study:
-        figures.insert(0, ("Tutor study: what a tutor changes against how good it is alone", study))
-    forest = fg.effects_forest(effects) if len(effects) else None
-    if forest:
-        figures.insert(0, ("What the tutor changes: each tutored set-up minus QL", forest))
+    pictures = [(caption, src) for n, caption, f in FIGURES
+                if n in drawn and (src := f(shown, setups, summary, effects)) is not None]
+    left_out = [n for n in FIGURE_NAMES if n not in drawn]
     headline = []
     for reward in fg.rewards(setups):
         part = summary[summary.reward == reward]
@@ -195,7 +202,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, competence=competence.to_dict("records"),
-        effects=effects.to_dict("records"), figures=figures, censored=censored, alpha=stats.ALPHA,
+        effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
         n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],
         # the package version, not the git commit: a commit cannot name itself in the store it hashes (DVC)
@@ -234,7 +241,7 @@ def main():
             check(isinstance(c.get("report_dir"), str) and c["report_dir"] != "", "report_dir",
                   c.get("report_dir"), "a folder for the reports")
             page = build(c["results_dir"], c["report_dir"], c.get("name"), c.get("select"), c.get("title"),
-                         c.get("curves"))
+                         c.get("curves"), c.get("figures"))
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None

@@ -1,6 +1,7 @@
 """The report's figures: set-ups and tidy frames in, a PNG (as a data URL) out.
 
-A new figure is one function here and one line in ``FIGURES`` (ctrl_exp/report_pkg/__init__.py).
+A new figure is one function here and one line in ``FIGURES`` (ctrl_exp/report/__init__.py), under the name
+the report's ``figures`` option knows it by.
 """
 
 from __future__ import annotations
