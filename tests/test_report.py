@@ -232,15 +232,16 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
     none = report.build(store, tmp_path, name="none", figures=[]).read_text()
     assert "<img " not in none
     assert f"Not drawn (the report's figures option): {', '.join(report.FIGURE_NAMES)}." in none
-    two = report.build(store, tmp_path, name="two", figures=["trajectories", "curves"]).read_text()
-    assert re.findall(r'<img alt="([^"]+)"', two) == ["Cumulative reward per episode J_e", "Nominal trajectories"]
-    left = [n for n in report.FIGURE_NAMES if n not in ("curves", "trajectories")]
+    two = report.build(store, tmp_path, name="two", figures=["tutor_used", "curves"]).read_text()
+    assert re.findall(r'<img alt="([^"]+)"', two) == ["Cumulative reward per episode J_e",
+                                                      "Steps that used the control tutor"]  # the page's order
+    left = [n for n in report.FIGURE_NAMES if n not in ("curves", "tutor_used")]
     assert f"Not drawn (the report's figures option): {', '.join(left)}." in two
     # the tables and the tests are the full report's
     for stem in ("summary", "session_metrics", "claims"):
         assert (tmp_path / "two" / f"{stem}.csv").read_bytes() == \
             (page.parent / "synthetic" / f"{stem}.csv").read_bytes(), stem
-    img = re.compile(r'<img alt="Nominal trajectories" src="([^"]+)"')
+    img = re.compile(r'<img alt="Steps that used the control tutor" src="([^"]+)"')
     assert img.search(two).group(1) == img.search(every).group(1)  # the same figure, bit for bit
     with pytest.raises(report.ConfigError, match=r"^figures=\['learn'\] is not allowed"):
         report.build(store, tmp_path, name="bad", figures=["learn"])

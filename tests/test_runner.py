@@ -326,7 +326,8 @@ def test_a_run_and_a_stored_rerun_never_import_pandas(tmp_path):
              "atexit.register(lambda: print('pandas imported:', 'pandas' in sys.modules, file=sys.stderr))\n"
              "sys.argv = ['ctrl_exp', *sys.argv[1:]]\n"
              "runpy.run_module('ctrl_exp', run_name='__main__')\n")
-    args = ["agent=ctql", *TINY, "jobs=1", f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h"]
+    args = ["agent=ctql", "sessions=1", "episodes=10", "steps=10", "metrics.n_minus=5", "robustness.setups=2",
+            "progress=false", f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h"]
     for expected in ("computed", "stored"):
         res = subprocess.run([sys.executable, "-c", probe, *args], cwd=tmp_path, capture_output=True, text=True,
                              timeout=240)

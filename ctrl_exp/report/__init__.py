@@ -23,7 +23,7 @@ from ..grid import Grid
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
-from .html import atomic_write, env, fmt, prepare_dir, write_index
+from .html import atomic_write, check_dir, env, fmt, prepare_dir, write_index
 from .load import SetupData, load, matches, patterns, plant_of
 
 _fmt = fmt  # the name the tests and older callers use
@@ -163,6 +163,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     check(figures is None or (isinstance(figures, list) and set(figures) <= set(FIGURE_NAMES)), "figures", figures,
           f"null (every figure) or a list of names among {FIGURE_NAMES}")
     drawn = FIGURE_NAMES if figures is None else [n for n in FIGURE_NAMES if n in figures]
+    check_dir(report_dir)
     setups, skipped = load(results_dir, select)
     for entry, why in skipped:
         logging.getLogger(__name__).warning("skipped %s: %s", results_dir / entry, why)

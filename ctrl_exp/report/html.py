@@ -76,9 +76,17 @@ def clean_stale(folder: Path) -> None:
             pass
 
 
-def prepare_dir(path: Path) -> Path:
+def check_dir(path: Path) -> None:
+    """That the report can be written there, creating nothing: checked before a build draws anything."""
     if path.exists() and not path.is_dir():
         raise ConfigError("report_dir", str(path), "a folder (this is a file)")
+    existing = next((p for p in (path, *path.absolute().parents) if p.exists()), None)
+    if existing is None or not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise ConfigError("report_dir", str(path), f"a writable folder ({existing} is not writable)")
+
+
+def prepare_dir(path: Path) -> Path:
+    check_dir(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
