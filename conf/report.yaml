@@ -9,8 +9,9 @@ name: null       # null = the results folder's name
 select: null     # null = every set-up; else glob patterns on set-up folder names, e.g. [ql-*, pctql-gym-*]
 title: null
 curves: null     # null = every set-up in the learning-curve figures; else glob patterns, e.g. [ql-*, ctql-*, pctql-*-w0.01-*]
-figures: null    # null = every figure; else a list among [tutor_effects, tutor_study, curves, tutor_used, learning,
-                 # control, robustness, trajectories] ([] = none: the tables alone, a build in a fraction of the time)
+figures: null    # null = every figure; else a name or a list of names among [tutor_effects, tutor_study,
+                 # curves, tutor_used, learning, control, robustness, trajectories]; [] = none: the tables alone,
+                 # in a fraction of the time (the page names the figures left out)
 
 hydra:
   run:
