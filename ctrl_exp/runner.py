@@ -164,12 +164,21 @@ def _versions() -> dict:
 
 def summary_line(setup_dir: Path) -> str:
     """E_t, J_avg and censored sessions of a stored set-up, read back from the store."""
-    ep = store.read_columns(setup_dir, "episodes", ["session", "J", "goal"])  # no pandas (store.column)
-    session, j_all, goal = ep["session"], ep["J"], ep["goal"]
-    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in np.unique(session)]
+    meta = store.read_meta(setup_dir, required=("label", "sessions", "episodes"))
+    ep = store.read_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(), "goal": pa.bool_()})
+    session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)
+    s_count, e_count = meta["sessions"], meta["episodes"]
+    # as tables() writes them: every session's episodes in order, finite returns
+    if not (isinstance(s_count, int) and isinstance(e_count, int) and s_count > 0 and e_count > 0
+            and np.array_equal(session, np.repeat(np.arange(s_count, dtype=np.int32), e_count))):
+        raise store.StoreError(Path(setup_dir) / "episodes.parquet", f"its rows are not the {s_count} x {e_count} "
+                               f"(sessions x episodes) of meta.json; {store._DAMAGED}")
+    if not np.isfinite(j_all).all():
+        raise store.StoreError(Path(setup_dir) / "episodes.parquet", f"J holds NaN or inf; {store._DAMAGED}")
+    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in range(s_count)]
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
-    label = store.read_meta(setup_dir)["label"]
+    label = meta["label"]
     done = e_t[~np.isnan(e_t)]
 
     def spread(x, digits):

@@ -234,24 +234,30 @@ def table(columns: dict) -> pa.Table:
 
 
 _NUMPY = {pa.int32(): np.int32, pa.int64(): np.int64, pa.float64(): np.float64}
+_DAMAGED = "delete the set-up folder or rerun with force=true"
 
 
-def read_columns(setup_dir: Path, name: str, columns: list[str]) -> dict[str, np.ndarray]:
-    """Numeric or boolean columns without nulls of a stored table, as numpy arrays (see column())."""
+def read_columns(setup_dir: Path, name: str, columns: dict[str, pa.DataType]) -> dict[str, np.ndarray]:
+    """Columns of a stored table as numpy arrays (see column()), each of the type the store writes and without
+    nulls; anything else is a damaged store, named in one line."""
     path = Path(setup_dir) / f"{name}.parquet"
     if not path.is_file():
-        raise StoreError(path, "missing; delete the set-up folder or rerun with force=true")
+        raise StoreError(path, ("a folder, not a file" if path.is_dir() else "missing") + f"; {_DAMAGED}")
     try:
-        t = pq.ParquetFile(path).read(columns=columns)
+        f = pq.ParquetFile(path)
+        names = f.schema_arrow.names
+        lacking = [c for c in columns if names.count(c) != 1]
+        if lacking:
+            raise StoreError(path, f"lacks the columns {lacking} (or has them twice); {_DAMAGED}")
+        t = f.read(columns=list(columns))
     except (pa.ArrowException, OSError) as err:
-        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); "
-                               "delete the set-up folder or rerun with force=true") from None
+        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); {_DAMAGED}") from None
     out = {}
-    for c in columns:
+    for c, type_ in columns.items():
         a = t.column(c).combine_chunks()
-        if a.null_count or (a.type != pa.bool_() and a.type not in _NUMPY):
-            raise StoreError(path, f"column {c} is {a.type} with {a.null_count} null(s), not the store's; "
-                                   "delete the set-up folder or rerun with force=true")
+        if a.null_count or a.type != type_:
+            raise StoreError(path, f"column {c} is {a.type} with {a.null_count} null(s), where the store writes "
+                                   f"{type_} without nulls; {_DAMAGED}")
         data = a.buffers()[1]
         if a.type == pa.bool_():
             bits = np.unpackbits(np.frombuffer(data, np.uint8), bitorder="little")

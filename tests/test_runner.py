@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -313,11 +314,50 @@ def test_store_columns_are_pyarrows_own_and_read_back(tmp_path):
     for name, t in (("ours", table), ("ref", ref)):
         pq.write_table(t, tmp_path / f"{name}.parquet", compression="zstd")
     assert (tmp_path / "ours.parquet").read_bytes() == (tmp_path / "ref.parquet").read_bytes()
-    back = store.read_columns(tmp_path, "ours", ["i", "f", "b"])
+    back = store.read_columns(tmp_path, "ours", {"i": pa.int32(), "f": pa.float64(), "b": pa.bool_()})
     assert back["i"].dtype == np.int32 and np.array_equal(back["i"], ints)
     assert np.array_equal(back["f"], floats, equal_nan=True) and np.array_equal(back["b"], flags)
-    with pytest.raises(store.StoreError, match="column n is int32 with"):
-        store.read_columns(tmp_path, "ours", ["n"])
+    with pytest.raises(store.StoreError, match=f"column n is int32 with {int(missing.sum())} null"):
+        store.read_columns(tmp_path, "ours", {"n": pa.int32()})
+    with pytest.raises(store.StoreError, match="column i is int32 with 0 null.*where the store writes double"):
+        store.read_columns(tmp_path, "ours", {"i": pa.float64()})
+    with pytest.raises(store.StoreError, match=r"lacks the columns \['x'\]"):
+        store.read_columns(tmp_path, "ours", {"i": pa.int32(), "x": pa.int32()})
+
+
+def _rewrite(path, fn):
+    pq.write_table(fn(pq.read_table(path)), path)
+
+
+def _set(table, name, values):
+    import pyarrow as pa
+    return table.set_column(table.schema.get_field_index(name), name, pa.array(values))
+
+
+@pytest.mark.parametrize("damage,needle", [
+    (lambda t: t.drop(["goal"]), r"lacks the columns \['goal'\]"),
+    (lambda t: t.slice(0, 0), "its rows are not the 2 x 30"),
+    (lambda t: t.slice(0, 30), "its rows are not the 2 x 30"),
+    (lambda t: t.slice(0, 50), "its rows are not the 2 x 30"),
+    (lambda t: _set(t, "session", t.column("session").to_numpy()[::-1].copy()), "its rows are not the 2 x 30"),
+    (lambda t: _set(t, "session", t.column("session").to_numpy().astype(float)), "column session is double"),
+    (lambda t: _set(t, "goal", t.column("goal").to_numpy().astype(np.int64)), "column goal is int64"),
+    (lambda t: _set(t, "J", np.where(np.arange(60) == 7, np.nan, t.column("J").to_numpy())), "J holds NaN or inf"),
+    (lambda t: _set(t, "J", np.full(60, np.inf)), "J holds NaN or inf"),
+])
+def test_a_damaged_stored_set_up_is_never_summarised(smoke_store, tmp_path, damage, needle):
+    """The result line of a stored set-up reads its episodes back: damage there is named, never summed."""
+    from ctrl_exp import store
+    from ctrl_exp.runner import summary_line
+
+    src = next(d for d in smoke_store[0].iterdir() if d.name.startswith("ctql-"))  # TINY: 2 x 30
+    victim = tmp_path / src.name
+    shutil.copytree(src, victim)
+    assert "CTQL" in summary_line(victim)  # whole, it is summarised
+    _rewrite(victim / "episodes.parquet", damage)
+    with pytest.raises(store.StoreError, match=f"results store: .*episodes.parquet: .*{needle}"):
+        summary_line(victim)
+
 
 
 def test_a_run_and_a_stored_rerun_never_import_pandas(tmp_path):
