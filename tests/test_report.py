@@ -231,12 +231,12 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
     assert "Not drawn" not in every and len(captions) >= 6
     none = report.build(store, tmp_path, name="none", figures=[]).read_text()
     assert "<img " not in none
-    assert f"Not drawn (the report's figures option): {', '.join(report.FIGURE_NAMES)}." in none
+    assert f"Not drawn (the figures option): {', '.join(report.FIGURE_NAMES)}." in none
     two = report.build(store, tmp_path, name="two", figures=["tutor_used", "curves"]).read_text()
     assert re.findall(r'<img alt="([^"]+)"', two) == ["Cumulative reward per episode J_e",
                                                       "Steps that used the control tutor"]  # the page's order
     left = [n for n in report.FIGURE_NAMES if n not in ("curves", "tutor_used")]
-    assert f"Not drawn (the report's figures option): {', '.join(left)}." in two
+    assert f"Not drawn (the figures option): {', '.join(left)}." in two
     # the tables and the tests are the full report's
     for stem in ("summary", "session_metrics", "claims"):
         assert (tmp_path / "two" / f"{stem}.csv").read_bytes() == \
@@ -247,3 +247,13 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
     assert re.findall(r'<img alt="([^"]+)"', one) == ["Steps that used the control tutor"]
     with pytest.raises(report.ConfigError, match=r"^figures=\['learn'\] is not allowed"):
         report.build(store, tmp_path, name="bad", figures="learn")
+
+
+@pytest.mark.parametrize("arg,message", [
+    ("figures=${nope}", "error: figures: Interpolation key 'nope' not found"),
+    ("+figs=curves", "error: figs='curves' is not allowed: expected a key of the report's config"),
+])
+def test_report_config_mistakes_are_one_line(synthetic, arg, message, tmp_path):
+    res = cli([f"results_dir={synthetic[0]}", f"report_dir={tmp_path}/r", arg], cwd=tmp_path, module="ctrl_exp.report")
+    assert res.returncode == 2 and res.stderr.startswith(message), res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()

@@ -292,3 +292,37 @@ def test_figures_as_a_reader_sees_them(mixed):
     # the section heading is words, not a LaTeX label
     assert all("Definition" not in caption for _, caption, _ in report.FIGURES)
     plt.close("all")
+
+
+def test_hostile_report_arguments_are_one_line_before_anything_is_written(mixed, tmp_path):
+    """Found by a hostile-input pass: each was a traceback, a half-written report or a misleading message."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "clash").write_text("a user's file")
+    (out / "clash2.html").mkdir()
+    (tmp_path / "afile").write_text("x")
+    cases = [({"figures": [["curves"]]}, r"^figures=\[\['curves'\]\] is not allowed"),
+             ({"figures": [{"a": 1}]}, r"^figures="),
+             ({"name": "a" * 250}, r"^name='a{250}' is not allowed: .*at most 200 characters"),
+             ({"name": "clash"}, r"^name='clash' is not allowed: .*it is a file"),
+             ({"name": "clash2"}, r"^name='clash2' is not allowed: .*it is a folder"),
+             ({"report_dir": tmp_path / "afile" / "sub"}, r"^report_dir=.*afile is a file"),
+             ({"report_dir": tmp_path / ("d" * 300)}, r"^report_dir=.*a usable path \(File name too long\)"),
+             ({"report_dir": mixed}, r"^report_dir=.*a folder outside the results store"),
+             ({"report_dir": next(d for d in mixed.iterdir() if d.name.startswith("ql-"))},
+              r"^report_dir=.*a folder outside the results store")]
+    before = sorted(p.name for p in out.iterdir())
+    for kw, needle in cases:
+        kw = {"report_dir": out, "name": "r", **kw}
+        with pytest.raises(ConfigError, match=needle):
+            report.build(mixed, kw.pop("report_dir"), **kw)
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert sorted(p.name for p in mixed.iterdir() if not p.name.startswith(".")) == \
+        sorted(p.name for p in mixed.iterdir() if (p / "meta.json").is_file())  # nothing written into the store
+
+
+def test_a_figure_asked_for_that_does_not_apply_is_said(mixed, tmp_path):
+    _, html = _build(mixed, tmp_path, figures=["robustness", "learning"], curves="ql-*")
+    notices = html.split('<h2 id="figures">')[1].split("<figure>")[0]
+    assert "Asked for, but not drawn: they do not apply to these set-ups: robustness." in notices
+    assert "curves= has no effect here" in notices and html.count("<img ") == 1

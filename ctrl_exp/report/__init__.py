@@ -26,6 +26,8 @@ from .analysis import METRICS, session_metrics, summarise, tutor_competence, tut
 from .html import atomic_write, check_dir, env, fmt, prepare_dir, write_index
 from .load import SetupData, load, matches, patterns, plant_of
 
+MAX_NAME = 200  # the page's temporary file adds ~20 characters; a file name may have 255
+
 _fmt = fmt  # the name the tests and older callers use
 
 # name (the report's figures option), caption, function of (shown set-ups for curves, all set-ups, summary,
@@ -152,9 +154,9 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         name = results_dir.resolve().name
         check(bool(name) and name[0] != "." and all(ch.isalnum() or ch in "-_." for ch in name) and name != "index",
               "name", None, f"a report name: none was given and the store folder's name {name!r} cannot be one")
-    check(isinstance(name, str) and bool(name) and name[0] != "." and name != "index"
+    check(isinstance(name, str) and bool(name) and name[0] != "." and name != "index" and len(name) <= MAX_NAME
           and all(ch.isalnum() or ch in "-_." for ch in name), "name", name,
-          "letters, digits, '-', '_' or '.', not starting with '.', and not 'index'")
+          f"letters, digits, '-', '_' or '.', not starting with '.', not 'index', at most {MAX_NAME} characters")
     check(title is None or isinstance(title, str), "title", title, "null or a text")
     for key, value in (("curves", curves),):
         check(value is None or isinstance(value, str) or (isinstance(value, list)
@@ -162,10 +164,11 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
               key, value, "null, a glob pattern or a list of glob patterns")
     if isinstance(figures, str):  # one name, as curves and select take one pattern
         figures = [figures]
-    check(figures is None or (isinstance(figures, list) and set(figures) <= set(FIGURE_NAMES)), "figures", figures,
+    check(figures is None or (isinstance(figures, list) and all(isinstance(f, str) for f in figures)
+                              and set(figures) <= set(FIGURE_NAMES)), "figures", figures,
           f"null (every figure), a name or a list of names among {FIGURE_NAMES}")
     drawn = FIGURE_NAMES if figures is None else [n for n in FIGURE_NAMES if n in figures]
-    check_dir(report_dir)
+    check_dir(report_dir, name, results_dir)
     setups, skipped = load(results_dir, select)
     for entry, why in skipped:
         logging.getLogger(__name__).warning("skipped %s: %s", results_dir / entry, why)
@@ -178,9 +181,20 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     claims, claims_frame = claim_tables(setups, per_session)
     competence = tutor_competence(setups)
     effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
-    pictures = [(caption, src) for n, caption, f in FIGURES
-                if n in drawn and (src := f(shown, setups, summary, effects)) is not None]
-    left_out = [n for n in FIGURE_NAMES if n not in drawn]
+    pictures, inapplicable = [], []
+    for n, caption, f in FIGURES:
+        if n in drawn:
+            src = f(shown, setups, summary, effects)
+            pictures.append((caption, src)) if src is not None else inapplicable.append(n)
+    left_out = []  # what the figures option leaves out (the default report draws every figure that applies)
+    if figures is not None:
+        left_out = [f"Not drawn (the figures option): {', '.join(n for n in FIGURE_NAMES if n not in drawn)}."
+                    ] if len(drawn) < len(FIGURE_NAMES) else []
+        if inapplicable:
+            left_out.append(f"Asked for, but not drawn: they do not apply to these set-ups: {', '.join(inapplicable)}.")
+        if curves and not {"curves", "tutor_used"} & set(drawn):
+            left_out.append("curves= has no effect here: it selects the set-ups of the learning-curve figures "
+                            "(curves, tutor_used), and neither is drawn.")
     headline = []
     for reward in fg.rewards(setups):
         part = summary[summary.reward == reward]
@@ -227,9 +241,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     return page
 
 
+OPTIONS = ("results_dir", "report_dir", "name", "select", "title", "curves", "figures")  # conf/report.yaml's keys
+
+
 def main():
     import hydra
     from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
 
     from ..preflight import preflight
 
@@ -237,8 +255,15 @@ def main():
 
     @hydra.main(version_base="1.3", config_path=conf, config_name="report")
     def app(cfg) -> None:
-        c = OmegaConf.to_container(cfg, resolve=True)
         try:
+            try:
+                c = OmegaConf.to_container(cfg, resolve=True)
+            except OmegaConfBaseException as err:  # an interpolation that does not resolve
+                key = err.full_key or "config"
+                raise ConfigError(key, None, "", message=f"{key}: {str(err).splitlines()[0]}") from None
+            unknown = sorted(set(c) - set(OPTIONS))
+            check(not unknown, unknown[0] if unknown else "", c.get(unknown[0]) if unknown else None,
+                  f"a key of the report's config ({', '.join(OPTIONS)})")
             check(isinstance(c.get("results_dir"), str) and c["results_dir"] != "", "results_dir",
                   c.get("results_dir"), "a results store folder")
             check(isinstance(c.get("report_dir"), str) and c["report_dir"] != "", "report_dir",

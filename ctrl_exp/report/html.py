@@ -76,13 +76,29 @@ def clean_stale(folder: Path) -> None:
             pass
 
 
-def check_dir(path: Path) -> None:
-    """That the report can be written there, creating nothing: checked before a build draws anything."""
-    if path.exists() and not path.is_dir():
-        raise ConfigError("report_dir", str(path), "a folder (this is a file)")
-    existing = next((p for p in (path, *path.absolute().parents) if p.exists()), None)
-    if existing is None or not existing.is_dir() or not os.access(existing, os.W_OK):
-        raise ConfigError("report_dir", str(path), f"a writable folder ({existing} is not writable)")
+def check_dir(path: Path, name: str | None = None, results_dir: Path | None = None) -> None:
+    """That the report can be written there, creating nothing: checked before a build draws anything. With name,
+    that its page and folder can take that name; with results_dir, that the report stays out of the store."""
+    try:
+        if path.exists() and not path.is_dir():
+            raise ConfigError("report_dir", str(path), "a folder (this is a file)")
+        existing = next((p for p in (path, *path.absolute().parents) if p.exists()), None)
+        if existing is None or not existing.is_dir():
+            raise ConfigError("report_dir", str(path), f"a folder that can be created ({existing} is a file)")
+        if not os.access(existing, os.W_OK):
+            raise ConfigError("report_dir", str(path), f"a writable folder ({existing} is not writable)")
+        if results_dir is not None:
+            store, target = Path(results_dir).resolve(), path.resolve()
+            if target == store or store in target.parents:
+                raise ConfigError("report_dir", str(path), f"a folder outside the results store {results_dir} "
+                                  "(a report written into it would become entries of the store)")
+        if name is not None:
+            if (path / name).exists() and not (path / name).is_dir():
+                raise ConfigError("name", name, f"a name whose tables folder {path / name} can be made: it is a file")
+            if (path / f"{name}.html").is_dir():
+                raise ConfigError("name", name, f"a name whose page {path / name}.html can be written: it is a folder")
+    except OSError as err:  # e.g. a path component longer than the file system allows
+        raise ConfigError("report_dir", str(path), f"a usable path ({err.strerror})") from None
 
 
 def prepare_dir(path: Path) -> Path:
