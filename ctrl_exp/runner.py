@@ -167,15 +167,8 @@ def summary_line(setup_dir: Path) -> str:
     meta = store.read_meta(setup_dir, required=("label", "sessions", "episodes"))
     ep = store.read_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(), "goal": pa.bool_()})
     session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)
-    s_count, e_count = meta["sessions"], meta["episodes"]
-    # as tables() writes them: every session's episodes in order, finite returns
-    if not (isinstance(s_count, int) and isinstance(e_count, int) and s_count > 0 and e_count > 0
-            and np.array_equal(session, np.repeat(np.arange(s_count, dtype=np.int32), e_count))):
-        raise store.StoreError(Path(setup_dir) / "episodes.parquet", f"its rows are not the {s_count} x {e_count} "
-                               f"(sessions x episodes) of meta.json; {store._DAMAGED}")
-    if not np.isfinite(j_all).all():
-        raise store.StoreError(Path(setup_dir) / "episodes.parquet", f"J holds NaN or inf; {store._DAMAGED}")
-    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in range(s_count)]
+    store.check_episodes(setup_dir, session, j_all, meta)
+    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in range(meta["sessions"])]
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
     label = meta["label"]

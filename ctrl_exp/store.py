@@ -267,6 +267,18 @@ def read_columns(setup_dir: Path, name: str, columns: dict[str, pa.DataType]) ->
     return out
 
 
+def check_episodes(setup_dir: Path, session: np.ndarray, j: np.ndarray, meta: dict) -> None:
+    """That a stored episodes table is as the runner writes it: every session's episodes in order (meta.json's
+    sessions x episodes rows) and finite returns (a NaN is never stored)."""
+    s, e = meta.get("sessions"), meta.get("episodes")
+    path = Path(setup_dir) / "episodes.parquet"
+    if not (isinstance(s, int) and isinstance(e, int) and s > 0 and e > 0 and len(session) == s * e
+            and np.array_equal(session, np.repeat(np.arange(s), e))):
+        raise StoreError(path, f"its rows are not the {s} x {e} (sessions x episodes) of meta.json; {_DAMAGED}")
+    if not np.isfinite(j).all():
+        raise StoreError(path, f"J holds NaN or inf; {_DAMAGED}")
+
+
 def read_table(setup_dir: Path, name: str, columns=None) -> pa.Table:
     path = Path(setup_dir) / f"{name}.parquet"
     if not path.is_file():

@@ -78,11 +78,21 @@ def test_skipped_entries_are_listed(mixed, tmp_path, caplog):
     assert any("skipped" in m and "notes.txt" in m for m in warned)
 
 
+def _episodes(d, column, change):
+    import pyarrow as pa
+    t = pq.read_table(d / "episodes.parquet")
+    i = t.schema.get_field_index(column)
+    pq.write_table(t.set_column(i, column, pa.array(change(t.column(column).to_numpy()))), d / "episodes.parquet")
+
+
 @pytest.mark.parametrize("damage,needle", [
     (lambda d: (d / "meta.json").write_text("{}"), "meta.json: lacks the keys"),
     (lambda d: pq.write_table(pq.read_table(d / "control.parquet").slice(0, 0), d / "control.parquet"), "has no rows"),
     (lambda d: pq.write_table(pq.read_table(d / "episodes.parquet").drop(["J"]), d / "episodes.parquet"),
      "lacks the columns ['J']"),
+    (lambda d: _episodes(d, "session", lambda v: v[::-1].copy()), "its rows are not the 4 x 40"),
+    (lambda d: _episodes(d, "session", lambda v: v.astype(float) / 10), "its session and J columns are float64"),
+    (lambda d: _episodes(d, "J", lambda v: np.where(np.arange(len(v)) == 3, np.nan, v)), "J holds NaN or inf"),
 ])
 def test_damaged_set_up_is_one_line_and_nothing_written(mixed, tmp_path, damage, needle):
     store = tmp_path / "store"

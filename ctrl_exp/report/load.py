@@ -86,6 +86,12 @@ def _read(d: Path) -> SetupData:
             raise StoreError(d / f"{name}.parquet", (f"lacks the columns {absent}" if absent else "has no rows")
                              + "; delete the set-up folder or rerun it with force=true")
         tables[name] = t
+    ep = tables["episodes"]
+    if ep.session.dtype.kind not in "iu" or ep.J.dtype.kind != "f":
+        raise StoreError(d / "episodes.parquet", f"its session and J columns are {ep.session.dtype} and "
+                         f"{ep.J.dtype}, where the store writes int32 and float64; delete the set-up folder or "
+                         "rerun it with force=true")
+    store.check_episodes(d, ep.session.to_numpy(), ep.J.to_numpy(), meta)
     tutor = store.read_table(d, "tutor").to_pandas() if (d / "tutor.parquet").is_file() else None
     return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"], tutor)
 
