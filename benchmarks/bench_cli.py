@@ -18,8 +18,10 @@ the median CPU seconds of the same runs are printed after them. The figures:
 
 With --baseline DIR (a checkout of an earlier commit, e.g. ``git worktree add /tmp/base 1248eb4``) every command is
 run in turn in that checkout and in this one (A B A B, each with its own package on PYTHONPATH and its own numba
-cache), and both medians are printed. The load average is printed at the start and the end: the figures are wall
-times, and other work on the machine shows in them.
+cache), and both medians are printed. Python writes its bytecode caches (``__pycache__/*.pyc``) in both checkouts
+during an untimed warm-up, as a user's Python does, also where PYTHONDONTWRITEBYTECODE is set (it is on the
+reference machine, where each process would otherwise compile the package's modules anew). The load average is
+printed at the start and the end: the figures are wall times, and other work on the machine shows in them.
 """
 
 import argparse
@@ -43,6 +45,7 @@ def timed(checkout: Path, args: list[str], figure: tuple | None = None) -> float
     """Wall seconds of one command; its CPU seconds (user + system of the process and the workers it waited for)
     go to CPU[figure], a figure that other work on the machine inflates much less than the wall time."""
     env = dict(os.environ, PYTHONPATH=str(checkout))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # as a user's Python: modules compiled once, then read from .pyc
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "ctrl_exp", *args], cwd=checkout, env=env, check=True,

@@ -66,6 +66,46 @@ def _no_second_check() -> None:
     BasicSweeper.validate_batch_is_legal = lambda self, batch: None
 
 
+def _mode_known(mode) -> None:
+    """Hydra composes the command line's config once only to read hydra.mode (``Hydra.get_mode``), then again
+    to run it (~0.1 s each). The preflight's composition of the same overrides has read it: Hydra is told."""
+    from hydra._internal.hydra import Hydra
+
+    Hydra.get_mode = lambda self, config_name, overrides: mode
+
+
+def _configs_read_once() -> None:
+    """Every composition in a process reads and parses the YAML files of conf/ anew (a quarter of the ~0.1 s a
+    compose takes here); a multirun composes one config per grid cell and Hydra's own two or three. A file is
+    parsed once per process and content (path, modification time and size) and each reader gets its own copy,
+    which Hydra then changes as it always does (it takes the defaults list out)."""
+    import copy
+
+    from hydra._internal.sources_registry import SourcesRegistry
+    from hydra.core.plugins import Plugins
+    from hydra.plugins.config_source import ConfigResult
+
+    Plugins.instance()  # Hydra's plugin scan registers the class it reads file:// configs with (its own copy)
+    source = SourcesRegistry.instance().resolve("file")
+    read = source.load_config
+    parsed: dict[tuple, ConfigResult] = {}
+
+    def load_config(self, config_path: str) -> ConfigResult:
+        full = os.path.realpath(os.path.join(self.path, self._normalize_file_name(config_path)))
+        try:
+            st = os.stat(full)
+        except OSError:
+            return read(self, config_path)  # Hydra's own error
+        key = (self.provider, self.path, config_path, full, st.st_mtime_ns, st.st_size)
+        if key not in parsed:
+            parsed[key] = read(self, config_path)
+        first = parsed[key]
+        return ConfigResult(config=copy.deepcopy(first.config), path=first.path, provider=first.provider,
+                            header=dict(first.header))
+
+    source.load_config = load_config
+
+
 def _quick_help() -> None:
     """Hydra's --help lists the config groups by asking its config loader for each group's options, and each
     question copies the whole config repository anew (~1.5 s in all here). Nothing changes between the questions
@@ -89,9 +129,12 @@ def cli() -> None:
 
     if any(a in ("-h", "--help", "--hydra-help") for a in sys.argv[1:]):
         _quick_help()
+    _configs_read_once()
     preflight(sys.argv[1:], "config")
     if checked.CHECKED:
         _no_second_check()
+        if checked.MODE_KNOWN:
+            _mode_known(checked.MODE)
     try:
         main()
     except KeyboardInterrupt:

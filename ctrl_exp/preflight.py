@@ -31,6 +31,7 @@ _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p
 _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-dir"}
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
+MODE_KNOWN, MODE = False, None  # hydra.mode as the command line's composition sets it (see __main__.cli)
 
 
 def _bool(name, value):
@@ -227,7 +228,7 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
     validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report)."""
-    global CHECKED
+    global CHECKED, MODE_KNOWN, MODE
     try:
         a = Args(args)
         if a.hands_off:
@@ -240,8 +241,11 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
                 extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"]
         name = a.config_name or config_name
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="preflight"):
-            plain = [o.input_line for o in OverridesParser.create().parse_overrides(a.overrides)
+            parsed = OverridesParser.create().parse_overrides(a.overrides)
+            plain = [o.input_line for o in parsed
                      if not o.is_sweep_override() and not o.get_key_element().startswith("hydra.sweeper.params.")]
+            # Hydra reads hydra.mode from a composition of the plain overrides; a sweep of it is Hydra's to judge
+            mode_known = not any(o.get_key_element() == "hydra.mode" and o.is_sweep_override() for o in parsed)
             base = compose(config_name=name, overrides=extra + plain, return_hydra_config=True) \
                 if a.multirun else None
             params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
@@ -254,6 +258,7 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
                     _check_output_dir(cfg, a.multirun)
+                    mode = (base if base is not None else cfg).hydra.mode
                     with open_dict(cfg):
                         del cfg["hydra"]
                 else:  # the jobs of a sweep share their config groups' composition (config.cached_compose)
@@ -264,6 +269,8 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
             if validator is not None:
                 validator.finish()
             CHECKED = True
+            if jobs and mode_known:
+                MODE_KNOWN, MODE = True, mode
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

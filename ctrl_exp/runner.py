@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-from tqdm.auto import tqdm
 
 from . import metrics, pool, store
 from .agents import Setup, session_rng, train
@@ -269,6 +268,24 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     return dirs
 
 
+class _NoBar:
+    def update(self, n=1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress_bar(progress: bool, **kwargs):
+    """tqdm's bar, or with progress=false none at all (tqdm.auto alone takes ~30 ms to import)."""
+    if not progress:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    # disable=None: off when stderr is not a terminal, so bars never glue onto result lines in a log
+    return tqdm(disable=None, **kwargs)
+
+
 def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path:
     """One set-up: its sessions (inline, or from the SessionPool that has them queued), then its store folder."""
     opts, setup = p.opts, p.setups[k]
@@ -279,11 +296,9 @@ def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path
     design = p.design(k)
     # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
     position = None if job is None else job % (os.cpu_count() or 1)
-    bar = tqdm(total=opts.sessions * setup.episodes, unit="ep", unit_scale=True, mininterval=2,
-               desc=("" if job is None else f"[job {job}] ") + f"{setup.label} {setup.reward.name}",
-               # None: off when stderr is not a terminal, so bars never glue onto result lines in a log
-               position=position, disable=None if p.progress else True, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = _progress_bar(p.progress, total=opts.sessions * setup.episodes, unit="ep", unit_scale=True,
+                        mininterval=2, desc=("" if job is None else f"[job {job}] ") + f"{setup.label} "
+                        f"{setup.reward.name}", position=position, file=sys.stderr, dynamic_ncols=True)
     tutor = None
     if sessions is None:
         outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]

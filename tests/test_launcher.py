@@ -136,3 +136,57 @@ def test_ctrl_c_of_a_cores_multirun_stops_its_workers(tmp_path, to_group):
 
     time.sleep(0.5)
     assert not [(c, running(c)[1]) for c in children if running(c)[0]], "a worker outlived the command"
+
+
+_READ_ONCE = r"""
+import json, os, shutil, sys
+from pathlib import Path
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+import ctrl_exp.__main__ as app
+from ctrl_exp import CONF_DIR
+
+conf = Path(sys.argv[1]) / "conf"
+shutil.copytree(CONF_DIR, conf)
+JOBS = [[], ["agent=pctql", "omega=0.01"], ["experiment=paper", "cell=3"], ["env=cartpole", "agent=ctql"],
+        ["reward=gym", "+learning.extra=1", "~learning.q_init"]]
+
+def composed():
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        return [OmegaConf.to_yaml(compose("config", overrides=j, return_hydra_config=True)) for j in JOBS]
+
+before = composed()
+app._configs_read_once()
+first, again = composed(), composed()
+ql = conf / "agent" / "ql.yaml"
+ql.write_text(ql.read_text() + "\nedited_in_place: 1\n")  # a larger file: read anew
+with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+    edited = OmegaConf.select(compose("config", overrides=["agent=ql"]), "agent.edited_in_place")
+print(json.dumps({"same": before == first == again, "edited": edited}))
+"""
+
+
+def test_configs_read_once_compose_as_hydra_does(tmp_path):
+    """__main__._configs_read_once parses each YAML of conf/ once per process: compositions of groups, values,
+    additions, deletions and a preset are Hydra's own text, also the second time (each reader gets its own copy,
+    from which Hydra takes the defaults list out), and a file edited since is read anew."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _READ_ONCE, str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1}
+
+
+@pytest.mark.parametrize("mode_args,multirun", [([], False), (["hydra.mode=MULTIRUN"], True)])
+def test_hydra_mode_of_the_config_is_kept(tmp_path, mode_args, multirun):
+    """The preflight tells Hydra the mode it composed (Hydra would compose the config once more to read it):
+    hydra.mode=MULTIRUN without -m still runs a multirun, into hydra.sweep.dir, as Hydra alone does."""
+    args = ["agent=ql", *TINY, f"results_dir={tmp_path}/store", f"hydra.run.dir={tmp_path}/run",
+            f"hydra.sweep.dir={tmp_path}/sweep", *mode_args]
+    out = cli(args, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "sweep" / "0" / ".hydra" / "config.yaml").exists() == multirun
+    assert (tmp_path / "run" / ".hydra" / "config.yaml").exists() == (not multirun)
