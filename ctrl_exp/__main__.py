@@ -10,7 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from . import CONF_DIR
+from . import CONF_DIR, interrupts
 from .errors import ConfigError, TaskFailed
 from .preflight import preflight
 
@@ -135,8 +135,10 @@ def cli() -> None:
         _no_second_check()
         if checked.MODE_KNOWN:
             _mode_known(checked.MODE)
+    interrupts.keep()
     try:
         main()
+        interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
     except KeyboardInterrupt:
         # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
         print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from . import metrics, pool, store
+from . import interrupts, metrics, pool, store
 from .agents import Setup, session_rng, train
 from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
@@ -66,6 +66,7 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
     for first in range(0, setup.episodes, chunk):
         n = min(chunk, setup.episodes - first)
         part = train(setup, seed, session, episodes=n, first_episode=first, q=q, rng=rng)
+        interrupts.check()  # a Ctrl-C dropped while numba compiled or loaded the kernel
         q = part.q.reshape(-1, part.q.shape[-1])
         parts.append(part)
         if progress is not None:
@@ -79,6 +80,7 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
         raise NonFiniteError(setup, session, where)
     setups = np.vstack([nominal_setup(setup), design])
     k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
+    interrupts.check()
     lived = ~np.isnan(traj[:-1]).all(axis=1)  # the rows before a termination (all NaN after it)
     if not np.isfinite(traj[:-1][lived]).all() or not np.isfinite(e_g[ok]).all():
         raise NonFiniteError(setup, session, "a greedy rollout left the finite numbers")
@@ -310,6 +312,7 @@ def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path
             bar.update(setup.episodes)
         tutor = futures[opts.sessions].result() if len(futures) > opts.sessions else None
     bar.close()
+    interrupts.check()  # before the set-up is written
     meta = meta_for(setup, k, opts, outs, start, workers)
     q = np.stack([o.q for o in outs])
     # config.yaml holds the set-up's identity: the same bytes whichever job computes it

@@ -252,3 +252,54 @@ def test_empty_meta_json_is_one_line_in_the_runner(tmp_path):
     (d / "meta.json").write_text("{}")
     with pytest.raises(store.StoreError, match="meta.json: lacks the keys"):
         _run(args)
+
+
+_DROPPED_IN_CALLBACK = r"""
+import ctypes, sys
+import ctrl_exp.runner as runner
+from ctrl_exp.__main__ import cli
+
+real = runner.train
+
+def raise_interrupt():
+    raise KeyboardInterrupt
+
+def train(*args, **kwargs):  # as a Ctrl-C that lands in llvmlite's callback while numba loads the kernel
+    out = real(*args, **kwargs)
+    ctypes.CFUNCTYPE(None)(raise_interrupt)()  # called from C: Python prints the exception and drops it
+    return out
+
+runner.train = train
+sys.argv = ["ctrl_exp", *sys.argv[1:]]
+cli()
+"""
+
+
+def test_ctrl_c_dropped_in_a_ctypes_callback_still_stops_the_run(tmp_path):
+    """A KeyboardInterrupt raised inside a ctypes callback (numba compiling or loading the kernel calls back into
+    Python from C) is printed by Python as 'Exception ignored' and dropped, and the run went on and exited 0 (seen
+    once in CI). It is kept and raised at the runner's next check: status 130, the one line, nothing stored."""
+    import subprocess
+    import sys
+
+    results = tmp_path / "s"
+    proc = subprocess.run([sys.executable, "-c", _DROPPED_IN_CALLBACK, "agent=ql", *TINY, "jobs=1",
+                           f"results_dir={results}", f"hydra.run.dir={tmp_path}/h"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("interrupted:")
+    assert not [p for p in results.iterdir() if not p.name.startswith(".")]
+
+
+def test_interrupts_keep_only_keyboard_interrupts():
+    """Python's own report of any other unraisable exception stays as it is."""
+    import subprocess
+    import sys
+
+    code = ("import ctypes\nfrom ctrl_exp import interrupts\ninterrupts.keep()\n"
+            "def bad():\n    raise ValueError('mine')\n"
+            "ctypes.CFUNCTYPE(None)(bad)()\ninterrupts.check()\nprint('went on')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout == "went on\n"
+    assert "Exception ignored" in proc.stderr and "ValueError: mine" in proc.stderr

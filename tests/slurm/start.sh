@@ -89,11 +89,13 @@ wait_port "$dbd_port" || fail "slurmdbd does not listen on port $dbd_port"
 slurmctld -i || fail "slurmctld did not start"  # -i: ignore state an earlier run may have left in DIR
 slurmd || fail "slurmd did not start"
 
-alive() { [ -s "$dir/run/$1.pid" ] && kill -0 "$(cat "$dir/run/$1.pid")" 2>/dev/null; }
+# a daemon writes its pid file a moment after it forks (seen: slurmd's was not there yet at the first look, and a
+# healthy cluster was reported stopped): only a pid file whose process is gone means a daemon has stopped
+stopped() { [ -s "$dir/run/$1.pid" ] && ! kill -0 "$(cat "$dir/run/$1.pid")" 2>/dev/null; }
 state=""
 for _ in $(seq 1 120); do
   for daemon in munged mariadbd slurmdbd slurmctld slurmd; do
-    alive "$daemon" || fail "$daemon has stopped"
+    if stopped "$daemon"; then fail "$daemon has stopped"; fi
   done
   state="$(timeout 5 sinfo -h -n "$host" -o '%T' 2>/dev/null || true)"
   if [ "$state" = idle ] && timeout 5 sacct -n -X >/dev/null 2>&1; then
