@@ -135,10 +135,10 @@ def cli() -> None:
         _no_second_check()
         if checked.MODE_KNOWN:
             _mode_known(checked.MODE)
-    interrupts.keep()
     try:
-        main()
-        interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
+        with interrupts.kept():
+            main()
+            interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
     except KeyboardInterrupt:
         # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
         print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",

@@ -190,3 +190,25 @@ def test_hydra_mode_of_the_config_is_kept(tmp_path, mode_args, multirun):
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "sweep" / "0" / ".hydra" / "config.yaml").exists() == multirun
     assert (tmp_path / "run" / ".hydra" / "config.yaml").exists() == (not multirun)
+
+
+@pytest.mark.parametrize("experiment,multirun", [("mm", True), ("mm,rr", None), ("rr,mm", None)])
+def test_hydra_mode_of_a_swept_preset_is_hydras(tmp_path, experiment, multirun):
+    """Without -m, a preset that sets hydra.mode=MULTIRUN runs a multirun, as with Hydra alone; a sweep of presets
+    (one of them setting the mode) is Hydra's to judge whichever comes first: its 'Ambiguous value' error, nothing
+    run (found by a review: the preflight's first job had told Hydra MULTIRUN)."""
+    presets = tmp_path / "cd" / "experiment"
+    presets.mkdir(parents=True)
+    for name, mode in (("mm", "MULTIRUN"), ("rr", "RUN")):
+        (presets / f"{name}.yaml").write_text(f"# @package _global_\nsessions: 1\nhydra:\n  mode: {mode}\n")
+    args = ["-cd", str(tmp_path / "cd"), "agent=ql", *[a for a in TINY if not a.startswith("sessions=")],
+            f"results_dir={tmp_path}/store", f"hydra.run.dir={tmp_path}/run", f"hydra.sweep.dir={tmp_path}/sweep",
+            f"experiment={experiment}"]
+    out = cli(args, cwd=tmp_path)
+    if multirun is None:
+        assert out.returncode != 0 and "Ambiguous value for argument" in out.stderr, out.stderr
+        assert not (tmp_path / "sweep").exists()
+        assert not [p for p in (tmp_path / "store").glob("*") if not p.name.startswith(".")]  # nothing stored
+    else:
+        assert out.returncode == 0, out.stderr
+        assert (tmp_path / "sweep" / "0" / ".hydra" / "config.yaml").exists()

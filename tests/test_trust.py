@@ -292,14 +292,18 @@ def test_ctrl_c_dropped_in_a_ctypes_callback_still_stops_the_run(tmp_path):
     assert not [p for p in results.iterdir() if not p.name.startswith(".")]
 
 
-def test_interrupts_keep_only_keyboard_interrupts():
-    """Python's own report of any other unraisable exception stays as it is."""
+def test_interrupts_keep_only_keyboard_interrupts_and_only_within():
+    """Python's own report of any other unraisable exception stays as it is; after the command (cli() called in a
+    notebook), Python's hook is back and nothing kept is raised in a later call."""
     import subprocess
     import sys
 
-    code = ("import ctypes\nfrom ctrl_exp import interrupts\ninterrupts.keep()\n"
+    code = ("import ctypes, sys\nfrom ctrl_exp import interrupts\nbefore = sys.unraisablehook\n"
             "def bad():\n    raise ValueError('mine')\n"
-            "ctypes.CFUNCTYPE(None)(bad)()\ninterrupts.check()\nprint('went on')\n")
+            "def stop():\n    raise KeyboardInterrupt\n"
+            "with interrupts.kept():\n    ctypes.CFUNCTYPE(None)(bad)()\n    ctypes.CFUNCTYPE(None)(stop)()\n"
+            "interrupts.check()\n"  # left behind: nothing kept, Python's hook back
+            "assert sys.unraisablehook is before\nprint('went on')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout == "went on\n"
     assert "Exception ignored" in proc.stderr and "ValueError: mine" in proc.stderr

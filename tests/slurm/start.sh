@@ -105,4 +105,9 @@ for _ in $(seq 1 120); do
   fi
   sleep 0.5
 done
-fail "node $host not idle or sacct not answering after 60 s (sinfo says: ${state:-nothing})"
+missing=""
+for daemon in munged mariadbd slurmdbd slurmctld slurmd; do
+  [ -s "$dir/run/$daemon.pid" ] || missing="$missing $daemon"
+done
+fail "node $host not idle or sacct not answering after 60 s (sinfo says: ${state:-nothing};" \
+  "no pid file from:${missing:- none})"
