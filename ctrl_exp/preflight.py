@@ -242,6 +242,14 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
         name = a.config_name or config_name
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="preflight"):
             parsed = OverridesParser.create().parse_overrides(a.overrides)
+            for o in parsed:  # Hydra refuses these in several lines (exit 1), after the results folder was made
+                if o.is_sweep_override() and not a.multirun \
+                        and not o.get_key_element().startswith("hydra.sweeper.params."):
+                    raise ConfigError(o.get_key_element(), o.input_line.split("=", 1)[1], message=(
+                        f"{o.input_line} is a sweep (several values), which runs only as a multirun (-m); for a "
+                        f"list write {o.key_or_group}=[a,b], for a string with a comma quote it: "
+                        f"{o.key_or_group}='a,b'"),
+                        allowed="one value without -m")
             plain = [o.input_line for o in parsed
                      if not o.is_sweep_override() and not o.get_key_element().startswith("hydra.sweeper.params.")]
             # Hydra reads hydra.mode from a composition that leaves sweeps out: with -m, the preflight's composition

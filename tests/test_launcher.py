@@ -195,8 +195,8 @@ def test_hydra_mode_of_the_config_is_kept(tmp_path, mode_args, multirun):
 @pytest.mark.parametrize("experiment,multirun", [("mm", True), ("mm,rr", None), ("rr,mm", None)])
 def test_hydra_mode_of_a_swept_preset_is_hydras(tmp_path, experiment, multirun):
     """Without -m, a preset that sets hydra.mode=MULTIRUN runs a multirun, as with Hydra alone; a sweep of presets
-    (one of them setting the mode) is Hydra's to judge whichever comes first: its 'Ambiguous value' error, nothing
-    run (found by a review: the preflight's first job had told Hydra MULTIRUN)."""
+    (one of them setting the mode) is refused whichever comes first, as Hydra refuses it, nothing run (found by a
+    review: the preflight's first job had told Hydra MULTIRUN)."""
     presets = tmp_path / "cd" / "experiment"
     presets.mkdir(parents=True)
     for name, mode in (("mm", "MULTIRUN"), ("rr", "RUN")):
@@ -206,9 +206,21 @@ def test_hydra_mode_of_a_swept_preset_is_hydras(tmp_path, experiment, multirun):
             f"experiment={experiment}"]
     out = cli(args, cwd=tmp_path)
     if multirun is None:
-        assert out.returncode != 0 and "Ambiguous value for argument" in out.stderr, out.stderr
-        assert not (tmp_path / "sweep").exists()
-        assert not [p for p in (tmp_path / "store").glob("*") if not p.name.startswith(".")]  # nothing stored
+        assert out.returncode == 2 and out.stderr.strip() == (
+            f"error: experiment={experiment} is a sweep (several values), which runs only as a multirun (-m); for a "
+            "list write experiment=[a,b], for a string with a comma quote it: experiment='a,b'"), out.stderr
+        assert not (tmp_path / "sweep").exists() and not (tmp_path / "store").exists()
     else:
         assert out.returncode == 0, out.stderr
         assert (tmp_path / "sweep" / "0" / ".hydra" / "config.yaml").exists()
+
+
+@pytest.mark.parametrize("sweep", ["seed=1,2", "seed=range(0,2)", "omega=glob(*)"])
+def test_a_sweep_without_multirun_is_one_line_before_anything(tmp_path, sweep):
+    """Hydra refuses a sweep without -m in several lines with exit 1, after the preflight had made the results
+    folder; now one line naming it and the ways out, exit 2, nothing made."""
+    out = cli(["agent=ql", *TINY, f"results_dir={tmp_path}/store", f"hydra.run.dir={tmp_path}/run", sweep],
+              cwd=tmp_path)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert out.stderr.startswith(f"error: {sweep} is a sweep (several values), which runs only as a multirun (-m)")
+    assert not (tmp_path / "store").exists() and not (tmp_path / "run").exists()

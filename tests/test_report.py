@@ -252,6 +252,8 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
 @pytest.mark.parametrize("arg,message", [
     ("figures=${nope}", "error: figures: Interpolation key 'nope' not found"),
     ("+figs=curves", "error: figs='curves' is not allowed: expected a key of the report's config"),
+    ("figures=curves,learning", "error: figures=curves,learning is a sweep (several values), which runs only as a "
+                                "multirun (-m); for a list write figures=[a,b]"),
 ])
 def test_report_config_mistakes_are_one_line(synthetic, arg, message, tmp_path):
     res = cli([f"results_dir={synthetic[0]}", f"report_dir={tmp_path}/r", arg], cwd=tmp_path, module="ctrl_exp.report")
