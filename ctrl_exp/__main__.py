@@ -96,7 +96,7 @@ def _configs_read_once() -> None:
             st = os.stat(full)
         except OSError:
             return read(self, config_path)  # Hydra's own error
-        key = (self.provider, self.path, config_path, full, st.st_mtime_ns, st.st_size)
+        key = (self.provider, self.path, full, st.st_mtime_ns, st.st_size)
         if key not in parsed:
             parsed[key] = read(self, config_path)
         first = parsed[key]

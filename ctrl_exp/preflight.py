@@ -253,10 +253,8 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
             plain = [o.input_line for o in parsed
                      if not o.is_sweep_override() and not o.get_key_element().startswith("hydra.sweeper.params.")]
             # Hydra reads hydra.mode from a composition that leaves sweeps out: with -m, the preflight's composition
-            # of the plain overrides; without -m, job 0's only when nothing is swept (a swept preset may set the
-            # mode, and Hydra then fails on the sweep itself); a sweep of hydra.mode is Hydra's to judge
-            mode_known = not any(o.is_sweep_override() and (o.key_or_group == "hydra.mode" or not a.multirun)
-                                 for o in parsed)
+            # of the plain overrides; without -m (no sweep gets here), job 0's; a sweep of hydra.mode is Hydra's
+            mode_known = not any(o.is_sweep_override() and o.key_or_group == "hydra.mode" for o in parsed)
             base = compose(config_name=name, overrides=extra + plain, return_hydra_config=True) \
                 if a.multirun else None
             params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
