@@ -95,11 +95,31 @@ def plant_tuple(pp):
     return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9])
 
 
+TWO_PI = 2 * math.pi
+
+
 # ---- the plants' compiled dynamics. They live here, not in the plants' modules: numba's cache is keyed on
 # the caller's source file, so a compiled function imported from another file would be served stale ------
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def wrap(theta):
-    return ((theta + math.pi) % (2 * math.pi)) - math.pi
+    """Python's ((theta + pi) % 2pi) - pi, bit for bit. Its float modulo calls fmod, a sixth of a session's time;
+    within two turns of the range the remainder is one exact subtraction (Sterbenz: t - 2pi is exact for t in
+    [pi, 4pi]) or, below zero, Python's own correction (t + 2pi, rounded). Farther angles take the modulo."""
+    t = theta + math.pi
+    if t >= 0.0:
+        if t < TWO_PI:
+            r = t
+        elif t < 2 * TWO_PI:
+            r = t - TWO_PI
+        else:
+            r = t % TWO_PI
+    elif t >= -TWO_PI:
+        r = t + TWO_PI
+    elif t >= -2 * TWO_PI:
+        r = (t + TWO_PI) + TWO_PI
+    else:
+        r = t % TWO_PI
+    return r - math.pi
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -189,14 +209,21 @@ def gym_reward(plant, w, torque_weight, o0, o1, u):
 
 # ---- the grid ---------------------------------------------------------------------------------------------
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def nearest(values, lut, x):
+def bucket_scale(values, lut):
+    """Buckets per unit of x in ``nearest``'s bucket table. Computed once per session and passed in: inside the
+    loop the compiler cannot tell that q's writes leave values alone, so it divided again at every call."""
+    return lut.shape[0] / (values[-1] - values[0])
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def nearest(values, lut, scale, x):
     """Nearest value's index (ties: the lower). The bucket table (``Grid.lut``: equal buckets from
-    values[0] to values[-1]) gives a start that is never past the answer; the walk then moves up while
-    the next value is strictly closer."""
+    values[0] to values[-1], ``bucket_scale`` of them per unit) gives a start that is never past the answer; the
+    walk then moves up while the next value is strictly closer."""
     # beyond the ends the end is nearest: clamping x there keeps the walk's distances exact for huge |x| (they
     # would round to equal) and is branch-free (early returns here cost ~40% of a session's time)
     x = min(max(x, values[0]), values[-1])
-    b = int((x - values[0]) * (lut.shape[0] / (values[-1] - values[0])))
+    b = int((x - values[0]) * scale)
     b = min(max(b, 0), lut.shape[0] - 1)
     i = lut[b]
     while i + 1 < values.shape[0] and abs(values[i + 1] - x) < abs(x - values[i]):
@@ -205,32 +232,39 @@ def nearest(values, lut, x):
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cell2(v0, l0, v1, l1, wrap_index, o0, o1):
+def cell2(v0, l0, v1, l1, scales, wrap_index, o0, o1):
     """The Q-table row of a 2-variable observation: nearest value of each, row-major. v0, l0, v1, l1: the value
-    arrays and their bucket tables. The first variable's last value maps to wrap_index: 0 for an angle whose two
-    ends (-pi and pi) are one cell, else itself."""
-    i = nearest(v0, l0, o0)
+    arrays and their bucket tables; scales: their ``bucket_scale``s. The first variable's last value maps to
+    wrap_index: 0 for an angle whose two ends (-pi and pi) are one cell, else itself."""
+    i = nearest(v0, l0, scales[0], o0)
     if i == v0.shape[0] - 1:
         i = wrap_index
-    return i * v1.shape[0] + nearest(v1, l1, o1)
+    return i * v1.shape[0] + nearest(v1, l1, scales[1], o1)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3):
+def cell4(v0, l0, v1, l1, v2, l2, v3, l3, scales, wrap_index, o0, o1, o2, o3):
     """As cell2, for 4 variables."""
-    c = cell2(v0, l0, v1, l1, wrap_index, o0, o1)
-    c = c * v2.shape[0] + nearest(v2, l2, o2)
-    return c * v3.shape[0] + nearest(v3, l3, o3)
+    c = cell2(v0, l0, v1, l1, scales, wrap_index, o0, o1)
+    c = c * v2.shape[0] + nearest(v2, l2, scales[2], o2)
+    return c * v3.shape[0] + nearest(v3, l3, scales[3], o3)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
-def cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3):
+def cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3):
     """cell2 or cell4 by the plant's number of variables, a constant of the compiled session (with ndims read at run
     time, one mapping for both made a pendulum session 80% slower, measured). The callers unpack
-    ``Grid.kernel_arrays`` once: arrays read out of a tuple in the loop cost reference counting."""
+    ``Grid.kernel_arrays`` once (arrays read out of a tuple in the loop cost reference counting) and compute the
+    scales once (``grid_scales``)."""
     if ndims == 2:
-        return cell2(v0, l0, v1, l1, wrap_index, o0, o1)
-    return cell4(v0, l0, v1, l1, v2, l2, v3, l3, wrap_index, o0, o1, o2, o3)
+        return cell2(v0, l0, v1, l1, scales, wrap_index, o0, o1)
+    return cell4(v0, l0, v1, l1, v2, l2, v3, l3, scales, wrap_index, o0, o1, o2, o3)
+
+
+@njit(cache=CACHE, inline="always", error_model="numpy")
+def grid_scales(v0, l0, v1, l1, v2, l2, v3, l3):
+    """The four variables' ``bucket_scale``s (an unused variable's is inf and never read)."""
+    return bucket_scale(v0, l0), bucket_scale(v1, l1), bucket_scale(v2, l2), bucket_scale(v3, l3)
 
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
@@ -293,6 +327,8 @@ def _train_session_for(PLANT, NDIMS):
         l0, l1, l2, l3 = luts
         P = plant_tuple(pp)
         wrap_index = 0 if circular == 1 else v0.shape[0] - 1
+        scales = grid_scales(v0, l0, v1, l1, v2, l2, v3, l3)
+        action_scale = bucket_scale(actions, action_lut)
         # best[c] = argmax_u q[c, u] (lowest index on ties), kept up to date so a step costs no row scan
         best = np.empty(q.shape[0], dtype=np.int64)
         for c in range(q.shape[0]):
@@ -301,7 +337,7 @@ def _train_session_for(PLANT, NDIMS):
             alpha = (1.0 + (first_episode + e) / alpha_scale) ** -0.5
             s0, s1, s2, s3 = fp[F_S0], fp[F_S1], fp[F_S2], fp[F_S3]
             o0, o1, o2, o3 = observe(plant, s0, s1, s2, s3)
-            s = cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3)
+            s = cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3)
             total = 0.0
             tutor_steps = 0
             taken = steps
@@ -327,7 +363,7 @@ def _train_session_for(PLANT, NDIMS):
                         u = actions[a]
                     else:
                         v = tutor_action(fp, ndims, tutor, o0, o1, o2, o3)
-                        a = nearest(actions, action_lut, v)
+                        a = nearest(actions, action_lut, action_scale, v)
                         # continuous: the tutor's own saturated action acts, its nearest grid action is credited
                         u = min(max(v, -bound), bound) if continuous == 1 else actions[a]
                 elif rng.random() < eps_rl:
@@ -365,7 +401,7 @@ def _train_session_for(PLANT, NDIMS):
                         r += prize
                 else:
                     r = gym_reward(plant, velocity_weight, torque_weight, o0, o1, u)
-                s_next = cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3)
+                s_next = cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3)
                 if learner == 1 and not done:
                     s_prev, a_prev, r_prev = s, a, r
                 else:
@@ -446,6 +482,8 @@ def _rollouts_for(PLANT, NDIMS):
         v0, v1, v2, v3 = dims
         l0, l1, l2, l3 = luts
         wrap_index = 0 if circular == 1 else v0.shape[0] - 1
+        scales = grid_scales(v0, l0, v1, l1, v2, l2, v3, l3)
+        action_scale = bucket_scale(actions, action_lut)
         for i in range(rows.shape[0]):
             for j in range(n_p):
                 local[perturbed[j]] = rows[i, j]
@@ -464,9 +502,9 @@ def _rollouts_for(PLANT, NDIMS):
                         trajectory[k + 1, :] = np.nan
                     continue
                 if by_tutor:
-                    a = nearest(actions, action_lut, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
+                    a = nearest(actions, action_lut, action_scale, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
                 else:
-                    a = argmax_row(q, cell(v0, l0, v1, l1, v2, l2, v3, l3, ndims, wrap_index, o0, o1, o2, o3))
+                    a = argmax_row(q, cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3))
                 if record and i == 0:
                     _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
                 s0, s1, s2, s3 = advance(plant, P, s0, s1, s2, s3, actions[a])

@@ -45,6 +45,22 @@ def test_kernel_step_equals_python_plant():
     assert euler.step(1.0, 2.0, 0.0)[0] == 1.0 + 2.0 * 0.05  # forward Euler uses the old velocity
 
 
+
+def test_kernel_wrap_is_pythons_modulo_bit_for_bit():
+    """The kernel's wrap takes short cuts near the range; Python's ((theta + pi) % 2pi) - pi is the truth, also at
+    every multiple of pi, its float neighbours, signed zeros, far and non-finite angles."""
+    def python_wrap(theta):
+        return ((theta + math.pi) % (2 * math.pi)) - math.pi
+
+    turns = [k * math.pi for k in range(-12, 13)] + [k * 2 * math.pi - math.pi for k in range(-6, 7)]
+    xs = (list(np.random.default_rng(0).uniform(-40, 40, 20000)) + turns
+          + [float(np.nextafter(t, d)) for t in turns for d in (-np.inf, np.inf)]
+          + [0.0, -0.0, 5e-324, -5e-324, 1e300, -1e300, math.inf, -math.inf, math.nan])
+    for x in xs:
+        fast, truth = kernel.wrap(float(x)), python_wrap(float(x))
+        assert (math.isnan(fast) and math.isnan(truth)) or (fast == truth and math.copysign(1, fast)
+                                                              == math.copysign(1, truth)), x
+
 # ---- grid --------------------------------------------------------------------------------------
 def test_grid_sizes_and_values():
     g = Grid.paper()
@@ -79,9 +95,10 @@ def test_nearest_cell_at_borders_and_wraparound():
     assert g.action_index(0.024) == 12 and g.action_index(0.026) == 13 and g.action_index(9) == 24
     # the compiled mapping agrees with the Python one everywhere
     dims, luts = g.kernel_arrays()
+    scales = kernel.grid_scales(*(a for pair in zip(dims, luts) for a in pair))
     for theta in np.linspace(-math.pi, math.pi, 2001)[:-1]:
         for v in (-8.0, -0.55, 0.0, 3.3):
-            fast = kernel.cell2(dims[0], luts[0], dims[1], luts[1], 0, theta, v)
+            fast = kernel.cell2(dims[0], luts[0], dims[1], luts[1], scales, 0, theta, v)
             assert fast == angle_cell(theta) * 37 + velocity_cell(v)
 
 
@@ -295,7 +312,8 @@ def test_bucket_search_equals_plain_nearest_on_random_grids(seed):
     xs = np.concatenate([values, mids, np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
                          r.uniform(values[0] - 5, values[-1] + 5, 2000)])
     for x in xs:
-        assert kernel.nearest(values, g.velocities_lut, x) == reference.nearest(list(values), x)
+        scale = kernel.bucket_scale(values, g.velocities_lut)
+        assert kernel.nearest(values, g.velocities_lut, scale, x) == reference.nearest(list(values), x)
 
 
 def test_kernel_equals_reference_on_a_custom_grid():
@@ -311,6 +329,7 @@ def test_energy_tutor_swings_up_on_gymnasium_and_holds():
     pendulum up and holds it; the linear tutor alone does not."""
     gym = pytest.importorskip("gymnasium")
     grid = Grid.paper()
+    scale = kernel.bucket_scale(grid.actions, grid.actions_lut)
     for kind, expect in (("energy", True), ("linear", False)):
         setup = Setup(agent="ctql", tutor=kind)
         fp, _ = kernel_parameters(setup)
@@ -322,7 +341,7 @@ def test_energy_tutor_swings_up_on_gymnasium_and_holds():
             th, thd = env.state
             w = ((th + np.pi) % (2 * np.pi)) - np.pi
             norms.append(np.hypot(w, thd))
-            u = grid.actions[kernel.nearest(grid.actions, grid.actions_lut,
+            u = grid.actions[kernel.nearest(grid.actions, grid.actions_lut, scale,
                                             kernel.tutor_action(fp, 2, kernel.TUTORS[kind], w, thd, 0.0, 0.0))]
             env.step(np.array([u], dtype=np.float32))
         th, thd = env.state

@@ -104,9 +104,10 @@ def test_huge_gain_maps_to_the_largest_torque():
     from ctrl_exp import kernel
     from ctrl_exp.grid import Grid, nearest_index
     g = Grid.paper()
+    scale = kernel.bucket_scale(g.actions, g.actions_lut)
     for x in (1e18, -1e18, 1e300, -1e300, np.inf, -np.inf, 2.0000001, -2.0000001, 1e17, 0.0):
-        assert kernel.nearest(g.actions, g.actions_lut, x) == nearest_index(g.actions, x)
-    assert kernel.nearest(g.actions, g.actions_lut, -1e18 * 3.14) == 0
+        assert kernel.nearest(g.actions, g.actions_lut, scale, x) == nearest_index(g.actions, x)
+    assert kernel.nearest(g.actions, g.actions_lut, scale, -1e18 * 3.14) == 0
 
 
 def test_non_finite_session_is_never_stored():
