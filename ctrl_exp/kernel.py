@@ -269,10 +269,11 @@ def grid_scales(v0, l0, v1, l1, v2, l2, v3, l3):
 
 @njit(cache=CACHE, inline="always", error_model="numpy")
 def argmax_row(q, s):
-    best = 0
+    best, top = 0, q[s, 0]
     for a in range(1, q.shape[1]):
-        if q[s, a] > q[s, best]:
-            best = a
+        v = q[s, a]
+        if v > top:
+            best, top = a, v
     return best
 
 
