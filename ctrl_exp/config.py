@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import re
 from dataclasses import dataclass
 
@@ -149,6 +150,25 @@ def build_setup(c: dict) -> Setup:
 
 
 # ---- grids of set-ups -------------------------------------------------------------------------------
+_PARSED: dict[str, object] = {}  # override line -> Hydra's parse of it, per process
+
+
+def parse_overrides(overrides) -> list:
+    """Hydra's parse of each override line (``OverridesParser.parse_overrides``). Its grammar takes ~0.35 ms a line
+    and a multirun asks for the same lines in every job (preflight, queue, the job itself): each line is parsed
+    once per process and every caller gets its own copy."""
+    import copy
+
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    out = []
+    for line in overrides:
+        if line not in _PARSED:
+            (_PARSED[line],) = OverridesParser.create().parse_overrides([line])
+        out.append(copy.copy(_PARSED[line]))
+    return out
+
+
 def _key_of(override: str) -> str:
     return override.lstrip("+~").split("=", 1)[0].strip()
 
@@ -175,10 +195,9 @@ def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
     from hydra import compose
     from hydra._internal.config_loader_impl import ConfigLoaderImpl
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
 
     loader = GlobalHydra.instance().hydra.config_loader
-    parsed = OverridesParser.create().parse_overrides(list(overrides))
+    parsed = parse_overrides(overrides)
     # a value override of Hydra's own node (hydra.sweep.dir=...) leaves the app's config as it is, save the
     # search path: the preflight's jobs (which have them) and the app's (which do not) share their composition
     groups = tuple(o.input_line for o in parsed if not _plain(o, loader) and not _hydra_value(o))
@@ -204,7 +223,16 @@ def _hydra_value(o) -> bool:
 
 
 def _conf_edited() -> int:
-    return max((p.stat().st_mtime_ns for p in CONF_DIR.rglob("*.yaml")), default=0)  # a YAML edited since
+    """The newest modification time of conf/'s YAML files (a YAML edited since); os.scandir, 3x Path.rglob's speed."""
+    newest, folders = 0, [str(CONF_DIR)]
+    while folders:
+        with os.scandir(folders.pop()) as entries:
+            for e in entries:
+                if e.is_dir(follow_symlinks=False):
+                    folders.append(e.path)
+                elif e.name.endswith(".yaml"):
+                    newest = max(newest, e.stat().st_mtime_ns)
+    return newest
 
 
 def sweep_configs(loader, master: DictConfig, job_overrides) -> list[DictConfig]:
@@ -217,16 +245,14 @@ def sweep_configs(loader, master: DictConfig, job_overrides) -> list[DictConfig]
     import copy
 
     from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
-    from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.core.override_parser.types import OverrideType
     from omegaconf import open_dict
 
-    parser = OverridesParser.create()
     dirname = master.hydra.job.config.override_dirname
     first: dict[tuple, DictConfig] = {}  # (everything but the values of plain key=value overrides) -> config
     out = []
     for overrides in job_overrides:
-        parsed = parser.parse_overrides(list(overrides))
+        parsed = parse_overrides(overrides)
         values = [o.type == OverrideType.CHANGE and _plain(o, loader) for o in parsed]
         shape = tuple(o.key_or_group if v else o.input_line for o, v in zip(parsed, values))
         if shape not in first:
@@ -300,6 +326,20 @@ def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, 
     return c
 
 
+def without_hydra(cfg: DictConfig) -> dict:
+    """``OmegaConf.to_container(cfg, resolve=True)`` without Hydra's node, as to_container makes each top-level
+    entry (a missing value stays "???"). The launching process holds each job's config with its hydra node, which
+    to_container cannot resolve there and masked_copy copies whole (10 ms a job, against 1.5 ms). omegaconf 2.3
+    internals (pinned below 2.4 by hydra-core 1.3)."""
+    out = {}
+    for k in cfg:
+        if k != "hydra":
+            node = cfg._get_node(k)
+            node = node._dereference_node() if node._is_interpolation() else node
+            out[k] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node._value()
+    return out
+
+
 # a job's set-up configs, per process: the preflight, the launcher's queue and the job itself ask for them
 _SETUP_CONFIGS: dict[tuple, list[dict]] = {}
 
@@ -314,7 +354,6 @@ def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
     import json
 
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
 
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     c.pop("hydra", None)
@@ -323,7 +362,7 @@ def setup_configs(cfg: DictConfig | dict, overrides: list[str] | None = None,
     # as parsed (the sweeper writes progress=False where the command line had progress=false), without Hydra's
     # own values, which do not change the cells (see cached_compose)
     task = [(o.type.name, o.key_or_group, o.package, repr(o.value()))
-            for o in OverridesParser.create().parse_overrides(list(overrides or ())) if not _hydra_value(o)]
+            for o in parse_overrides(overrides or ()) if not _hydra_value(o)]
     hydra = GlobalHydra.instance()
     where = str(hydra.hydra.config_loader.get_search_path()) if hydra.is_initialized() else None
     keys = [t[1] for t in task]

@@ -40,6 +40,34 @@ def test_sweep_configs_are_hydras(name):
             assert OmegaConf.is_struct(g) == OmegaConf.is_struct(want)
 
 
+def test_without_hydra_is_to_container_of_the_rest():
+    """What the launcher plans a job's sessions from: OmegaConf's own to_container of the config without its hydra
+    node (masked_copy), on a job's real config (hydra node and all) and on interpolations of every kind."""
+    from ctrl_exp.config import without_hydra
+
+    made = OmegaConf.create({"a": "???", "f": 3, "b": {"x": 1, "y": "${f}", "m": "???"}, "c": "${b}", "d": "${b.x}",
+                             "e": [1, "${d}", {"z": "${f}"}], "g": "x${f}", "h": None, "hydra": {"z": "${nope}"}})
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        loader = GlobalHydra.instance().hydra.config_loader
+        master = loader.load_configuration("config", ["experiment=paper"], run_mode=RunMode.MULTIRUN)
+        job = loader.load_sweep_config(master, ["experiment=paper", "cell=4"])
+        for cfg in (made, job):
+            want = OmegaConf.to_container(OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), resolve=True)
+            assert without_hydra(cfg) == want
+
+
+def test_parsed_overrides_are_hydras_and_each_callers_own():
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from ctrl_exp.config import parse_overrides
+
+    lines = ["seed=1", "+learning.x=[1,2]", "~learning.q_init", "agent=ctql", "omega=range(0,3)", "hydra.job.name=x",
+             "reward@x=gym", "seed=1"]
+    assert parse_overrides(lines) == OverridesParser.create().parse_overrides(lines)
+    parse_overrides(["seed=1"])[0].key_or_group = "changed"
+    assert parse_overrides(["seed=1"])[0].key_or_group == "seed"
+
+
 def test_cores_gives_the_joblib_launchers_store(tmp_path):
     """The same multirun through Hydra's joblib launcher (each job whole in a worker) and through cores (all the
     jobs' sessions in one pool): the same store, bit for bit; one line per set-up, in the jobs' order."""

@@ -20,7 +20,7 @@ from pathlib import Path
 from hydra.core.utils import JobReturn, configure_log, filter_overrides, run_job, setup_globals
 from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, open_dict
 
 log = logging.getLogger(__name__)
 
@@ -77,11 +77,11 @@ def _queue(cfg: DictConfig, sessions) -> None:
     """Queue a job's sessions. A job whose set-ups cannot be planned here (its config names its own output folder,
     which exists only once it runs) queues nothing: it computes its sessions in the pool when it runs, or fails
     then with its own error, as with any launcher."""
+    from ctrl_exp.config import without_hydra
     from ctrl_exp.runner import plan
 
-    task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
     try:
-        p = plan(task, list(cfg.hydra.overrides.task))
+        p = plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
         return
     p.queue(sessions, p.todo())
