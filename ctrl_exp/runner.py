@@ -140,6 +140,7 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
     return out
 
 
+@functools.cache  # per process: the code it runs is the code it imported (two git calls, ~8 ms, per set-up)
 def _git_commit() -> str:
     root = Path(__file__).resolve().parent.parent
     try:
