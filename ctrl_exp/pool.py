@@ -23,7 +23,7 @@ class SessionPool:
     """Calls queued per set-up, ``where`` = (results folder, set-up key): the key is a hash of everything the
     numbers depend on (store.identity), so two set-ups with one key are one computation."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, warm_up=None):
         # loky (joblib's process executor): workers that survive a crashed task and stop with the process
         from joblib.externals.loky import get_reusable_executor
 
@@ -35,6 +35,11 @@ class SessionPool:
             os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), note]))
         self._executor = get_reusable_executor(max_workers=workers)
         self._queued: dict[tuple[str, str], list[Future]] = {}
+        if warm_up is not None:
+            # a call per worker, first in the queue: the workers start and load what the calls need (the compiled
+            # kernel, ~1 s each) while this process still plans what to queue (a robustness design imports pyDOE)
+            for _ in range(workers):
+                self._executor.submit(warm_up)
 
     def queued(self, results_dir: Path, key: str) -> bool:
         return (str(results_dir), key) in self._queued
@@ -68,9 +73,10 @@ def current() -> SessionPool | None:
 
 
 @contextlib.contextmanager
-def opened(workers: int):
-    """A pool for the duration of a block; its workers are killed if the block is interrupted."""
-    pool = SessionPool(workers)
+def opened(workers: int, warm_up=None):
+    """A pool for the duration of a block; its workers are killed if the block is interrupted. warm_up: a call
+    each worker makes first (see SessionPool)."""
+    pool = SessionPool(workers, warm_up)
     try:
         yield pool
     except BaseException:
@@ -80,10 +86,10 @@ def opened(workers: int):
 
 
 @contextlib.contextmanager
-def shared(workers: int):
+def shared(workers: int, warm_up=None):
     """The pool of a multirun's jobs while they run in this process (``current()`` then returns it)."""
     global _CURRENT
-    with opened(workers) as pool:
+    with opened(workers, warm_up) as pool:
         _CURRENT = pool
         try:
             yield pool

@@ -88,6 +88,12 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
                          time.perf_counter() - start)
 
 
+def warm_up() -> None:
+    """What a pool worker does first: load the compiled session and rollouts of the pendulum, as its first session
+    would (a tiny session, its result dropped)."""
+    run_session(Setup(episodes=1, steps=2, n_minus=1), 0, 0, np.empty((0, 4)))
+
+
 def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
     """How good the tutor is alone, from the nominal start and every design row (evaluation.tutor_competence)."""
     return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))
@@ -256,7 +262,7 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         todo = p.todo()
         sessions = shared
         if sessions is None and in_pool and todo:
-            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo))))
+            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo)), warm_up))
         if sessions is not None:
             p.queue(sessions, todo)
         for k in todo:

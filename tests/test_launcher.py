@@ -139,8 +139,8 @@ def test_ctrl_c_of_a_cores_multirun_stops_its_workers(tmp_path, to_group):
     from pathlib import Path
 
     results = tmp_path / "s"
-    proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", "-m", "experiment=smoke", "sessions=2", "episodes=20000",
-                             "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false",
+    proc = subprocess.Popen([sys.executable, "-m", "ctrl_exp", "-m", "experiment=smoke", "sessions=2", "episodes=50000",
+                             "steps=1000", "metrics.n_minus=60", "robustness.setups=5", "progress=false",
                              f"results_dir={results}", f"hydra.sweep.dir={tmp_path}/sw"], cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -154,7 +154,9 @@ def test_ctrl_c_of_a_cores_multirun_stops_its_workers(tmp_path, to_group):
     err = proc.communicate(timeout=60)[1]  # returns only once no process holds the pipe: the workers are gone
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == [err.strip()] and err.startswith("interrupted:"), err
+    # a set-up is written whole or not at all (sessions of ~3 s each: SIGINT comes before the first is written)
     assert not [p for p in results.iterdir() if not p.name.startswith(".")]
+
     def running(pid):  # a zombie (reparented, not yet reaped) has ended
         try:
             stat = Path(f"/proc/{pid}/stat").read_text()

@@ -39,6 +39,7 @@ class CoresLauncher(Launcher):
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
         from ctrl_exp.errors import ConfigError, check
+        from ctrl_exp.runner import warm_up
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None and self.task_function is not None
@@ -62,7 +63,7 @@ class CoresLauncher(Launcher):
                 cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
-        with pool.shared(workers) as sessions:
+        with pool.shared(workers, warm_up if _sessions(configs) >= workers else None) as sessions:
             for cfg in configs:  # every job's sessions queued before the first job runs
                 _queue(cfg, sessions)
             for idx, (overrides, cfg) in enumerate(zip(job_overrides, configs), start=initial_job_idx):
@@ -71,6 +72,15 @@ class CoresLauncher(Launcher):
                                     job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir"))
                 configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
         return runs
+
+
+def _sessions(configs: list[DictConfig]) -> int:
+    """How many sessions the jobs ask for at most (their set-ups may be stored already)."""
+    try:
+        return sum(int(c.sessions) * (len(c.grid) if c.get("grid") and c.get("cell") is None else 1)
+                   for c in configs)
+    except Exception:  # noqa: BLE001 (a value the job itself will refuse: no warm-up, nothing else changes)
+        return 0
 
 
 def _queue(cfg: DictConfig, sessions) -> None:
