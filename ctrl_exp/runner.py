@@ -106,7 +106,7 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
     session = np.repeat(np.arange(s, dtype=np.int32), e)
     settle = np.concatenate([o.settling for o in outs])
     episodes = store.table({
-        "agent": [setup.agent] * (e * s), "reward": [setup.reward.name] * (e * s),
+        "agent": store.repeated(setup.agent, e * s), "reward": store.repeated(setup.reward.name, e * s),
         "omega": np.full(e * s, setup.effective_omega), "beta": np.full(e * s, setup.beta),
         "session": session, "episode": np.tile(np.arange(1, e + 1, dtype=np.int32), s),
         "J": np.concatenate([o.j for o in outs]),

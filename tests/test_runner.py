@@ -373,3 +373,13 @@ def test_a_run_and_a_stored_rerun_never_import_pandas(tmp_path):
                              timeout=240)
         assert res.returncode == 0, res.stderr[-2000:]
         assert res.stdout.startswith(expected) and "pandas imported: False" in res.stderr, res.stderr[-2000:]
+
+
+@pytest.mark.parametrize("value, n", [("pctql", 100_000), ("", 5), ("ω é", 3), ("ql", 0)])
+def test_repeated_strings_are_the_listed_strings_buffers(value, n):
+    """The store's constant string columns: the same Arrow buffers (so the same Parquet bytes) as the list."""
+    from ctrl_exp import store
+
+    fast, listed = store.repeated(value, n), store.strings([value] * n)
+    assert fast.equals(listed) and fast.to_pylist() == [value] * n
+    assert [b and b.to_pybytes() for b in fast.buffers()] == [b and b.to_pybytes() for b in listed.buffers()]
