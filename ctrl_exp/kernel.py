@@ -485,6 +485,11 @@ def _rollouts_for(PLANT, NDIMS):
         wrap_index = 0 if circular == 1 else v0.shape[0] - 1
         scales = grid_scales(v0, l0, v1, l1, v2, l2, v3, l3)
         action_scale = bucket_scale(actions, action_lut)
+        # the greedy action of every cell, found once: q does not change here (a row scan per step was 38% of
+        # the rollouts' time)
+        greedy = np.zeros(0 if by_tutor else q.shape[0], dtype=np.int64)
+        for c in range(greedy.shape[0]):
+            greedy[c] = argmax_row(q, c)
         for i in range(rows.shape[0]):
             for j in range(n_p):
                 local[perturbed[j]] = rows[i, j]
@@ -505,7 +510,7 @@ def _rollouts_for(PLANT, NDIMS):
                 if by_tutor:
                     a = nearest(actions, action_lut, action_scale, tutor_action(fp, ndims, tutor, o0, o1, o2, o3))
                 else:
-                    a = argmax_row(q, cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3))
+                    a = greedy[cell(v0, l0, v1, l1, v2, l2, v3, l3, scales, ndims, wrap_index, o0, o1, o2, o3)]
                 if record and i == 0:
                     _record(trajectory, k, ndims, o0, o1, o2, o3, actions[a])
                 s0, s1, s2, s3 = advance(plant, P, s0, s1, s2, s3, actions[a])
