@@ -10,7 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from . import CONF_DIR, interrupts
+from . import CONF_DIR, interrupts, pool
 from .errors import ConfigError, TaskFailed
 from .preflight import preflight
 
@@ -136,7 +136,7 @@ def cli() -> None:
         if checked.MODE_KNOWN:
             _mode_known(checked.MODE)
     try:
-        with interrupts.kept():
+        with interrupts.kept(), pool.early_closed():
             main()
             interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
     except KeyboardInterrupt:

@@ -17,6 +17,7 @@ from concurrent.futures import Future
 from pathlib import Path
 
 _CURRENT: SessionPool | None = None  # the pool of a running multirun launcher (hydra/launcher=cores)
+_EARLY: SessionPool | None = None  # started by the command line's preflight for that launcher (start_early)
 
 
 class SessionPool:
@@ -87,11 +88,46 @@ def opened(workers: int, warm_up=None):
 
 @contextlib.contextmanager
 def shared(workers: int, warm_up=None):
-    """The pool of a multirun's jobs while they run in this process (``current()`` then returns it)."""
+    """The pool of a multirun's jobs while they run in this process (``current()`` then returns it): the one the
+    preflight started for them if it has as many workers, else a new one."""
     global _CURRENT
+    if _EARLY is not None and _EARLY.workers == workers:
+        _CURRENT = _EARLY
+        try:
+            yield _EARLY
+        finally:
+            _CURRENT = None
+        return
     with opened(workers, warm_up) as pool:
         _CURRENT = pool
         try:
             yield pool
         finally:
             _CURRENT = None
+
+
+def start_early(workers: int, warm_up=None) -> SessionPool:
+    """The pool of a cores multirun, started by the command line's preflight once every job is checked: its workers
+    start (~1 s each) and compute the first sessions while Hydra composes the jobs again and launches them. The
+    launcher takes it (``shared``); the command closes it (``early_closed``)."""
+    global _EARLY
+    _EARLY = SessionPool(workers, warm_up)
+    return _EARLY
+
+
+@contextlib.contextmanager
+def early_closed():
+    """Around the command: the preflight's pool, if any, closed at the end (its workers killed on an error or
+    Ctrl-C, as ``opened`` does)."""
+    global _EARLY
+    try:
+        yield
+    except BaseException:
+        if _EARLY is not None:
+            _EARLY.close(interrupted=True)
+        raise
+    else:
+        if _EARLY is not None:
+            _EARLY.close()
+    finally:
+        _EARLY = None

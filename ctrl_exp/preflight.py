@@ -5,6 +5,8 @@ worker after other jobs have started. So the command line's sweeps (and the swee
 preset sets in ``hydra.sweeper.params``) are expanded here, and each distinct configuration is
 composed with Hydra's compose API and validated in the parent process. Keys that cannot interact with
 others (seeds, run flags) are checked value by value, so that a long seed sweep costs nothing.
+Once every job has passed, a multirun through the cores launcher has its pool started and its sessions queued
+here (``start_pool``): they compute while Hydra composes the jobs again.
 """
 
 from __future__ import annotations
@@ -224,6 +226,40 @@ def _check_output_dir(cfg, multirun: bool) -> None:
           f"writable folder or set {key}=...")
 
 
+CORES = "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher"
+
+
+def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
+    """For a multirun through hydra/launcher=cores, once every job is checked: start the launcher's pool and queue
+    every job's sessions, in the jobs' order, as the launcher would (pool.start_early). Sessions then compute while
+    Hydra composes the jobs again and launches them (~2 s of a paper grid). Not when a sweep touches Hydra's own
+    settings (the launcher may differ between jobs) or a job sets ``jobs`` (the launcher refuses it); a job that
+    cannot be planned here is left to the launcher, which plans it again (a set-up queued twice is one)."""
+    from . import pool
+    from .runner import plan, sessions_to_compute, warm_up
+
+    launcher = base.hydra.launcher
+    n = launcher.get("n_jobs")
+    swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
+    if (launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept)
+            or not (isinstance(n, int) and not isinstance(n, bool) and (n >= 1 or n == -1))
+            or any(cfg.get("jobs") is not None for cfg, _ in jobs)):
+        return
+    plans = []
+    for cfg, overrides in jobs:
+        try:
+            plans.append(plan(cfg, overrides))
+        except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
+            continue
+    todo = sessions_to_compute(plans)
+    if todo == 0:  # all stored: no worker needed
+        return
+    workers = (os.cpu_count() or 1) if n == -1 else n
+    sessions = pool.start_early(workers, warm_up if todo >= workers else None)
+    for p in plans:
+        p.queue(sessions, p.todo())
+
+
 def preflight(args: list[str], config_name: str, validate="run") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
@@ -263,6 +299,7 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
+            checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool
             for i, overrides in enumerate(jobs):
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
@@ -275,8 +312,11 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
                     validator(cfg, extra + overrides)
+                    checked.append((cfg, extra + overrides))
             if validator is not None:
                 validator.finish()
+                if a.multirun:
+                    start_pool(base, parsed, params, checked)
             CHECKED = True
             if jobs and mode_known:
                 MODE_KNOWN, MODE = True, mode

@@ -94,6 +94,11 @@ def warm_up() -> None:
     run_session(Setup(episodes=1, steps=2, n_minus=1), 0, 0, np.empty((0, 4)))
 
 
+def sessions_to_compute(plans: list[Plan]) -> int:
+    """The sessions these plans' set-ups still need (none for a stored set-up, unless forced)."""
+    return sum(p.opts.sessions * len(p.todo()) for p in plans)
+
+
 def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
     """How good the tutor is alone, from the nominal start and every design row (evaluation.tutor_competence)."""
     return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))

@@ -68,6 +68,41 @@ def test_parsed_overrides_are_hydras_and_each_callers_own():
     assert parse_overrides(["seed=1"])[0].key_or_group == "seed"
 
 
+_COUNTED = r"""
+import collections, json, sys
+import ctrl_exp.__main__ as app
+from ctrl_exp import pool
+seen = collections.Counter()
+for name in ("__init__", "submit", "take"):
+    def wrapped(self, *a, _f=getattr(pool.SessionPool, name), _n=name, **k):
+        seen[_n] += 1
+        return _f(self, *a, **k)
+    setattr(pool.SessionPool, name, wrapped)
+sys.argv = ["ctrl_exp", *sys.argv[1:]]
+try:
+    app.cli()
+finally:
+    print(json.dumps(seen), file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize("args, setups", [([], 5), (["hydra.launcher.n_jobs=1"], 5), (["seed=1,2"], 10)])
+def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp_path, args, setups):
+    """A cores multirun's sessions are queued by the preflight into the pool the launcher then takes: one pool,
+    each set-up queued and taken once (a set-up queued twice, or a second pool, would compute sessions twice)."""
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", _COUNTED, "-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r",
+           f"hydra.sweep.dir={tmp_path}/s", *args]
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stderr.strip().splitlines()[-1]) == {"__init__": 1, "submit": setups, "take": setups}
+    again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)  # all stored
+    assert json.loads(again.stderr.strip().splitlines()[-1]).get("submit", 0) == 0
+
+
 def test_cores_gives_the_joblib_launchers_store(tmp_path):
     """The same multirun through Hydra's joblib launcher (each job whole in a worker) and through cores (all the
     jobs' sessions in one pool): the same store, bit for bit; one line per set-up, in the jobs' order."""

@@ -5,8 +5,10 @@ the cores wait at the end for the last jobs (13 set-ups on 2 cores: one core idl
 jobs run in turn in the launching process, as Hydra's basic launcher runs them (each its own output folder,
 .hydra/ files, log file and JobReturn), but before the first job runs the sessions of every job are queued in
 one pool of worker processes (ctrl_exp.pool): the cores stay busy up to the last session, and a job only writes
-its set-ups as their sessions arrive. The configs of jobs that differ only in values are composed once
-(ctrl_exp.config.sweep_configs). The numbers are the same bits as with any launcher (the sessions are pure).
+its set-ups as their sessions arrive. The command line's preflight usually started that pool and queued the
+sessions already (preflight.start_pool); the launcher takes it, and queues only what is not queued. The configs
+of jobs that differ only in values are composed once (ctrl_exp.config.sweep_configs). The numbers are the same
+bits as with any launcher (the sessions are pure).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class CoresLauncher(Launcher):
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
         from ctrl_exp.errors import ConfigError, check
-        from ctrl_exp.runner import warm_up
+        from ctrl_exp.runner import sessions_to_compute, warm_up
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None and self.task_function is not None
@@ -63,9 +65,12 @@ class CoresLauncher(Launcher):
                 cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
-        with pool.shared(workers, warm_up if _sessions(configs) >= workers else None) as sessions:
-            for cfg in configs:  # every job's sessions queued before the first job runs
-                _queue(cfg, sessions)
+        plans = [_plan(cfg) for cfg in configs]
+        todo = sessions_to_compute([p for p in plans if p is not None])
+        with pool.shared(workers, warm_up if todo >= workers else None) as sessions:
+            for p in plans:  # every job's sessions queued before the first job runs
+                if p is not None:
+                    p.queue(sessions, p.todo())
             for idx, (overrides, cfg) in enumerate(zip(job_overrides, configs), start=initial_job_idx):
                 log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
                 runs.append(run_job(hydra_context=self.hydra_context, task_function=self.task_function, config=cfg,
@@ -74,24 +79,14 @@ class CoresLauncher(Launcher):
         return runs
 
 
-def _sessions(configs: list[DictConfig]) -> int:
-    """How many sessions the jobs ask for at most (their set-ups may be stored already)."""
-    try:
-        return sum(int(c.sessions) * (len(c.grid) if c.get("grid") and c.get("cell") is None else 1)
-                   for c in configs)
-    except Exception:  # noqa: BLE001 (a value the job itself will refuse: no warm-up, nothing else changes)
-        return 0
-
-
-def _queue(cfg: DictConfig, sessions) -> None:
-    """Queue a job's sessions. A job whose set-ups cannot be planned here (its config names its own output folder,
-    which exists only once it runs) queues nothing: it computes its sessions in the pool when it runs, or fails
-    then with its own error, as with any launcher."""
+def _plan(cfg: DictConfig):
+    """A job's plan, to queue its sessions. A job whose set-ups cannot be planned here (its config names its own
+    output folder, which exists only once it runs) queues nothing (None): it computes its sessions in the pool when
+    it runs, or fails then with its own error, as with any launcher."""
     from ctrl_exp.config import without_hydra
     from ctrl_exp.runner import plan
 
     try:
-        p = plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
+        return plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
-        return
-    p.queue(sessions, p.todo())
+        return None
