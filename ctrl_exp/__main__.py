@@ -130,15 +130,16 @@ def cli() -> None:
     if any(a in ("-h", "--help", "--hydra-help") for a in sys.argv[1:]):
         _quick_help()
     _configs_read_once()
-    preflight(sys.argv[1:], "config")
-    if checked.CHECKED:
-        _no_second_check()
-        if checked.MODE_KNOWN:
-            _mode_known(checked.MODE)
     try:
-        with interrupts.kept(), pool.early_closed():
-            main()
-            interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
+        with pool.early_closed():  # the pool the preflight may start for a cores multirun, from its first worker
+            preflight(sys.argv[1:], "config", early_pool=True)
+            if checked.CHECKED:
+                _no_second_check()
+                if checked.MODE_KNOWN:
+                    _mode_known(checked.MODE)
+            with interrupts.kept():
+                main()
+                interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
     except KeyboardInterrupt:
         # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
         print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",

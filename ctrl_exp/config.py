@@ -226,12 +226,15 @@ def _conf_edited() -> int:
     """The newest modification time of conf/'s YAML files (a YAML edited since); os.scandir, 3x Path.rglob's speed."""
     newest, folders = 0, [str(CONF_DIR)]
     while folders:
-        with os.scandir(folders.pop()) as entries:
-            for e in entries:
-                if e.is_dir(follow_symlinks=False):
-                    folders.append(e.path)
-                elif e.name.endswith(".yaml"):
-                    newest = max(newest, e.stat().st_mtime_ns)
+        try:
+            with os.scandir(folders.pop()) as entries:
+                for e in entries:
+                    if e.is_dir(follow_symlinks=False):
+                        folders.append(e.path)
+                    elif e.name.endswith(".yaml"):
+                        newest = max(newest, e.stat().st_mtime_ns)
+        except OSError:  # a folder it cannot read, as rglob: Hydra says what it makes of its files
+            continue
     return newest
 
 
@@ -326,11 +329,25 @@ def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, 
     return c
 
 
+def interpolates(cfg: DictConfig, *starts: str) -> bool:
+    """Whether a value outside Hydra's node holds an interpolation beginning with one of ``starts`` (``${hydra``:
+    Hydra's node or resolver, which differ between the preflight, the launcher and the job; ``${now:``: the time)."""
+    import json
+
+    def raw(k):
+        node = cfg._get_node(k)
+        return OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node._value()
+
+    text = json.dumps({k: raw(k) for k in cfg if k != "hydra"}, default=str)
+    return any(start in text for start in starts)
+
+
 def without_hydra(cfg: DictConfig) -> dict:
     """``OmegaConf.to_container(cfg, resolve=True)`` without Hydra's node, as to_container makes each top-level
     entry (a missing value stays "???"). The launching process holds each job's config with its hydra node, which
-    to_container cannot resolve there and masked_copy copies whole (10 ms a job, against 1.5 ms). omegaconf 2.3
-    internals (pinned below 2.4 by hydra-core 1.3)."""
+    to_container cannot resolve there and masked_copy copies whole (10 ms a job, against 1.5 ms). Not for a config
+    that ``interpolates`` Hydra's node (it resolves here, not in the masked copy or the job). omegaconf 2.3 internals
+    (pinned below 2.4 by hydra-core 1.3)."""
     out = {}
     for k in cfg:
         if k != "hydra":

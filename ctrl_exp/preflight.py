@@ -236,6 +236,7 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
     settings (the launcher may differ between jobs) or a job sets ``jobs`` (the launcher refuses it); a job that
     cannot be planned here is left to the launcher, which plans it again (a set-up queued twice is one)."""
     from . import pool
+    from .config import interpolates
     from .runner import plan, sessions_to_compute, warm_up
 
     launcher = base.hydra.launcher
@@ -247,6 +248,8 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
         return
     plans = []
     for cfg, overrides in jobs:
+        if interpolates(cfg, "${hydra", "${now:"):  # resolves otherwise in the launcher: left to it
+            continue
         try:
             plans.append(plan(cfg, overrides))
         except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
@@ -255,15 +258,17 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
     if todo == 0:  # all stored: no worker needed
         return
     workers = (os.cpu_count() or 1) if n == -1 else n
-    sessions = pool.start_early(workers, warm_up if todo >= workers else None)
+    sessions = pool.start_early(workers, warm_up(plans) if todo >= workers else None)
     for p in plans:
         p.queue(sessions, p.todo())
 
 
-def preflight(args: list[str], config_name: str, validate="run") -> None:
+def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False) -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
-    validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report)."""
+    validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report);
+    early_pool: start a cores multirun's pool and queue its sessions (``start_pool``; the command line's own call,
+    inside ``pool.early_closed``)."""
     global CHECKED, MODE_KNOWN, MODE
     try:
         a = Args(args)
@@ -315,7 +320,7 @@ def preflight(args: list[str], config_name: str, validate="run") -> None:
                     checked.append((cfg, extra + overrides))
             if validator is not None:
                 validator.finish()
-                if a.multirun:
+                if a.multirun and early_pool:
                     start_pool(base, parsed, params, checked)
             CHECKED = True
             if jobs and mode_known:

@@ -29,6 +29,7 @@ from .agents import Setup, session_rng, train
 from .config import Options, build_setup, options, setup_configs
 from .errors import ConfigError
 from .evaluation import nominal_setup, robustness_design, rollouts, tutor_competence
+from .grid import Grid
 
 log = logging.getLogger(__name__)  # a job's notices: Hydra's job log file (conf/hydra/job_logging/ctrl_exp.yaml)
 PACKAGES = ("ctrl-exp", "numpy", "numba", "llvmlite", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf",
@@ -88,10 +89,18 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
                          time.perf_counter() - start)
 
 
-def warm_up() -> None:
-    """What a pool worker does first: load the compiled session and rollouts of the pendulum, as its first session
-    would (a tiny session, its result dropped)."""
-    run_session(Setup(episodes=1, steps=2, n_minus=1), 0, 0, np.empty((0, 4)))
+def warm_up(plans: list[Plan]):
+    """What each pool worker does first, as a call for SessionPool: load the compiled session and rollouts of the
+    first set-up's plant that is to be computed, as its first session would (a tiny session, its result dropped)."""
+    todo = [p.setups[k] for p in plans for k in p.todo()]
+    plant = todo[0].plant if todo else Setup().plant
+    return functools.partial(_tiny_session, plant)
+
+
+def _tiny_session(plant) -> None:
+    setup = Setup(agent="ql", plant=plant, grid=Grid.of(plant), k=(0.0,) * len(plant.state), episodes=1, steps=2,
+                  n_minus=1)
+    run_session(setup, 0, 0, np.empty((0, len(plant.design_names))))
 
 
 def sessions_to_compute(plans: list[Plan]) -> int:
@@ -151,7 +160,8 @@ def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
     return out
 
 
-@functools.cache  # per process: the code it runs is the code it imported (two git calls, ~8 ms, per set-up)
+@functools.cache  # per process (two git calls, ~8 ms, per set-up): a process that edits ctrl_exp/ or conf/ while it
+# runs keeps the first answer
 def _git_commit() -> str:
     root = Path(__file__).resolve().parent.parent
     try:
@@ -267,7 +277,7 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         todo = p.todo()
         sessions = shared
         if sessions is None and in_pool and todo:
-            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo)), warm_up))
+            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo)), warm_up([p])))
         if sessions is not None:
             p.queue(sessions, todo)
         for k in todo:

@@ -86,7 +86,8 @@ finally:
 """
 
 
-@pytest.mark.parametrize("args, setups", [([], 5), (["hydra.launcher.n_jobs=1"], 5), (["seed=1,2"], 10)])
+@pytest.mark.parametrize("args, setups", [([], 5), (["hydra.launcher.n_jobs=1"], 5), (["seed=1,2"], 10),
+                                          (["results_dir=r${now:%H%M%S%f}"], 5)])
 def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp_path, args, setups):
     """A cores multirun's sessions are queued by the preflight into the pool the launcher then takes: one pool,
     each set-up queued and taken once (a set-up queued twice, or a second pool, would compute sessions twice)."""
@@ -94,13 +95,53 @@ def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-c", _COUNTED, "-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r",
-           f"hydra.sweep.dir={tmp_path}/s", *args]
+    given = [] if any(a.startswith("results_dir=") for a in args) else [f"results_dir={tmp_path}/r"]
+    cmd = [sys.executable, "-c", _COUNTED, "-m", "experiment=smoke", *TINY, *given, f"hydra.sweep.dir={tmp_path}/s",
+           *args]
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stderr.strip().splitlines()[-1]) == {"__init__": 1, "submit": setups, "take": setups}
-    again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)  # all stored
-    assert json.loads(again.stderr.strip().splitlines()[-1]).get("submit", 0) == 0
+    if "${now" not in " ".join(args):  # a results_dir of its time is new in every command
+        again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)  # all stored
+        assert json.loads(again.stderr.strip().splitlines()[-1]).get("submit", 0) == 0
+
+
+def test_the_preflight_as_a_function_starts_no_pool(tmp_path):
+    from ctrl_exp import pool
+    from ctrl_exp.preflight import preflight
+
+    preflight(["-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r"], "config")
+    assert pool._EARLY is None
+
+
+def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
+    """A Ctrl-C (or any error) after the preflight queued the sessions and before the jobs run: exit 130 with the one
+    line, at once, no worker left (loky would otherwise finish every queued session before the process exits)."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    script = ("import sys, ctrl_exp.__main__ as app\n"
+              "def stop(): raise KeyboardInterrupt\n"
+              "app._no_second_check = stop\n"
+              "sys.argv = ['ctrl_exp', *sys.argv[1:]]\napp.cli()\n")
+    proc = subprocess.Popen([sys.executable, "-c", script, "-m", "experiment=smoke", "sessions=2", "episodes=50000",
+                             "steps=1000", "metrics.n_minus=60", "robustness.setups=5", "progress=false",
+                             f"results_dir={tmp_path}/r", f"hydra.sweep.dir={tmp_path}/s"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    t = time.perf_counter()
+    children = set()
+    while proc.poll() is None and time.perf_counter() - t < 120:
+        children |= {int(c) for th in Path(f"/proc/{proc.pid}/task").glob("*")
+                     for c in (th / "children").read_text().split()} if Path(f"/proc/{proc.pid}").exists() else set()
+        time.sleep(0.02)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130 and err.strip().startswith("interrupted:") and len(err.strip().splitlines()) == 1, err
+    assert time.perf_counter() - t < 30  # the queued sessions need minutes of CPU
+    time.sleep(0.5)
+    assert not [c for c in children if Path(f"/proc/{c}").exists()
+                and Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
 
 
 def test_cores_gives_the_joblib_launchers_store(tmp_path):

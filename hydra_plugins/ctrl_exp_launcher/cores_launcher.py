@@ -65,12 +65,11 @@ class CoresLauncher(Launcher):
                 cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
-        plans = [_plan(cfg) for cfg in configs]
-        todo = sessions_to_compute([p for p in plans if p is not None])
-        with pool.shared(workers, warm_up if todo >= workers else None) as sessions:
+        plans = [p for p in map(_plan, configs) if p is not None]
+        todo = sessions_to_compute(plans)
+        with pool.shared(workers, warm_up(plans) if todo >= workers else None) as sessions:
             for p in plans:  # every job's sessions queued before the first job runs
-                if p is not None:
-                    p.queue(sessions, p.todo())
+                p.queue(sessions, p.todo())
             for idx, (overrides, cfg) in enumerate(zip(job_overrides, configs), start=initial_job_idx):
                 log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
                 runs.append(run_job(hydra_context=self.hydra_context, task_function=self.task_function, config=cfg,
@@ -83,10 +82,12 @@ def _plan(cfg: DictConfig):
     """A job's plan, to queue its sessions. A job whose set-ups cannot be planned here (its config names its own
     output folder, which exists only once it runs) queues nothing (None): it computes its sessions in the pool when
     it runs, or fails then with its own error, as with any launcher."""
-    from ctrl_exp.config import without_hydra
+    from ctrl_exp.config import interpolates, without_hydra
     from ctrl_exp.runner import plan
 
     try:
+        if interpolates(cfg, "${hydra"):  # resolved only in the job, where Hydra's node is the job's
+            return None
         return plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
         return None
