@@ -320,8 +320,13 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path, req
 
 def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, tmp_path):
     # two different commands with the same two set-ups (CTQL and pCTQL w=0.01, distance), submitted at once;
-    # one task at a time per sweep on a 2-CPU node, so that both sweeps' tasks for a set-up run together
-    once = ["hydra.launcher.array_parallelism=1", *SMALL]
+    # one task at a time per sweep on a 2-CPU node, so that both sweeps' tasks for a set-up run together. Their
+    # first tasks are held until one moment (sbatch --begin): the commands reach Slurm seconds apart, and a task
+    # of these sizes is over in about two
+    import datetime
+
+    begin = (datetime.datetime.now() + datetime.timedelta(seconds=10)).strftime("%Y-%m-%dT%H:%M:%S")
+    once = ["hydra.launcher.array_parallelism=1", f"++hydra.launcher.additional_parameters.begin='{begin}'", *SMALL]
     store = tmp_path / "store"
     commands = [_command([*grid, *once], store, tmp_path / name, "slurm") for name, grid in
                 (("a", ["experiment=smoke", "cell=1,2"]), ("b", ["agent=ctql,pctql", "reward=distance", "omega=0.01"]))]
