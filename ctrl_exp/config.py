@@ -334,11 +334,7 @@ def interpolates(cfg: DictConfig, *starts: str) -> bool:
     Hydra's node or resolver, which differ between the preflight, the launcher and the job; ``${now:``: the time)."""
     import json
 
-    def raw(k):
-        node = cfg._get_node(k)
-        return OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node._value()
-
-    text = json.dumps({k: raw(k) for k in cfg if k != "hydra"}, default=str)
+    text = json.dumps(_outside_hydra(cfg, resolve=False), default=str)
     return any(start in text for start in starts)
 
 
@@ -346,14 +342,20 @@ def without_hydra(cfg: DictConfig) -> dict:
     """``OmegaConf.to_container(cfg, resolve=True)`` without Hydra's node, as to_container makes each top-level
     entry (a missing value stays "???"). The launching process holds each job's config with its hydra node, which
     to_container cannot resolve there and masked_copy copies whole (10 ms a job, against 1.5 ms). Not for a config
-    that ``interpolates`` Hydra's node (it resolves here, not in the masked copy or the job). omegaconf 2.3 internals
-    (pinned below 2.4 by hydra-core 1.3)."""
+    that ``interpolates`` Hydra's node (it resolves here, not in the masked copy or the job)."""
+    return _outside_hydra(cfg, resolve=True)
+
+
+def _outside_hydra(cfg: DictConfig, resolve: bool) -> dict:
+    """Each top-level entry but ``hydra`` as to_container makes it, interpolations resolved or left as written.
+    omegaconf 2.3 internals (pinned below 2.4 by hydra-core 1.3)."""
     out = {}
     for k in cfg:
         if k != "hydra":
             node = cfg._get_node(k)
-            node = node._dereference_node() if node._is_interpolation() else node
-            out[k] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node._value()
+            if resolve and node._is_interpolation():
+                node = node._dereference_node()
+            out[k] = OmegaConf.to_container(node, resolve=resolve) if OmegaConf.is_config(node) else node._value()
     return out
 
 

@@ -69,6 +69,13 @@ class SessionPool:
         self._queued.clear()
 
 
+def workers_for(n_jobs) -> int | None:
+    """The cores launcher's worker count for its ``n_jobs`` (-1: every core); None for a value it refuses."""
+    if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or not (n_jobs >= 1 or n_jobs == -1):
+        return None
+    return (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
+
+
 def current() -> SessionPool | None:
     return _CURRENT
 

@@ -240,10 +240,9 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
     from .runner import plan, sessions_to_compute, warm_up
 
     launcher = base.hydra.launcher
-    n = launcher.get("n_jobs")
+    workers = pool.workers_for(launcher.get("n_jobs"))
     swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
-    if (launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept)
-            or not (isinstance(n, int) and not isinstance(n, bool) and (n >= 1 or n == -1))
+    if (launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept) or workers is None
             or any(cfg.get("jobs") is not None for cfg, _ in jobs)):
         return
     plans = []
@@ -254,11 +253,9 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
             plans.append(plan(cfg, overrides))
         except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
             continue
-    todo = sessions_to_compute(plans)
-    if todo == 0:  # all stored: no worker needed
+    if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
-    workers = (os.cpu_count() or 1) if n == -1 else n
-    sessions = pool.start_early(workers, warm_up(plans) if todo >= workers else None)
+    sessions = pool.start_early(workers, warm_up(plans, workers))
     for p in plans:
         p.queue(sessions, p.todo())
 

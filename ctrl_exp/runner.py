@@ -89,12 +89,14 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
                          time.perf_counter() - start)
 
 
-def warm_up(plans: list[Plan]):
+def warm_up(plans: list[Plan], workers: int):
     """What each pool worker does first, as a call for SessionPool: load the compiled session and rollouts of the
-    first set-up's plant that is to be computed, as its first session would (a tiny session, its result dropped)."""
+    first set-up's plant that is to be computed, as its first session would (a tiny session, its result dropped).
+    None when the plans leave fewer sessions than workers (a worker would load the kernel for nothing)."""
     todo = [p.setups[k] for p in plans for k in p.todo()]
-    plant = todo[0].plant if todo else Setup().plant
-    return functools.partial(_tiny_session, plant)
+    if sessions_to_compute(plans) < workers:
+        return None
+    return functools.partial(_tiny_session, todo[0].plant)
 
 
 def _tiny_session(plant) -> None:
@@ -277,7 +279,7 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         todo = p.todo()
         sessions = shared
         if sessions is None and in_pool and todo:
-            sessions = stack.enter_context(pool.opened(min(workers, opts.sessions * len(todo)), warm_up([p])))
+            sessions = stack.enter_context(pool.opened(n := min(workers, opts.sessions * len(todo)), warm_up([p], n)))
         if sessions is not None:
             p.queue(sessions, todo)
         for k in todo:

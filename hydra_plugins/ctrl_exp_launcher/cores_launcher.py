@@ -14,7 +14,6 @@ bits as with any launcher (the sessions are pure).
 from __future__ import annotations
 
 import logging
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,7 +40,7 @@ class CoresLauncher(Launcher):
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
         from ctrl_exp.errors import ConfigError, check
-        from ctrl_exp.runner import sessions_to_compute, warm_up
+        from ctrl_exp.runner import warm_up
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None and self.task_function is not None
@@ -49,16 +48,14 @@ class CoresLauncher(Launcher):
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         configs = sweep_configs(self.hydra_context.config_loader, self.config, job_overrides)
         try:  # a user mistake: one line and exit 2, before any job runs
-            n = self.n_jobs
-            check(isinstance(n, int) and not isinstance(n, bool) and (n >= 1 or n == -1), "hydra.launcher.n_jobs",
-                  n, "-1 (every core) or an integer >= 1")
+            workers = pool.workers_for(self.n_jobs)
+            check(workers is not None, "hydra.launcher.n_jobs", self.n_jobs, "-1 (every core) or an integer >= 1")
             for cfg in configs:
                 check(cfg.get("jobs") is None, "jobs", cfg.get("jobs"), "null in a multirun through "
                       "hydra/launcher=cores, whose jobs share its workers: set hydra.launcher.n_jobs instead")
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None
-        workers = (os.cpu_count() or 1) if n == -1 else n
         log.info(f"ctrl-exp cores launcher: {len(job_overrides)} jobs, their sessions on {workers} worker(s)")
         for idx, cfg in enumerate(configs, start=initial_job_idx):
             with open_dict(cfg):
@@ -66,8 +63,7 @@ class CoresLauncher(Launcher):
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
         plans = [p for p in map(_plan, configs) if p is not None]
-        todo = sessions_to_compute(plans)
-        with pool.shared(workers, warm_up(plans) if todo >= workers else None) as sessions:
+        with pool.shared(workers, warm_up(plans, workers)) as sessions:
             for p in plans:  # every job's sessions queued before the first job runs
                 p.queue(sessions, p.todo())
             for idx, (overrides, cfg) in enumerate(zip(job_overrides, configs), start=initial_job_idx):
