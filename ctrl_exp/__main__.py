@@ -75,35 +75,46 @@ def _mode_known(mode) -> None:
 
 
 def _configs_read_once() -> None:
-    """Every composition in a process reads and parses the YAML files of conf/ anew (a quarter of the ~0.1 s a
-    compose takes here); a multirun composes one config per grid cell and Hydra's own two or three. A file is
-    parsed once per process and content (path, modification time and size) and each reader gets its own copy,
-    which Hydra then changes as it always does (it takes the defaults list out)."""
-    import copy
-
+    """Every composition in a process reads and parses its YAML files anew (a quarter of the ~0.1 s a compose takes
+    here); a multirun composes one config per grid cell and Hydra's own two or three. A file is parsed once per
+    process and content and each reader gets its own copy (config.thawed), which Hydra then changes as it always does
+    (it takes the defaults list out). conf/'s files are known by path, modification time and size (a long-lived
+    process sees an edited YAML); the files of Hydra's own package (pkg://hydra.conf) by their path."""
     from hydra._internal.sources_registry import SourcesRegistry
     from hydra.core.plugins import Plugins
     from hydra.plugins.config_source import ConfigResult
 
-    Plugins.instance()  # Hydra's plugin scan registers the class it reads file:// configs with (its own copy)
-    source = SourcesRegistry.instance().resolve("file")
-    read = source.load_config
-    parsed: dict[tuple, ConfigResult] = {}
+    from .config import frozen, thawed
 
-    def load_config(self, config_path: str) -> ConfigResult:
+    Plugins.instance()  # Hydra's plugin scan registers the classes it reads configs with (its own copies)
+    parsed: dict[tuple, tuple] = {}
+
+    def once(read, identity):
+        def load_config(self, config_path: str) -> ConfigResult:
+            key = identity(self, config_path)
+            if key is None:
+                return read(self, config_path)  # Hydra's own error
+            if key not in parsed:
+                first = read(self, config_path)
+                parsed[key] = (frozen(first.config), first.path, first.provider, first.header)
+            config, path, provider, header = parsed[key]
+            return ConfigResult(config=thawed(config), path=path, provider=provider, header=dict(header))
+        return load_config
+
+    def of_file(self, config_path):
         full = os.path.realpath(os.path.join(self.path, self._normalize_file_name(config_path)))
         try:
             st = os.stat(full)
         except OSError:
-            return read(self, config_path)  # Hydra's own error
-        key = (self.provider, self.path, full, st.st_mtime_ns, st.st_size)
-        if key not in parsed:
-            parsed[key] = read(self, config_path)
-        first = parsed[key]
-        return ConfigResult(config=copy.deepcopy(first.config), path=first.path, provider=first.provider,
-                            header=dict(first.header))
+            return None
+        return (self.provider, self.path, full, st.st_mtime_ns, st.st_size)
 
-    source.load_config = load_config
+    def of_package(self, config_path):
+        return (self.provider, self.path, self._normalize_file_name(config_path)) if self.path == "hydra.conf" else None
+
+    for scheme, identity in (("file", of_file), ("pkg", of_package)):
+        source = SourcesRegistry.instance().resolve(scheme)
+        source.load_config = once(source.load_config, identity)
 
 
 def _quick_help() -> None:
