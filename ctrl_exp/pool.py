@@ -113,6 +113,11 @@ def shared(workers: int, warm_up=None):
             _CURRENT = None
 
 
+def early() -> SessionPool | None:
+    """The pool the command line's preflight started, if any (start_early)."""
+    return _EARLY
+
+
 def start_early(workers: int, warm_up=None) -> SessionPool:
     """The pool of a cores multirun, started by the command line's preflight once every job is checked: its workers
     start (~1 s each) and compute the first sessions while Hydra composes the jobs again and launches them. The

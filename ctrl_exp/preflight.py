@@ -5,8 +5,9 @@ worker after other jobs have started. So the command line's sweeps (and the swee
 preset sets in ``hydra.sweeper.params``) are expanded here, and each distinct configuration is
 composed with Hydra's compose API and validated in the parent process. Keys that cannot interact with
 others (seeds, run flags) are checked value by value, so that a long seed sweep costs nothing.
-Once every job has passed, a multirun through the cores launcher has its pool started and its sessions queued
-here (``start_pool``): they compute while Hydra composes the jobs again.
+A multirun through the cores launcher has its pool's workers started here once the first job has passed
+(``warm_pool``), and its sessions queued once every job has (``start_pool``): they compute while Hydra composes
+the jobs again.
 """
 
 from __future__ import annotations
@@ -229,25 +230,59 @@ def _check_output_dir(cfg, multirun: bool) -> None:
 CORES = "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher"
 
 
-def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
-    """For a multirun through hydra/launcher=cores, once every job is checked: start the launcher's pool and queue
-    every job's sessions, in the jobs' order, as the launcher would (pool.start_early). Sessions then compute while
-    Hydra composes the jobs again and launches them (~2 s of a paper grid). Not when a sweep touches Hydra's own
-    settings (the launcher may differ between jobs) or a job sets ``jobs`` (the launcher refuses it); a job that
-    cannot be planned here is left to the launcher, which plans it again (a set-up queued twice is one)."""
+def _pool_workers(base, parsed: list, params: dict) -> int | None:
+    """The cores launcher's worker count, if this command's pool may be started here: a multirun through
+    hydra/launcher=cores whose sweeps leave Hydra's own settings alone (else the launcher may differ between jobs)."""
     from . import pool
-    from .config import interpolates
-    from .runner import plan, sessions_to_compute, warm_up
 
     launcher = base.hydra.launcher
     workers = pool.workers_for(launcher.get("n_jobs"))
     swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
-    if (launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept) or workers is None
-            or any(cfg.get("jobs") is not None for cfg, _ in jobs)):
+    if launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept):
+        return None
+    return workers
+
+
+def _resolves_here(cfg) -> bool:
+    """A job whose set-ups resolve here as in the job: not one naming Hydra's node or the time (in the job, Hydra's
+    node is the job's own and the time is later)."""
+    from .config import interpolates
+
+    return not interpolates(cfg, "${hydra", "${now:")
+
+
+def warm_pool(workers: int, cfg, overrides: list[str], n_jobs: int) -> None:
+    """Once the first job is checked: start the pool's workers (~1 s each to start and load the compiled kernel) while
+    the other jobs are composed and checked (~0.05-0.1 s each). Nothing is queued yet, and nothing of the store is
+    touched: a later job refused ends the command with its one line, the workers killed (pool.early_closed). Only when
+    the first job has sessions to compute, and, if its sweep's jobs are alike, enough of them for every worker."""
+    from . import pool
+    from .runner import draft, warm_up
+
+    if cfg.get("jobs") is not None or not _resolves_here(cfg):  # the launcher refuses ``jobs``
+        return
+    try:
+        first = draft(cfg, overrides)
+    except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
+        return
+    loads = warm_up([first] * n_jobs, workers)
+    if loads is not None:
+        pool.start_early(workers, loads)
+
+
+def start_pool(workers: int, jobs: list[tuple]) -> None:
+    """Once every job is checked: queue every job's sessions, in the jobs' order, as the launcher would, in the pool
+    ``warm_pool`` started or in one started now (pool.start_early). Sessions then compute while Hydra composes the jobs
+    again and launches them (~2 s of a paper grid). A job that cannot be planned here is left to the launcher, which
+    plans it again (a set-up queued twice is one)."""
+    from . import pool
+    from .runner import plan, sessions_to_compute, warm_up
+
+    if any(cfg.get("jobs") is not None for cfg, _ in jobs):  # the launcher refuses it
         return
     plans = []
     for cfg, overrides in jobs:
-        if interpolates(cfg, "${hydra", "${now:"):  # resolves otherwise in the launcher: left to it
+        if not _resolves_here(cfg):  # left to the launcher
             continue
         try:
             plans.append(plan(cfg, overrides))
@@ -255,7 +290,7 @@ def start_pool(base, parsed: list, params: dict, jobs: list[tuple]) -> None:
             continue
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
-    sessions = pool.start_early(workers, warm_up(plans, workers))
+    sessions = pool.early() or pool.start_early(workers, warm_up(plans, workers))
     for p in plans:
         p.queue(sessions, p.todo())
 
@@ -301,6 +336,8 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
+            workers = _pool_workers(base, parsed, params) if a.multirun and early_pool and validator is not None \
+                else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool
             for i, overrides in enumerate(jobs):
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
@@ -315,10 +352,12 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                 if validator is not None:
                     validator(cfg, extra + overrides)
                     checked.append((cfg, extra + overrides))
+                    if i == 0 and workers is not None:
+                        warm_pool(workers, cfg, extra + overrides, len(jobs))
             if validator is not None:
                 validator.finish()
-                if a.multirun and early_pool:
-                    start_pool(base, parsed, params, checked)
+                if workers is not None:
+                    start_pool(workers, checked)
             CHECKED = True
             if jobs and mode_known:
                 MODE_KNOWN, MODE = True, mode

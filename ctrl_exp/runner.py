@@ -246,18 +246,23 @@ class Plan:
                                                           if setup.agent != "ql" else []))
 
 
-def plan(cfg, overrides: list[str] | None = None) -> Plan:
+def draft(cfg, overrides: list[str] | None = None) -> Plan:
+    """A job's plan as ``plan`` makes it, without touching the store (no results folder made, no slot checked):
+    what a pool may start on while the command still checks its other jobs."""
     configs = setup_configs(cfg, overrides)
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
-    c0 = configs[0]
-    results_dir = store.prepare(c0["results_dir"])
     keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
-    force = bool(c0.get("force", False))
-    p = Plan(opts, results_dir, dict(zip(keys, setups)), force,
-             bool(c0.get("progress", True)))
+    c0 = configs[0]
+    return Plan(opts, Path(c0["results_dir"]), dict(zip(keys, setups)), bool(c0.get("force", False)),
+                bool(c0.get("progress", True)))
+
+
+def plan(cfg, overrides: list[str] | None = None) -> Plan:
+    p = draft(cfg, overrides)
+    p.results_dir = store.prepare(p.results_dir)
     for k in p.setups:
-        store.check_slot(results_dir, k, force)
+        store.check_slot(p.results_dir, k, p.force)
     return p
 
 

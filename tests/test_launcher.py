@@ -40,6 +40,49 @@ def test_sweep_configs_are_hydras(name):
             assert OmegaConf.is_struct(g) == OmegaConf.is_struct(want)
 
 
+def _nodes(node, path="", out=None):
+    """(path, node) for every node of a config, the root first."""
+    from omegaconf import DictConfig, ListConfig
+
+    out = [] if out is None else out
+    out.append((path, node))
+    if isinstance(node, (DictConfig, ListConfig)) and not node._is_none() and not node._is_missing():
+        for k in (node.keys() if isinstance(node, DictConfig) else range(len(node))):
+            _nodes(node._get_node(k), f"{path}.{k}", out)
+    return out
+
+
+def test_a_thawed_config_is_its_deepcopy_node_by_node():
+    """The caches of composed configs (config.frozen / thawed: a pickle) hand out copies that are copy.deepcopy's:
+    the same node types, metadata (flags, types, keys), values and parents at every node, on a job's whole config
+    (Hydra's structured node, read-only, and all) and on a config read from a YAML file."""
+    import copy
+
+    from omegaconf import ValueNode
+
+    from ctrl_exp.config import frozen, thawed
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        loader = GlobalHydra.instance().hydra.config_loader
+        master = loader.load_configuration("config", ["experiment=paper"], run_mode=RunMode.MULTIRUN)
+        job = loader.load_sweep_config(master, ["experiment=paper", "cell=4"])
+    OmegaConf.set_readonly(job.hydra, True)
+    read = OmegaConf.load(CONF_DIR / "experiment" / "paper.yaml")
+    for cfg in (job, master, read):
+        want, got = copy.deepcopy(cfg), thawed(frozen(cfg))
+        a, b = _nodes(want), _nodes(got)
+        assert [p for p, _ in a] == [p for p, _ in b]
+        twin = {id(x): y for (_, x), (_, y) in zip(a, b)}
+        for (path, x), (_, y) in zip(a, b):
+            assert type(x) is type(y) and x._metadata == y._metadata, path
+            px, py = x._get_parent(), y._get_parent()
+            assert (px is None and py is None) or twin[id(px)] is py, path
+            if isinstance(x, ValueNode):
+                assert type(x._value()) is type(y._value()) and x._value() == y._value(), path
+        assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(cfg)
+        assert got is not cfg and got == cfg
+
+
 def test_without_hydra_is_to_container_of_the_rest():
     """What the launcher plans a job's sessions from: OmegaConf's own to_container of the config without its hydra
     node (masked_copy), on a job's real config (hydra node and all) and on interpolations of every kind."""
@@ -114,13 +157,26 @@ def test_the_preflight_as_a_function_starts_no_pool(tmp_path):
     assert pool._EARLY is None
 
 
+def _children(pid: int) -> set[int]:
+    from pathlib import Path
+
+    return {int(c) for th in Path(f"/proc/{pid}/task").glob("*") for c in (th / "children").read_text().split()} \
+        if Path(f"/proc/{pid}").exists() else set()
+
+
+def _alive(pids) -> list[int]:
+    from pathlib import Path
+
+    return [c for c in pids if Path(f"/proc/{c}").exists()
+            and Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
+
+
 def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
     """A Ctrl-C (or any error) after the preflight queued the sessions and before the jobs run: exit 130 with the one
     line, at once, no worker left (loky would otherwise finish every queued session before the process exits)."""
     import subprocess
     import sys
     import time
-    from pathlib import Path
 
     script = ("import sys, ctrl_exp.__main__ as app\n"
               "def stop(): raise KeyboardInterrupt\n"
@@ -133,15 +189,86 @@ def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
     t = time.perf_counter()
     children = set()
     while proc.poll() is None and time.perf_counter() - t < 120:
-        children |= {int(c) for th in Path(f"/proc/{proc.pid}/task").glob("*")
-                     for c in (th / "children").read_text().split()} if Path(f"/proc/{proc.pid}").exists() else set()
+        children |= _children(proc.pid)
         time.sleep(0.02)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130 and err.strip().startswith("interrupted:") and len(err.strip().splitlines()) == 1, err
     assert time.perf_counter() - t < 30  # the queued sessions need minutes of CPU
     time.sleep(0.5)
-    assert not [c for c in children if Path(f"/proc/{c}").exists()
-                and Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert not _alive(children)
+
+
+_EVENTS = r"""
+import json, os, sys
+import ctrl_exp.__main__ as app
+from ctrl_exp import pool, preflight
+events = []
+def logged(cls, name, event):
+    f = getattr(cls, name)
+    def wrapped(self, *a, **k):
+        events.append(event)
+        return f(self, *a, **k)
+    setattr(cls, name, wrapped)
+logged(preflight.Validator, "__call__", "check")
+logged(pool.SessionPool, "__init__", "pool")
+logged(pool.SessionPool, "submit", "queue")
+sys.argv = ["ctrl_exp", *sys.argv[1:]]
+try:
+    app.cli()
+finally:
+    with open(os.environ["EVENTS"], "w") as f:
+        json.dump(events, f)
+"""
+
+
+def test_the_workers_start_once_the_first_job_is_checked(tmp_path):
+    """A cores multirun's workers start (and load the kernel) as soon as its first job has passed its check, while
+    the other jobs are checked; its sessions are queued once every job has. A stored first job starts no worker."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", _EVENTS, "-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r",
+           f"hydra.sweep.dir={tmp_path}/s"]
+    env = dict(os.environ, EVENTS=str(tmp_path / "events.json"))
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)
+    assert out.returncode == 0, out.stderr
+    events = json.loads((tmp_path / "events.json").read_text())
+    assert events == ["check", "pool", *["check"] * 4, *["queue"] * 5], events
+    again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)
+    assert again.returncode == 0, again.stderr
+    events = json.loads((tmp_path / "events.json").read_text())  # the launcher's pool, nothing queued: no worker
+    assert events[:5] == ["check"] * 5 and "queue" not in events, events
+
+
+def test_a_job_refused_after_the_workers_started_is_one_line_and_leaves_no_worker(tmp_path):
+    """The workers started after the first job's check; a later job is refused: the one line, exit 2, the workers
+    killed, and nothing made (no results folder, no job folder), as when no worker had started."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+
+    tiny = [a for a in TINY if not a.startswith("episodes=")]
+    proc = subprocess.Popen([sys.executable, "-c", _EVENTS, "-m", "experiment=smoke", *tiny, "episodes=30,-1",
+                             f"results_dir={tmp_path}/r", f"hydra.sweep.dir={tmp_path}/s"], cwd=tmp_path,
+                            env=dict(os.environ, EVENTS=str(tmp_path / "events.json")),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t, children = time.perf_counter(), set()
+    while proc.poll() is None and time.perf_counter() - t < 120:
+        children |= _children(proc.pid)
+        time.sleep(0.01)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and err.strip().splitlines() == [err.strip().splitlines()[0]], err
+    assert err.startswith("error: episodes=-1 is not allowed"), err
+    events = json.loads((tmp_path / "events.json").read_text())
+    assert events[:2] == ["check", "pool"] and "queue" not in events, events
+    assert children  # the workers had started
+    time.sleep(0.5)
+    assert not _alive(children)
+    assert not (tmp_path / "r").exists() and not (tmp_path / "s").exists() and out == ""
 
 
 def test_cores_gives_the_joblib_launchers_store(tmp_path):
@@ -262,20 +389,28 @@ def composed():
         return [OmegaConf.to_yaml(compose("config", overrides=j, return_hydra_config=True)) for j in JOBS]
 
 before = composed()
+from collections import Counter
+from hydra._internal.core_plugins.importlib_resources_config_source import ImportlibResourcesConfigSource as Pkg
+reads, pkg_read = Counter(), Pkg.load_config
+def counted(self, config_path):
+    reads[config_path] += 1
+    return pkg_read(self, config_path)
+Pkg.load_config = counted  # Hydra's own files (pkg://hydra.conf), as read before the patch
 app._configs_read_once()
 first, again = composed(), composed()
 ql = conf / "agent" / "ql.yaml"
 ql.write_text(ql.read_text() + "\nedited_in_place: 1\n")  # a larger file: read anew
 with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
     edited = OmegaConf.select(compose("config", overrides=["agent=ql"]), "agent.edited_in_place")
-print(json.dumps({"same": before == first == again, "edited": edited}))
+print(json.dumps({"same": before == first == again, "edited": edited,
+                  "hydra's read once": bool(reads) and set(reads.values()) == {1}}))
 """
 
 
 def test_configs_read_once_compose_as_hydra_does(tmp_path):
-    """__main__._configs_read_once parses each YAML of conf/ once per process: compositions of groups, values,
-    additions, deletions and a preset are Hydra's own text, also the second time (each reader gets its own copy,
-    from which Hydra takes the defaults list out), and a file edited since is read anew."""
+    """__main__._configs_read_once parses each YAML of conf/ and of Hydra's package once per process: compositions of
+    groups, values, additions, deletions and a preset are Hydra's own text, also the second time (each reader gets
+    its own copy, from which Hydra takes the defaults list out), and a file edited since is read anew."""
     import json
     import subprocess
     import sys
@@ -283,7 +418,7 @@ def test_configs_read_once_compose_as_hydra_does(tmp_path):
     out = subprocess.run([sys.executable, "-c", _READ_ONCE, str(tmp_path)], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1}
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1, "hydra's read once": True}
 
 
 @pytest.mark.parametrize("mode_args,multirun", [([], False), (["hydra.mode=MULTIRUN"], True)])
