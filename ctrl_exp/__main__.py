@@ -11,7 +11,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from . import CONF_DIR, interrupts, pool
-from .errors import ConfigError, TaskFailed
+from .errors import ConfigError
+from .failed_task import TaskFailed
 from .preflight import preflight
 
 

@@ -2,7 +2,7 @@
 
 The pool runs the calls the runner queues per set-up (its sessions, its tutor-alone evaluation) and knows nothing
 else of them. A session is a pure function of (set-up, seed, session index, robustness design)
-(``runner.run_session``), so where and when it runs changes no bit. Queuing the sessions of every set-up of a
+(``session.run_session``), so where and when it runs changes no bit. Queuing the sessions of every set-up of a
 command at once, before the first is needed, keeps every core busy to the end: waiting at the end of each set-up
 (or, in a multirun, of each job) for its slowest session is what left a core idle. The pool only computes; the
 process that owns the store (its locks, its writes) takes the results in the set-ups' order and writes each set-up.

@@ -36,7 +36,8 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
     from ctrl_exp import store
     from ctrl_exp.agents import Reward, Setup
     from ctrl_exp.config import Options
-    from ctrl_exp.runner import SessionOutput, meta_for, tables
+    from ctrl_exp.runner import meta_for, tables
+    from ctrl_exp.session import SessionOutput
 
     results_dir = store.prepare(results_dir)
     for agent, reward, omega, j, goal in specs:

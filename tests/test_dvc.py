@@ -195,7 +195,7 @@ def _warm_kernel_cache() -> None:
     beside ctrl_exp/kernel.py, whence _copy_kernel_cache takes them."""
     from ctrl_exp.agents import Reward, Setup
     from ctrl_exp.evaluation import robustness_design
-    from ctrl_exp.runner import run_session, tutor_alone
+    from ctrl_exp.session import run_session, tutor_alone
 
     setup = Setup(agent="pctql", reward=Reward("distance"), omega=0.01, episodes=2, steps=5, n_minus=1)
     design = robustness_design(2, 2022, setup.plant)

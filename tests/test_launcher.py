@@ -311,7 +311,7 @@ def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):
     from ctrl_exp.agents import Setup
     from ctrl_exp.plants.pendulum import Pendulum
     from ctrl_exp.pool import SessionPool
-    from ctrl_exp.runner import NonFiniteError, run_session
+    from ctrl_exp.session import NonFiniteError, run_session
 
     plant = Pendulum()
     object.__setattr__(plant, "g", float("nan"))

@@ -116,7 +116,7 @@ def test_non_finite_session_is_never_stored():
 
     from ctrl_exp.agents import Setup
     from ctrl_exp.plants.pendulum import Pendulum
-    from ctrl_exp.runner import NonFiniteError, run_session
+    from ctrl_exp.session import NonFiniteError, run_session
     plant = Pendulum()
     object.__setattr__(plant, "g", float("nan"))  # what no validated config can give
     setup = Setup(agent="ql", episodes=5, steps=20, n_minus=10)
@@ -257,10 +257,10 @@ def test_empty_meta_json_is_one_line_in_the_runner(tmp_path):
 
 _DROPPED_IN_CALLBACK = r"""
 import ctypes, sys
-import ctrl_exp.runner as runner
+import ctrl_exp.session as session
 from ctrl_exp.__main__ import cli
 
-real = runner.train
+real = session.train
 
 def raise_interrupt():
     raise KeyboardInterrupt
@@ -270,7 +270,7 @@ def train(*args, **kwargs):  # as a Ctrl-C that lands in llvmlite's callback whi
     ctypes.CFUNCTYPE(None)(raise_interrupt)()  # called from C: Python prints the exception and drops it
     return out
 
-runner.train = train
+session.train = train
 sys.argv = ["ctrl_exp", *sys.argv[1:]]
 cli()
 """

@@ -1,0 +1,85 @@
+"""One session: train a set-up's agent, then evaluate its greedy policy; the unit of work of the pool's workers.
+
+A pure function of (set-up, seed, session index, robustness design). What a worker imports is this module and the
+engine below it (agents, evaluation, the compiled kernel): no Hydra, OmegaConf or pyarrow, which cost a worker
+~0.15 s to start.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import interrupts
+from .agents import Setup, session_rng, train
+from .errors import ConfigError
+from .evaluation import nominal_setup, rollouts, tutor_competence
+from .grid import Grid
+
+
+class NonFiniteError(ConfigError):
+    """A session produced NaN or inf: never stored, named with the set-up and the first bad episode."""
+
+    def __init__(self, setup: Setup, session: int, where: str):
+        super().__init__("env", setup.label, "finite dynamics", message=(
+            f"set-up {setup.label} ({setup.reward.name}), session {session}: {where}; nothing was stored. "
+            "The plant's constants or the tutor's gain give dynamics that are not finite numbers"))
+
+
+@dataclass
+class SessionOutput:
+    session: int
+    j: np.ndarray
+    tutor_fraction: np.ndarray
+    goal: np.ndarray
+    settling: np.ndarray
+    q: np.ndarray
+    control: tuple  # k_g, e_g / x_max, goal over [nominal, design...]
+    trajectory: np.ndarray
+    seconds: float
+
+
+def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progress=None) -> SessionOutput:
+    """Train one session and evaluate its greedy policy. With a progress callback the session runs in
+    chunks of episodes (same bits: the chunks share the Q-table and the random stream)."""
+    start = time.perf_counter()
+    rng, q, parts = session_rng(seed, session), None, []
+    chunk = setup.episodes if progress is None else max(1, setup.episodes // 20)
+    for first in range(0, setup.episodes, chunk):
+        n = min(chunk, setup.episodes - first)
+        part = train(setup, seed, session, episodes=n, first_episode=first, q=q, rng=rng)
+        interrupts.check()  # a Ctrl-C dropped while numba compiled or loaded the kernel
+        q = part.q.reshape(-1, part.q.shape[-1])
+        parts.append(part)
+        if progress is not None:
+            progress(n)
+    j, tutor, goal, settle = (np.concatenate([getattr(p, f) for p in parts])
+                              for f in ("j", "tutor_fraction", "goal", "settling"))
+    q = parts[-1].q
+    bad = np.flatnonzero(~np.isfinite(j))
+    if len(bad) or not np.isfinite(q).all():
+        where = f"episode {bad[0] + 1} has J = {j[bad[0]]}" if len(bad) else "the Q-table holds NaN or inf"
+        raise NonFiniteError(setup, session, where)
+    setups = np.vstack([nominal_setup(setup), design])
+    k_g, e_g, ok, traj = rollouts(setup, q, setups, trajectory=True)
+    interrupts.check()
+    lived = ~np.isnan(traj[:-1]).all(axis=1)  # the rows before a termination (all NaN after it)
+    if not np.isfinite(traj[:-1][lived]).all() or not np.isfinite(e_g[ok]).all():
+        raise NonFiniteError(setup, session, "a greedy rollout left the finite numbers")
+    return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
+                         time.perf_counter() - start)
+
+
+def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
+    """How good the tutor is alone, from the nominal start and every design row (evaluation.tutor_competence)."""
+    return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))
+
+
+def load(plant) -> None:
+    """Load the compiled session and rollouts of this plant (a tiny session, its result dropped): a pool worker's
+    first call (runner.warm_up)."""
+    setup = Setup(agent="ql", plant=plant, grid=Grid.of(plant), k=(0.0,) * len(plant.state), episodes=1, steps=2,
+                  n_minus=1)
+    run_session(setup, 0, 0, np.empty((0, len(plant.design_names))))
