@@ -9,7 +9,6 @@ gives the same bits in both.
 
 from __future__ import annotations
 
-import functools
 import sys
 import warnings
 
@@ -38,18 +37,9 @@ def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> n
     return lo + unit * (hi - lo)
 
 
-@functools.lru_cache(maxsize=16)
 def _lhs(factors: int, samples: int, seed: int) -> np.ndarray:
-    """The classic random Latin hypercube of pyDOE2/pyDOE3, seeded through ``RandomState(seed)``: a pure function of
-    its arguments, made once per process (~40 ms for the paper's 1000 x 4, which every set-up of a grid shares) and
-    handed out read-only. Imported here, not at module level: the libraries cost half a second and most commands
-    never need them."""
-    unit = _pydoe_lhs(factors, samples, seed)
-    unit.setflags(write=False)
-    return unit
-
-
-def _pydoe_lhs(factors: int, samples: int, seed: int) -> np.ndarray:
+    """The classic random Latin hypercube of pyDOE2/pyDOE3, seeded through ``RandomState(seed)``.
+    Imported here, not at module level: the libraries cost half a second and most commands never need them."""
     if sys.version_info < (3, 12):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "the imp module is deprecated", DeprecationWarning)

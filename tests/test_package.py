@@ -37,21 +37,6 @@ def test_paper_robustness_design_is_pinned():
     assert hashlib.sha256(np.ascontiguousarray(d, dtype="<f8").tobytes()).hexdigest() == PAPER_DESIGN_SHA256
 
 
-def test_the_design_made_once_per_process_is_pyDOEs_every_time():
-    """The Latin hypercube is made once per (factors, samples, seed) in a process and shared by the set-ups of a
-    grid: each call still gives pyDOE's design, as a new writable array, whatever an earlier caller did to its own."""
-    from ctrl_exp.evaluation import _lhs, _pydoe_lhs
-
-    plant = Pendulum(m=1.0, l=1.0, max_speed=8.0)
-    first = robustness_design(50, 7, plant)
-    first[:] = 0.0  # a caller's own array
-    again = robustness_design(50, 7, plant)
-    lo, hi = plant.design_bounds(0.05)
-    assert np.array_equal(again, lo + _pydoe_lhs(4, 50, 7) * (hi - lo)) and again.flags.writeable
-    assert _lhs(4, 50, 7) is _lhs(4, 50, 7) and not _lhs(4, 50, 7).flags.writeable
-    assert not np.array_equal(robustness_design(50, 8, plant), again)
-
-
 # Small sessions of every agent and their greedy rollouts (nominal + 20 design rows), hashed; computed once on
 # Python 3.11 with constraints.txt. Equal on 3.12 and 3.13 (numpy 2.5.5, scipy 1.18.1, pyDOE3 1.6.2). A change
 # here is a change of the stored numbers: an engine change must then bump store.STORE_VERSION, an upgrade of
