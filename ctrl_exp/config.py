@@ -178,23 +178,29 @@ def is_group_override(override: str) -> bool:
     return key in GROUPS or key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
-def frozen(cfg: DictConfig) -> bytes:
-    """A config kept to be copied many times (a cache's): its pickle, which OmegaConf supports."""
+def frozen(cfg: DictConfig):
+    """A config kept to be copied many times (a cache's): its pickle, which OmegaConf supports; the config itself
+    where pickle cannot take a value that deepcopy can (a local class, a lambda, a lock in a Python-made config)."""
+    import copy
     import pickle
 
-    return pickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
+    try:
+        return pickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return copy.deepcopy(cfg)
 
 
-def thawed(kept: bytes) -> DictConfig:
-    """A new copy of a frozen config: the same config as copy.deepcopy of it gives, 4-7x faster (an OmegaConf deepcopy
-    takes ~35 us a node here; tests/test_launcher.py compares the two node by node)."""
+def thawed(kept) -> DictConfig:
+    """A new copy of a frozen config: the same config as copy.deepcopy of it gives, 4-7x faster from a pickle (an
+    OmegaConf deepcopy takes ~35 us a node here; tests/test_launcher.py compares the two node by node)."""
+    import copy
     import pickle
 
-    return pickle.loads(kept)
+    return pickle.loads(kept) if isinstance(kept, bytes) else copy.deepcopy(kept)
 
 
 # composed configs of the group choices alone, per process: (search path, conf/ edited, name, group overrides) -> config
-_SKELETONS: dict[tuple, bytes] = {}
+_SKELETONS: dict[tuple, object] = {}  # frozen configs
 
 
 def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
@@ -263,7 +269,7 @@ def sweep_configs(loader, master: DictConfig, job_overrides) -> list[DictConfig]
     from omegaconf import open_dict
 
     dirname = master.hydra.job.config.override_dirname
-    first: dict[tuple, bytes] = {}  # (everything but the values of plain key=value overrides) -> config
+    first: dict[tuple, object] = {}  # frozen: (everything but the values of plain key=value overrides) -> config
     out = []
     for overrides in job_overrides:
         parsed = parse_overrides(overrides)

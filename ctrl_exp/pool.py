@@ -76,6 +76,23 @@ def workers_for(n_jobs) -> int | None:
     return (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
 
 
+def checked_workers(n_jobs) -> int:
+    """The cores launcher's worker count, or its one-line refusal of ``hydra.launcher.n_jobs`` (ConfigError)."""
+    from .errors import check
+
+    workers = workers_for(n_jobs)
+    check(workers is not None, "hydra.launcher.n_jobs", n_jobs, "-1 (every core) or an integer >= 1")
+    return workers
+
+
+def check_job(cfg) -> None:
+    """A job of a multirun through the cores launcher: its ``jobs`` must stay null (ConfigError)."""
+    from .errors import check
+
+    check(cfg.get("jobs") is None, "jobs", cfg.get("jobs"), "null in a multirun through hydra/launcher=cores, whose "
+          "jobs share its workers: set hydra.launcher.n_jobs instead")
+
+
 def current() -> SessionPool | None:
     return _CURRENT
 

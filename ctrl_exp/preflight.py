@@ -230,17 +230,17 @@ def _check_output_dir(cfg, multirun: bool) -> None:
 CORES = "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher"
 
 
-def _pool_workers(base, parsed: list, params: dict) -> int | None:
-    """The cores launcher's worker count, if this command's pool may be started here: a multirun through
-    hydra/launcher=cores whose sweeps leave Hydra's own settings alone (else the launcher may differ between jobs)."""
+def _cores_workers(base, parsed: list, params: dict) -> int | None:
+    """A multirun through hydra/launcher=cores: its worker count, its ``n_jobs`` checked as the launcher checks it.
+    None for another launcher, or when a sweep touches Hydra's own settings (the launcher may then differ between
+    jobs, and checks its own)."""
     from . import pool
 
     launcher = base.hydra.launcher
-    workers = pool.workers_for(launcher.get("n_jobs"))
     swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
     if launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept):
         return None
-    return workers
+    return pool.checked_workers(launcher.get("n_jobs"))
 
 
 def _resolves_here(cfg) -> bool:
@@ -259,7 +259,7 @@ def warm_pool(workers: int, cfg, overrides: list[str], n_jobs: int) -> None:
     from . import pool
     from .runner import draft, warm_up
 
-    if cfg.get("jobs") is not None or not _resolves_here(cfg):  # the launcher refuses ``jobs``
+    if not _resolves_here(cfg):
         return
     try:
         first = draft(cfg, overrides)
@@ -278,8 +278,6 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
     from . import pool
     from .runner import plan, sessions_to_compute, warm_up
 
-    if any(cfg.get("jobs") is not None for cfg, _ in jobs):  # the launcher refuses it
-        return
     plans = []
     for cfg, overrides in jobs:
         if not _resolves_here(cfg):  # left to the launcher
@@ -336,8 +334,8 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
-            workers = _pool_workers(base, parsed, params) if a.multirun and early_pool and validator is not None \
-                else None
+            # the cores launcher's own refusals (n_jobs, a job's ``jobs``), here before anything is made
+            workers = _cores_workers(base, parsed, params) if a.multirun and validator is not None else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool
             for i, overrides in enumerate(jobs):
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
@@ -351,12 +349,15 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
                     validator(cfg, extra + overrides)
+                    if workers is not None:
+                        from . import pool
+                        pool.check_job(cfg)
                     checked.append((cfg, extra + overrides))
-                    if i == 0 and workers is not None:
+                    if i == 0 and workers is not None and early_pool:
                         warm_pool(workers, cfg, extra + overrides, len(jobs))
             if validator is not None:
                 validator.finish()
-                if workers is not None:
+                if workers is not None and early_pool:
                     start_pool(workers, checked)
             CHECKED = True
             if jobs and mode_known:

@@ -68,7 +68,10 @@ def test_a_thawed_config_is_its_deepcopy_node_by_node():
         job = loader.load_sweep_config(master, ["experiment=paper", "cell=4"])
     OmegaConf.set_readonly(job.hydra, True)
     read = OmegaConf.load(CONF_DIR / "experiment" / "paper.yaml")
-    for cfg in (job, master, read):
+    # a value pickle cannot take (a Python-made config may hold one): kept and deep-copied, as before
+    odd = OmegaConf.create({"f": lambda x: x, "n": {"a": 1}}, flags={"allow_objects": True})
+    assert not isinstance(frozen(odd), bytes) and thawed(frozen(odd)).f is odd.f
+    for cfg in (job, master, read, odd):
         want, got = copy.deepcopy(cfg), thawed(frozen(cfg))
         a, b = _nodes(want), _nodes(got)
         assert [p for p, _ in a] == [p for p, _ in b]
@@ -79,7 +82,8 @@ def test_a_thawed_config_is_its_deepcopy_node_by_node():
             assert (px is None and py is None) or twin[id(px)] is py, path
             if isinstance(x, ValueNode):
                 assert type(x._value()) is type(y._value()) and x._value() == y._value(), path
-        assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(cfg)
+        if cfg is not odd:  # (YAML has no lambda)
+            assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(cfg)
         assert got is not cfg and got == cfg
 
 
@@ -158,10 +162,16 @@ def test_the_preflight_as_a_function_starts_no_pool(tmp_path):
 
 
 def _children(pid: int) -> set[int]:
+    """The child processes of pid now (none once it has ended); a thread that ends while it is read is skipped."""
     from pathlib import Path
 
-    return {int(c) for th in Path(f"/proc/{pid}/task").glob("*") for c in (th / "children").read_text().split()} \
-        if Path(f"/proc/{pid}").exists() else set()
+    out = set()
+    for thread in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (thread / "children").read_text().split()}
+        except OSError:
+            continue
+    return out
 
 
 def _alive(pids) -> list[int]:
@@ -292,15 +302,26 @@ def test_cores_gives_the_joblib_launchers_store(tmp_path):
 
 @pytest.mark.parametrize("args,message", [
     (["jobs=2"], "error: jobs=2 is not allowed: expected null in a multirun through hydra/launcher=cores"),
+    (["jobs=null,2"], "error: jobs=2 is not allowed: expected null in a multirun through hydra/launcher=cores"),
     (["hydra.launcher.n_jobs=0"], "error: hydra.launcher.n_jobs=0 is not allowed: expected -1 (every core)"),
 ])
 def test_cores_refuses_before_any_job_runs(args, message, tmp_path):
-    res = cli(["-m", "agent=ql,ctql", *TINY, *args, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/sw"],
-              cwd=tmp_path, timeout=60)
+    """The cores launcher's refusals come from the preflight: one line, exit 2, before any folder is made (a later
+    job's ``jobs`` too, which only the launcher refused before, after both folders were made)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _EVENTS, "-m", "agent=ql,ctql", *TINY, *args,
+                          f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/sw"], cwd=tmp_path, timeout=60,
+                         capture_output=True, text=True, env=dict(os.environ, EVENTS=str(tmp_path / "events.json")))
     assert res.returncode == 2 and res.stderr.strip() == res.stderr.strip().splitlines()[0], res.stderr
     assert res.stderr.startswith(message), res.stderr
-    assert not [p for p in (tmp_path / "s").iterdir() if not p.name.startswith(".")]
-    assert not list((tmp_path / "sw").glob("*/.hydra"))  # no job ran
+    assert not (tmp_path / "s").exists() and not (tmp_path / "sw").exists()
+    # refused at the first job: no worker started; at a later job, after the workers started with the first one's
+    # check (killed at the refusal: test_a_job_refused_after_the_workers_started_...)
+    assert ("pool" in json.loads((tmp_path / "events.json").read_text())) == (args == ["jobs=null,2"])
 
 
 def test_a_session_that_fails_in_the_pool_raises_its_own_error(tmp_path):

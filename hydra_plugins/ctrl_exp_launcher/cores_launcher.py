@@ -39,7 +39,7 @@ class CoresLauncher(Launcher):
     def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
-        from ctrl_exp.errors import ConfigError, check
+        from ctrl_exp.errors import ConfigError
         from ctrl_exp.runner import warm_up
 
         setup_globals()
@@ -48,11 +48,9 @@ class CoresLauncher(Launcher):
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         configs = sweep_configs(self.hydra_context.config_loader, self.config, job_overrides)
         try:  # a user mistake: one line and exit 2, before any job runs
-            workers = pool.workers_for(self.n_jobs)
-            check(workers is not None, "hydra.launcher.n_jobs", self.n_jobs, "-1 (every core) or an integer >= 1")
+            workers = pool.checked_workers(self.n_jobs)
             for cfg in configs:
-                check(cfg.get("jobs") is None, "jobs", cfg.get("jobs"), "null in a multirun through "
-                      "hydra/launcher=cores, whose jobs share its workers: set hydra.launcher.n_jobs instead")
+                pool.check_job(cfg)
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None
