@@ -75,6 +75,51 @@ def _mode_known(mode) -> None:
     Hydra.get_mode = lambda self, config_name, overrides: mode
 
 
+def _run_config_known(known) -> None:
+    """A single run: Hydra composes the command line's config for the job (~0.1 s) that the preflight composed just
+    before, with the same inputs (config, overrides in order, search path, job name, working folder, environment),
+    plus ``hydra.mode=RUN`` where the config leaves the mode unset. Hydra gets a copy of the preflight's
+    (config.thawed) with that override applied and listed as Hydra applies and lists it (it does not change the
+    defaults list), once; tests/test_launcher.py compares it with Hydra's own. Any other composition is Hydra's."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.types import RunMode
+    from omegaconf import read_write
+
+    from .config import parse_overrides, thawed
+
+    where, name, known_overrides, kept = known
+    load = ConfigLoaderImpl.load_configuration
+    taken = []
+
+    # Hydra's own signature: it passes these by name
+    def load_configuration(self, config_name, overrides, run_mode, from_shell=True, validate_sweep_overrides=True):
+        given, n = list(overrides), len(known_overrides)
+        extra = given[n:] if given[:n] == known_overrides else None
+        if (not taken and run_mode == RunMode.RUN and config_name == name and extra in ([], ["hydra.mode=RUN"])
+                and str(self.get_search_path()) == where):
+            cfg = thawed(kept)
+            if extra and cfg.hydra.mode is None:
+                taken.append(True)
+                with read_write(cfg.hydra):
+                    ConfigLoaderImpl._apply_overrides_to_config(parse_overrides(extra), cfg)
+                    cfg.hydra.overrides.hydra.append(extra[0])
+                return cfg
+            if not extra:
+                taken.append(True)
+                return cfg
+        return load(self, config_name=config_name, overrides=overrides, run_mode=run_mode, from_shell=from_shell,
+                    validate_sweep_overrides=validate_sweep_overrides)
+
+    ConfigLoaderImpl.load_configuration = load_configuration
+
+
+def _app_job_name() -> str:
+    """The name Hydra gives the app's jobs (from the task function's module or file, as hydra.main finds it)."""
+    from hydra._internal.utils import detect_calling_file_or_module_from_task_function, detect_task_name
+
+    return detect_task_name(*detect_calling_file_or_module_from_task_function(main))
+
+
 def _configs_read_once() -> None:
     """Every composition in a process reads and parses its YAML files anew (a quarter of the ~0.1 s a compose takes
     here); a multirun composes one config per grid cell and Hydra's own two or three. A file is parsed once per
@@ -144,11 +189,13 @@ def cli() -> None:
     _configs_read_once()
     try:
         with pool.early_closed():  # the pool the preflight may start for a cores multirun, from its first worker
-            preflight(sys.argv[1:], "config", early_pool=True)
+            preflight(sys.argv[1:], "config", early_pool=True, job_name=_app_job_name())
             if checked.CHECKED:
                 _no_second_check()
                 if checked.MODE_KNOWN:
                     _mode_known(checked.MODE)
+                if checked.RUN_CONFIG is not None:
+                    _run_config_known(checked.RUN_CONFIG)
             with interrupts.kept():
                 main()
                 interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands

@@ -35,6 +35,7 @@ _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
 MODE_KNOWN, MODE = False, None  # hydra.mode as the command line's composition sets it (see __main__.cli)
+RUN_CONFIG = None  # a single run's config as Hydra composes it: (search path, name, overrides, frozen config)
 
 
 def _bool(name, value):
@@ -293,13 +294,15 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
         p.queue(sessions, p.todo())
 
 
-def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False) -> None:
+def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False,
+              job_name: str = "preflight") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
 
     validate: "run" (the experiment runner's checks), or None (composition only, e.g. the report);
     early_pool: start a cores multirun's pool and queue its sessions (``start_pool``; the command line's own call,
-    inside ``pool.early_closed``)."""
-    global CHECKED, MODE_KNOWN, MODE
+    inside ``pool.early_closed``); job_name: Hydra's name for the job (the app's, so that a single run's composition
+    here is the one Hydra makes: RUN_CONFIG)."""
+    global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
     try:
         a = Args(args)
         if a.hands_off:
@@ -311,7 +314,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             if Path(a.config_dir).resolve() != CONF_DIR.resolve():
                 extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"]
         name = a.config_name or config_name
-        with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="preflight"):
+        with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name=job_name):
             parsed = OverridesParser.create().parse_overrides(a.overrides)
             for o in parsed:  # Hydra refuses these in several lines (exit 1), after the results folder was made
                 if o.is_sweep_override() and not a.multirun \
@@ -338,8 +341,16 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             workers = _cores_workers(base, parsed, params) if a.multirun and validator is not None else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool
             for i, overrides in enumerate(jobs):
+                if not a.multirun:  # the one job (no sweep gets here), its overrides in the command line's order
+                    overrides = list(a.overrides)
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
+                    if not a.multirun and not extra:
+                        from hydra.core.global_hydra import GlobalHydra
+
+                        from .config import frozen
+                        where = str(GlobalHydra.instance().hydra.config_loader.get_search_path())
+                        RUN_CONFIG = (where, name, list(overrides), frozen(cfg))
                     _check_output_dir(cfg, a.multirun)
                     mode = (base if base is not None else cfg).hydra.mode
                     with open_dict(cfg):

@@ -442,6 +442,79 @@ def test_configs_read_once_compose_as_hydra_does(tmp_path):
     assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1, "hydra's read once": True}
 
 
+_RUN_REUSED = r"""
+import json, os, sys
+from hydra._internal.config_loader_impl import ConfigLoaderImpl
+from hydra.types import RunMode
+from omegaconf import DictConfig, ListConfig, OmegaConf
+import ctrl_exp.__main__ as app
+
+import copy
+def nodes(node, path="", out=None):
+    out = [] if out is None else out
+    meta = copy.copy(node._metadata)
+    # ${now:} as resolved when the config was composed: the preflight's time, a moment before Hydra's (compared apart)
+    meta.resolver_cache = {k: (sorted(v) if k == "now" else v) for k, v in meta.resolver_cache.items()}
+    out.append((path, type(node).__name__, meta, None if isinstance(node, (DictConfig, ListConfig))
+                else repr(node._value())))
+    if isinstance(node, (DictConfig, ListConfig)) and not node._is_none() and not node._is_missing():
+        for k in (node.keys() if isinstance(node, DictConfig) else range(len(node))):
+            nodes(node._get_node(k), f"{path}.{k}", out)
+    return out
+
+hydras = ConfigLoaderImpl.load_configuration
+runs, same = [], []
+def counted(self, **kw):
+    if kw["run_mode"] == RunMode.RUN:
+        runs.append(kw["overrides"])
+    return hydras(self, **kw)
+ConfigLoaderImpl.load_configuration = counted
+install = app._run_config_known
+def known(k):
+    install(k)
+    reused = ConfigLoaderImpl.load_configuration
+    def compared(self, **kw):
+        got = reused(self, **kw)
+        want = hydras(self, **kw)  # Hydra's own composition of the same call, not counted
+        now = lambda c: c._metadata.resolver_cache.get("now", {})
+        same.append(nodes(got) == nodes(want) and OmegaConf.to_yaml(got) == OmegaConf.to_yaml(want)
+                    and now(got).keys() == now(want).keys() and all(now(got)[k] <= now(want)[k] for k in now(got)))
+        return got
+    ConfigLoaderImpl.load_configuration = compared
+app._run_config_known = known
+sys.argv = ["ctrl_exp", *sys.argv[1:]]
+try:
+    app.cli()
+finally:
+    with open(os.environ["SEEN"], "w") as f:
+        json.dump({"compositions": len(runs), "same": same}, f)
+"""
+
+
+@pytest.mark.parametrize("args,compositions", [
+    (["agent=ql"], 1), (["hydra.mode=RUN", "agent=ctql", "reward=gym"], 1),
+    (["seed=3", "agent=pctql", "omega=0.05", "hydra.job.name=x", "++learning.gamma=0.9"], 1),
+    (["experiment=smoke"], 6),  # and its 5 cells
+])
+def test_a_single_runs_config_is_the_preflights_as_hydra_composes_it(tmp_path, args, compositions):
+    """A single run: Hydra's composition of the job's config is the preflight's (__main__._run_config_known), which
+    it made with the same inputs: node by node (types, metadata, values) and as YAML the config Hydra's own
+    composition of the same call gives, hydra.mode=RUN (which Hydra adds) and the job's name included, save that
+    ``${now:}`` holds the time of the preflight's composition (a moment earlier); Hydra does not compose it again."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _RUN_REUSED, *args, *TINY,
+                          f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=240,
+                         env=dict(os.environ, SEEN=str(tmp_path / "seen.json")))
+    assert out.returncode == 0, out.stderr
+    seen = json.loads((tmp_path / "seen.json").read_text())
+    assert seen == {"compositions": compositions, "same": [True]}, seen
+
+
 @pytest.mark.parametrize("mode_args,multirun", [([], False), (["hydra.mode=MULTIRUN"], True)])
 def test_hydra_mode_of_the_config_is_kept(tmp_path, mode_args, multirun):
     """The preflight tells Hydra the mode it composed (Hydra would compose the config once more to read it):
