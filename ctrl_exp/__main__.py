@@ -76,18 +76,19 @@ def _mode_known(mode) -> None:
 
 
 def _run_config_known(known) -> None:
-    """A single run: Hydra composes the command line's config for the job (~0.1 s) that the preflight composed just
-    before, with the same inputs (config, overrides in order, search path, job name, working folder, environment),
-    plus ``hydra.mode=RUN`` where the config leaves the mode unset. Hydra gets a copy of the preflight's
-    (config.thawed) with that override applied and listed as Hydra applies and lists it (it does not change the
-    defaults list), once; tests/test_launcher.py compares it with Hydra's own. Any other composition is Hydra's."""
+    """Hydra composes the command line's config for a run's job or a multirun's sweep (~0.1 s) that the preflight
+    composed just before with the same inputs (config, overrides in order, search path, job name, working folder,
+    environment), plus ``hydra.mode=RUN`` or ``=MULTIRUN`` where the config leaves the mode unset: Hydra gets a copy of
+    the preflight's (config.thawed), that override applied and listed as Hydra applies and lists it (it does not
+    change the defaults list), once. A multirun only when its command line sweeps nothing (the sweeps are then its
+    preset's, and its composition is the run's: no group left missing, nothing to skip). tests/test_launcher.py
+    compares it with Hydra's own. Any other composition is Hydra's."""
     from hydra._internal.config_loader_impl import ConfigLoaderImpl
-    from hydra.types import RunMode
     from omegaconf import read_write
 
     from .config import parse_overrides, thawed
 
-    where, name, known_overrides, kept = known
+    where, name, known_overrides, kept, mode = known
     load = ConfigLoaderImpl.load_configuration
     taken = []
 
@@ -95,7 +96,7 @@ def _run_config_known(known) -> None:
     def load_configuration(self, config_name, overrides, run_mode, from_shell=True, validate_sweep_overrides=True):
         given, n = list(overrides), len(known_overrides)
         extra = given[n:] if given[:n] == known_overrides else None
-        if (not taken and run_mode == RunMode.RUN and config_name == name and extra in ([], ["hydra.mode=RUN"])
+        if (not taken and run_mode == mode and config_name == name and extra in ([], [f"hydra.mode={mode.name}"])
                 and str(self.get_search_path()) == where):
             cfg = thawed(kept)
             if extra and cfg.hydra.mode is None:
@@ -104,7 +105,7 @@ def _run_config_known(known) -> None:
                     ConfigLoaderImpl._apply_overrides_to_config(parse_overrides(extra), cfg)
                     cfg.hydra.overrides.hydra.append(extra[0])
                 return cfg
-            if not extra:
+            if not extra and cfg.hydra.mode == mode:
                 taken.append(True)
                 return cfg
         return load(self, config_name=config_name, overrides=overrides, run_mode=run_mode, from_shell=from_shell,

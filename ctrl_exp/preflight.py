@@ -22,6 +22,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
+from hydra.types import RunMode
 from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
@@ -35,7 +36,9 @@ _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
 MODE_KNOWN, MODE = False, None  # hydra.mode as the command line's composition sets it (see __main__.cli)
-RUN_CONFIG = None  # a single run's config as Hydra composes it: (search path, name, overrides, frozen config)
+# the command line's config as Hydra composes it for a run or a multirun's sweep (__main__._run_config_known):
+# (search path, config name, overrides, frozen config, Hydra's run mode)
+RUN_CONFIG = None
 
 
 def _bool(name, value):
@@ -294,6 +297,15 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
         p.queue(sessions, p.todo())
 
 
+def _as_hydra_composes(name: str, overrides: list[str], cfg, mode) -> tuple:
+    """What __main__._run_config_known needs to hand Hydra this composition (RUN_CONFIG), frozen as composed."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    from .config import frozen
+
+    return (str(GlobalHydra.instance().hydra.config_loader.get_search_path()), name, list(overrides), frozen(cfg), mode)
+
+
 def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False,
               job_name: str = "preflight") -> None:
     """Exit with one line on stderr (status 2) if any job of the command line is invalid.
@@ -331,6 +343,8 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             mode_known = not any(o.is_sweep_override() and o.key_or_group == "hydra.mode" for o in parsed)
             base = compose(config_name=name, overrides=extra + plain, return_hydra_config=True) \
                 if a.multirun else None
+            if base is not None and not extra and plain == a.overrides:  # no sweep on the command line
+                RUN_CONFIG = _as_hydra_composes(name, plain, base, RunMode.MULTIRUN)
             params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
             params = {k: str(v) for k, v in params.items()}
             jobs = job_overrides(args, params if a.multirun else None)
@@ -346,11 +360,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                 if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
                     if not a.multirun and not extra:
-                        from hydra.core.global_hydra import GlobalHydra
-
-                        from .config import frozen
-                        where = str(GlobalHydra.instance().hydra.config_loader.get_search_path())
-                        RUN_CONFIG = (where, name, list(overrides), frozen(cfg))
+                        RUN_CONFIG = _as_hydra_composes(name, overrides, cfg, RunMode.RUN)
                     _check_output_dir(cfg, a.multirun)
                     mode = (base if base is not None else cfg).hydra.mode
                     with open_dict(cfg):

@@ -465,8 +465,7 @@ def nodes(node, path="", out=None):
 hydras = ConfigLoaderImpl.load_configuration
 runs, same = [], []
 def counted(self, **kw):
-    if kw["run_mode"] == RunMode.RUN:
-        runs.append(kw["overrides"])
+    runs.append(kw["run_mode"].name)
     return hydras(self, **kw)
 ConfigLoaderImpl.load_configuration = counted
 install = app._run_config_known
@@ -487,32 +486,37 @@ try:
     app.cli()
 finally:
     with open(os.environ["SEEN"], "w") as f:
-        json.dump({"compositions": len(runs), "same": same}, f)
+        json.dump({"compositions": {m: runs.count(m) for m in ("RUN", "MULTIRUN")}, "same": same}, f)
 """
 
 
-@pytest.mark.parametrize("args,compositions", [
+@pytest.mark.parametrize("args,runs", [  # runs: of a single run, the RUN compositions (the preflight's)
     (["agent=ql"], 1), (["hydra.mode=RUN", "agent=ctql", "reward=gym"], 1),
     (["seed=3", "agent=pctql", "omega=0.05", "hydra.job.name=x", "++learning.gamma=0.9"], 1),
     (["experiment=smoke"], 6),  # and its 5 cells
+    (["-m", "experiment=smoke"], None),
+    (["-m", "experiment=smoke", "hydra.mode=MULTIRUN", "hydra/launcher=joblib"], None),
 ])
-def test_a_single_runs_config_is_the_preflights_as_hydra_composes_it(tmp_path, args, compositions):
-    """A single run: Hydra's composition of the job's config is the preflight's (__main__._run_config_known), which
-    it made with the same inputs: node by node (types, metadata, values) and as YAML the config Hydra's own
-    composition of the same call gives, hydra.mode=RUN (which Hydra adds) and the job's name included, save that
-    ``${now:}`` holds the time of the preflight's composition (a moment earlier); Hydra does not compose it again."""
+def test_the_command_lines_config_is_the_preflights_as_hydra_composes_it(tmp_path, args, runs):
+    """A single run, or a multirun that sweeps nothing on its command line: Hydra's composition of the command line's
+    config is the preflight's (__main__._run_config_known), made with the same inputs: node by node (types,
+    metadata, values) and as YAML the config Hydra's own composition of the same call gives, hydra.mode (which Hydra
+    adds) and the job's name included, save that ``${now:}`` holds the time of the preflight's composition (a
+    moment earlier); Hydra does not compose it again."""
     import json
     import os
     import subprocess
     import sys
 
     out = subprocess.run([sys.executable, "-c", _RUN_REUSED, *args, *TINY,
-                          f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h"],
+                          f"results_dir={tmp_path}/r", f"hydra.run.dir={tmp_path}/h", f"hydra.sweep.dir={tmp_path}/s"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=240,
                          env=dict(os.environ, SEEN=str(tmp_path / "seen.json")))
     assert out.returncode == 0, out.stderr
     seen = json.loads((tmp_path / "seen.json").read_text())
-    assert seen == {"compositions": compositions, "same": [True]}, seen
+    multirun = "-m" in args
+    assert seen["compositions"]["MULTIRUN" if multirun else "RUN"] == (0 if multirun else runs), seen
+    assert seen["same"] and all(seen["same"]) and (multirun or len(seen["same"]) == 1), seen
 
 
 @pytest.mark.parametrize("mode_args,multirun", [([], False), (["hydra.mode=MULTIRUN"], True)])
