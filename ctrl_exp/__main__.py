@@ -88,26 +88,21 @@ def _run_config_known(known) -> None:
 
     from .config import parse_overrides, thawed
 
-    where, name, known_overrides, kept, mode = known
+    where, name, known_overrides, adds, kept, mode = known
     load = ConfigLoaderImpl.load_configuration
     taken = []
 
     # Hydra's own signature: it passes these by name
     def load_configuration(self, config_name, overrides, run_mode, from_shell=True, validate_sweep_overrides=True):
-        given, n = list(overrides), len(known_overrides)
-        extra = given[n:] if given[:n] == known_overrides else None
-        if (not taken and run_mode == mode and config_name == name and extra in ([], [f"hydra.mode={mode.name}"])
+        if (not taken and run_mode == mode and config_name == name and list(overrides) == known_overrides + adds
                 and str(self.get_search_path()) == where):
+            taken.append(True)
             cfg = thawed(kept)
-            if extra and cfg.hydra.mode is None:
-                taken.append(True)
+            if adds:
                 with read_write(cfg.hydra):
-                    ConfigLoaderImpl._apply_overrides_to_config(parse_overrides(extra), cfg)
-                    cfg.hydra.overrides.hydra.append(extra[0])
-                return cfg
-            if not extra and cfg.hydra.mode == mode:
-                taken.append(True)
-                return cfg
+                    ConfigLoaderImpl._apply_overrides_to_config(parse_overrides(adds), cfg)
+                    cfg.hydra.overrides.hydra.extend(adds)
+            return cfg
         return load(self, config_name=config_name, overrides=overrides, run_mode=run_mode, from_shell=from_shell,
                     validate_sweep_overrides=validate_sweep_overrides)
 

@@ -136,9 +136,10 @@ def early() -> SessionPool | None:
 
 
 def start_early(workers: int, warm_up=None) -> SessionPool:
-    """The pool of a cores multirun, started by the command line's preflight once every job is checked: its workers
-    start (~1 s each) and compute the first sessions while Hydra composes the jobs again and launches them. The
-    launcher takes it (``shared``); the command closes it (``early_closed``)."""
+    """The pool of a cores multirun, started by the command line's preflight (once its first job is checked, or once
+    every job is): its workers start (~1.2 s each) and compute the first sessions while the preflight checks the
+    other jobs and Hydra composes them again and launches them. The launcher takes it (``shared``); the command
+    closes it (``early_closed``)."""
     global _EARLY
     _EARLY = SessionPool(workers, warm_up)
     return _EARLY

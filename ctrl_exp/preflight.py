@@ -26,7 +26,7 @@ from hydra.types import RunMode
 from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from . import CONF_DIR
+from . import CONF_DIR, pool
 from .errors import ConfigError, check, integer
 
 # flags after which Hydra does not run the app: leave those to Hydra
@@ -238,8 +238,6 @@ def _cores_workers(base, parsed: list, params: dict) -> int | None:
     """A multirun through hydra/launcher=cores: its worker count, its ``n_jobs`` checked as the launcher checks it.
     None for another launcher, or when a sweep touches Hydra's own settings (the launcher may then differ between
     jobs, and checks its own)."""
-    from . import pool
-
     launcher = base.hydra.launcher
     swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
     if launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept):
@@ -256,11 +254,10 @@ def _resolves_here(cfg) -> bool:
 
 
 def warm_pool(workers: int, cfg, overrides: list[str], n_jobs: int) -> None:
-    """Once the first job is checked: start the pool's workers (~1 s each to start and load the compiled kernel) while
+    """Once the first job is checked: start the pool's workers (~1.2 s each to start and load the compiled kernel) while
     the other jobs are composed and checked (~0.05-0.1 s each). Nothing is queued yet, and nothing of the store is
     touched: a later job refused ends the command with its one line, the workers killed (pool.early_closed). Only when
     the first job has sessions to compute, and, if its sweep's jobs are alike, enough of them for every worker."""
-    from . import pool
     from .runner import draft, warm_up
 
     if not _resolves_here(cfg):
@@ -279,7 +276,6 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
     ``warm_pool`` started or in one started now (pool.start_early). Sessions then compute while Hydra composes the jobs
     again and launches them (~2 s of a paper grid). A job that cannot be planned here is left to the launcher, which
     plans it again (a set-up queued twice is one)."""
-    from . import pool
     from .runner import plan, sessions_to_compute, warm_up
 
     plans = []
@@ -297,13 +293,20 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
         p.queue(sessions, p.todo())
 
 
-def _as_hydra_composes(name: str, overrides: list[str], cfg, mode) -> tuple:
-    """What __main__._run_config_known needs to hand Hydra this composition (RUN_CONFIG), frozen as composed."""
+def _as_hydra_composes(name: str, overrides: list[str], cfg, mode):
+    """What __main__._run_config_known needs to hand Hydra this composition (RUN_CONFIG), frozen as composed, with
+    the override Hydra adds to the command line for its mode (``hydra.mode=RUN`` / ``=MULTIRUN`` where the config
+    leaves the mode unset, none where it sets that mode). None where Hydra composes something else (a config that
+    sets the other mode: Hydra then overrides it)."""
     from hydra.core.global_hydra import GlobalHydra
 
     from .config import frozen
 
-    return (str(GlobalHydra.instance().hydra.config_loader.get_search_path()), name, list(overrides), frozen(cfg), mode)
+    if cfg.hydra.mode not in (None, mode):
+        return None
+    adds = [] if cfg.hydra.mode == mode else [f"hydra.mode={mode.name}"]
+    return (str(GlobalHydra.instance().hydra.config_loader.get_search_path()), name, list(overrides), adds,
+            frozen(cfg), mode)
 
 
 def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False,
@@ -371,7 +374,6 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                 if validator is not None:
                     validator(cfg, extra + overrides)
                     if workers is not None:
-                        from . import pool
                         pool.check_job(cfg)
                     checked.append((cfg, extra + overrides))
                     if i == 0 and workers is not None and early_pool:

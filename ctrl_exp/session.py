@@ -1,8 +1,8 @@
 """One session: train a set-up's agent, then evaluate its greedy policy; the unit of work of the pool's workers.
 
 A pure function of (set-up, seed, session index, robustness design). What a worker imports is this module and the
-engine below it (agents, evaluation, the compiled kernel): no Hydra, OmegaConf or pyarrow, which cost a worker
-~0.15 s to start.
+engine below it (agents, evaluation, the compiled kernel): no Hydra, OmegaConf or pyarrow (0.12 s to import what
+a worker runs, against 0.36 s with them).
 """
 
 from __future__ import annotations
