@@ -115,21 +115,27 @@ def test_parsed_overrides_are_hydras_and_each_callers_own():
     assert parse_overrides(["seed=1"])[0].key_or_group == "seed"
 
 
-_COUNTED = r"""
-import collections, json, sys
+_EVENTS = r"""
+import json, os, sys
 import ctrl_exp.__main__ as app
-from ctrl_exp import pool
-seen = collections.Counter()
-for name in ("__init__", "submit", "take"):
-    def wrapped(self, *a, _f=getattr(pool.SessionPool, name), _n=name, **k):
-        seen[_n] += 1
-        return _f(self, *a, **k)
-    setattr(pool.SessionPool, name, wrapped)
+from ctrl_exp import pool, preflight
+events = []
+def logged(cls, name, event):
+    f = getattr(cls, name)
+    def wrapped(self, *a, **k):
+        events.append(event)
+        return f(self, *a, **k)
+    setattr(cls, name, wrapped)
+logged(preflight.Validator, "__call__", "check")
+logged(pool.SessionPool, "__init__", "pool")
+logged(pool.SessionPool, "submit", "queue")
+logged(pool.SessionPool, "take", "take")
 sys.argv = ["ctrl_exp", *sys.argv[1:]]
 try:
     app.cli()
 finally:
-    print(json.dumps(seen), file=sys.stderr)
+    with open(os.environ["EVENTS"], "w") as f:
+        json.dump(events, f)
 """
 
 
@@ -139,18 +145,22 @@ def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp
     """A cores multirun's sessions are queued by the preflight into the pool the launcher then takes: one pool,
     each set-up queued and taken once (a set-up queued twice, or a second pool, would compute sessions twice)."""
     import json
+    import os
     import subprocess
     import sys
 
     given = [] if any(a.startswith("results_dir=") for a in args) else [f"results_dir={tmp_path}/r"]
-    cmd = [sys.executable, "-c", _COUNTED, "-m", "experiment=smoke", *TINY, *given, f"hydra.sweep.dir={tmp_path}/s",
+    cmd = [sys.executable, "-c", _EVENTS, "-m", "experiment=smoke", *TINY, *given, f"hydra.sweep.dir={tmp_path}/s",
            *args]
-    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    env = dict(os.environ, EVENTS=str(tmp_path / "events.json"))
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)
     assert out.returncode == 0, out.stderr
-    assert json.loads(out.stderr.strip().splitlines()[-1]) == {"__init__": 1, "submit": setups, "take": setups}
+    events = json.loads((tmp_path / "events.json").read_text())
+    assert {e: events.count(e) for e in ("pool", "queue", "take")} == {"pool": 1, "queue": setups, "take": setups}
     if "${now" not in " ".join(args):  # a results_dir of its time is new in every command
-        again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240)  # all stored
-        assert json.loads(again.stderr.strip().splitlines()[-1]).get("submit", 0) == 0
+        again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)  # all stored
+        assert again.returncode == 0, again.stderr
+        assert "queue" not in json.loads((tmp_path / "events.json").read_text())
 
 
 def test_the_preflight_as_a_function_starts_no_pool(tmp_path):
@@ -208,29 +218,6 @@ def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
     assert not _alive(children)
 
 
-_EVENTS = r"""
-import json, os, sys
-import ctrl_exp.__main__ as app
-from ctrl_exp import pool, preflight
-events = []
-def logged(cls, name, event):
-    f = getattr(cls, name)
-    def wrapped(self, *a, **k):
-        events.append(event)
-        return f(self, *a, **k)
-    setattr(cls, name, wrapped)
-logged(preflight.Validator, "__call__", "check")
-logged(pool.SessionPool, "__init__", "pool")
-logged(pool.SessionPool, "submit", "queue")
-sys.argv = ["ctrl_exp", *sys.argv[1:]]
-try:
-    app.cli()
-finally:
-    with open(os.environ["EVENTS"], "w") as f:
-        json.dump(events, f)
-"""
-
-
 def test_the_workers_start_once_the_first_job_is_checked(tmp_path):
     """A cores multirun's workers start (and load the kernel) as soon as its first job has passed its check, while
     the other jobs are checked; its sessions are queued once every job has. A stored first job starts no worker."""
@@ -245,7 +232,7 @@ def test_the_workers_start_once_the_first_job_is_checked(tmp_path):
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)
     assert out.returncode == 0, out.stderr
     events = json.loads((tmp_path / "events.json").read_text())
-    assert events == ["check", "pool", *["check"] * 4, *["queue"] * 5], events
+    assert events == ["check", "pool", *["check"] * 4, *["queue"] * 5, *["take"] * 5], events
     again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)
     assert again.returncode == 0, again.stderr
     events = json.loads((tmp_path / "events.json").read_text())  # the launcher's pool, nothing queued: no worker
