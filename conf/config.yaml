@@ -19,7 +19,8 @@ steps: 400           # N: steps per episode
 seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
 results_dir: outputs/results
 force: false         # recompute set-ups already complete in the store
-jobs: null           # workers for the sessions of this job; null = all cores (in a multirun: hydra.launcher.n_jobs)
+jobs: null           # workers for the sessions of this job; null = as many cores as the work pays for (one per
+                     # ~1 s of estimated computing), -1 = all cores, N = N (in a multirun: hydra.launcher.n_jobs)
 progress: true
 
 learning:

@@ -69,20 +69,38 @@ class SessionPool:
         self._queued.clear()
 
 
+# a worker's start: Python, loky and the compiled kernel loaded, ~1.2 s of CPU on the reference machine (README,
+# Benchmarks); a worker is started for each such span of estimated computing, so one never costs more than it computes
+WORKER_START_SECONDS = 1.0
+NS_PER_STEP = 70  # a session's learning or greedy evaluation step on the reference 2-core machine (README, Benchmarks)
+
+
 def workers_for(n_jobs) -> int | None:
-    """The cores launcher's worker count for its ``n_jobs`` (-1: every core); None for a value it refuses."""
+    """The most workers ``n_jobs`` allows (null: as the work pays for, at most every core; -1: every core; N: N);
+    None for a value that is refused."""
+    if n_jobs is None:
+        return os.cpu_count() or 1
     if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or not (n_jobs >= 1 or n_jobs == -1):
         return None
     return (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
 
 
 def checked_workers(n_jobs) -> int:
-    """The cores launcher's worker count, or its one-line refusal of ``hydra.launcher.n_jobs`` (ConfigError)."""
+    """The most workers of the cores launcher, or its one-line refusal of ``hydra.launcher.n_jobs`` (ConfigError)."""
     from .errors import check
 
     workers = workers_for(n_jobs)
-    check(workers is not None, "hydra.launcher.n_jobs", n_jobs, "-1 (every core) or an integer >= 1")
+    check(workers is not None, "hydra.launcher.n_jobs", n_jobs,
+          "null (as many workers as the work pays for), -1 (every core) or an integer >= 1")
     return workers
+
+
+def worth(most: int, sessions: int, seconds: float) -> int:
+    """Workers for ``sessions`` sessions of ``seconds`` estimated computing in all, with null jobs / n_jobs: at most
+    ``most``, at most one per session, one per WORKER_START_SECONDS of computing, at least one. A tiny sweep then
+    runs on one worker instead of waiting for every core's ~1.2 s start (on 2 cores, the start of a second worker
+    slowed the launching process's own work, which is what a tiny sweep waits for)."""
+    return max(1, min(most, sessions, int(seconds // WORKER_START_SECONDS)))
 
 
 def check_job(cfg) -> None:
@@ -113,9 +131,10 @@ def opened(workers: int, warm_up=None):
 @contextlib.contextmanager
 def shared(workers: int, warm_up=None):
     """The pool of a multirun's jobs while they run in this process (``current()`` then returns it): the one the
-    preflight started for them if it has as many workers, else a new one."""
+    preflight started for them (from the same ``n_jobs``, with the workers it found the jobs' work pays for), else
+    a new one of ``workers``."""
     global _CURRENT
-    if _EARLY is not None and _EARLY.workers == workers:
+    if _EARLY is not None:
         _CURRENT = _EARLY
         try:
             yield _EARLY
@@ -143,6 +162,14 @@ def start_early(workers: int, warm_up=None) -> SessionPool:
     global _EARLY
     _EARLY = SessionPool(workers, warm_up)
     return _EARLY
+
+
+def drop_early() -> None:
+    """Stop the preflight's pool before anything is queued (its workers killed: start_pool wants more of them)."""
+    global _EARLY
+    if _EARLY is not None:
+        _EARLY.close(interrupted=True)
+        _EARLY = None
 
 
 @contextlib.contextmanager

@@ -52,7 +52,6 @@ INDEPENDENT = {"seed": lambda v: integer("seed", v, 0), "robustness.seed": lambd
 # upper bounds that catch a typo in seconds (10,000x the paper's sizes would run for days)
 SIZE_LIMITS = {"sessions": 10_000, "episodes": 10_000_000, "steps": 1_000_000}
 MAX_STEPS_PER_SETUP = 10**11
-NS_PER_STEP = 70  # measured on the reference 2-core machine (README, Benchmarks)
 
 
 class Args:
@@ -173,7 +172,7 @@ def check_sizes(c: dict, n_setups: int) -> str | None:
     steps = c["sessions"] * c["episodes"] * c["steps"]
     check(steps <= MAX_STEPS_PER_SETUP, "sessions x episodes x steps", steps,
           f"at most {MAX_STEPS_PER_SETUP:.0e} learning steps per set-up (days of computing)")
-    seconds = steps * n_setups * NS_PER_STEP * 1e-9 / max(1, os.cpu_count() or 1)
+    seconds = steps * n_setups * pool.NS_PER_STEP * 1e-9 / max(1, os.cpu_count() or 1)
     if seconds > 600:
         return (f"note: about {steps * n_setups:.2e} learning steps in {n_setups} set-up(s): "
                 f"roughly {seconds / 3600:.1f} h on 2 cores of the reference machine")
@@ -234,15 +233,15 @@ def _check_output_dir(cfg, multirun: bool) -> None:
 CORES = "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher"
 
 
-def _cores_workers(base, parsed: list, params: dict) -> int | None:
-    """A multirun through hydra/launcher=cores: its worker count, its ``n_jobs`` checked as the launcher checks it.
-    None for another launcher, or when a sweep touches Hydra's own settings (the launcher may then differ between
-    jobs, and checks its own)."""
+def _cores_workers(base, parsed: list, params: dict) -> tuple[int, bool] | None:
+    """A multirun through hydra/launcher=cores: its most workers, its ``n_jobs`` checked as the launcher checks it,
+    and whether the work decides how many (null n_jobs). None for another launcher, or when a sweep touches Hydra's
+    own settings (the launcher may then differ between jobs, and checks its own)."""
     launcher = base.hydra.launcher
     swept = [o.key_or_group for o in parsed if o.is_sweep_override()] + list(params)
     if launcher.get("_target_") != CORES or any(k.startswith("hydra") for k in swept):
         return None
-    return pool.checked_workers(launcher.get("n_jobs"))
+    return pool.checked_workers(launcher.get("n_jobs")), launcher.get("n_jobs") is None
 
 
 def _resolves_here(cfg) -> bool:
@@ -253,12 +252,14 @@ def _resolves_here(cfg) -> bool:
     return not interpolates(cfg, "${hydra", "${now:")
 
 
-def warm_pool(workers: int, cfg, overrides: list[str], n_jobs: int) -> None:
+def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int) -> None:
     """Once the first job is checked: start the pool's workers (~1.2 s each to start and load the compiled kernel) while
     the other jobs are composed and checked (~0.05-0.1 s each). Nothing is queued yet, and nothing of the store is
     touched: a later job refused ends the command with its one line, the workers killed (pool.early_closed). Only when
-    the first job has sessions to compute, and, if its sweep's jobs are alike, enough of them for every worker."""
-    from .runner import draft, warm_up
+    the first job has sessions to compute; as many workers as the first job's work times the jobs pays for (with null
+    n_jobs; start_pool starts more if every job's work pays for more), and if its sweep's jobs are alike, no more than
+    they have sessions."""
+    from .runner import draft, warm_up, workers_for
 
     if not _resolves_here(cfg):
         return
@@ -266,17 +267,20 @@ def warm_pool(workers: int, cfg, overrides: list[str], n_jobs: int) -> None:
         first = draft(cfg, overrides)
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
         return
-    loads = warm_up([first] * n_jobs, workers)
+    n = workers_for([first] * n_jobs, *workers)
+    loads = warm_up([first] * n_jobs, n)
     if loads is not None:
-        pool.start_early(workers, loads)
+        pool.start_early(n, loads)
 
 
-def start_pool(workers: int, jobs: list[tuple]) -> None:
+def start_pool(workers: tuple[int, bool], jobs: list[tuple]) -> None:
     """Once every job is checked: queue every job's sessions, in the jobs' order, as the launcher would, in the pool
     ``warm_pool`` started or in one started now (pool.start_early). Sessions then compute while Hydra composes the jobs
     again and launches them (~2 s of a paper grid). A job that cannot be planned here is left to the launcher, which
-    plans it again (a set-up queued twice is one)."""
-    from .runner import plan, sessions_to_compute, warm_up
+    plans it again (a set-up queued twice is one). With null n_jobs, a pool started early with fewer workers than
+    every job's work pays for (the first job was smaller than the others) is replaced by one with as many: its workers
+    were still loading the kernel."""
+    from .runner import plan, sessions_to_compute, warm_up, workers_for
 
     plans = []
     for cfg, overrides in jobs:
@@ -288,9 +292,13 @@ def start_pool(workers: int, jobs: list[tuple]) -> None:
             continue
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
-    sessions = pool.early() or pool.start_early(workers, warm_up(plans, workers))
+    n = workers_for(plans, *workers)
+    if pool.early() is not None and pool.early().workers < n:
+        pool.drop_early()
+    if pool.early() is None:
+        pool.start_early(n, warm_up(plans, n))
     for p in plans:
-        p.queue(sessions, p.todo())
+        p.queue(pool.early(), p.todo())
 
 
 def _as_hydra_composes(name: str, overrides: list[str], cfg, mode):

@@ -50,6 +50,25 @@ def sessions_to_compute(plans: list[Plan]) -> int:
     return sum(p.opts.sessions * len(p.todo()) for p in plans)
 
 
+def estimated_seconds(plans: list[Plan]) -> float:
+    """What computing these plans' set-ups takes on one core, roughly: each session's learning steps and greedy
+    rollouts (from the nominal start and every robustness set-up), and a tutored set-up's tutor alone, at
+    pool.NS_PER_STEP a step."""
+    steps = 0
+    for p in plans:
+        rows = 1 + p.opts.robustness_setups
+        for k in p.todo():
+            s = p.setups[k]
+            steps += p.opts.sessions * s.steps * (s.episodes + rows) + (s.steps * rows if s.agent != "ql" else 0)
+    return steps * pool.NS_PER_STEP * 1e-9
+
+
+def workers_for(plans: list[Plan], most: int, automatic: bool) -> int:
+    """The workers for these plans' sessions: ``most`` as set (jobs / n_jobs an integer), or with null as many as
+    their work pays for (pool.worth)."""
+    return pool.worth(most, sessions_to_compute(plans), estimated_seconds(plans)) if automatic else most
+
+
 def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
            tutor: tuple | None = None) -> dict[str, pa.Table]:
     """The set-up's Parquet tables; tutor: tutor_alone's result if computed elsewhere (a pool worker)."""
@@ -142,11 +161,12 @@ def summary_line(setup_dir: Path) -> str:
             f"J_avg {j.mean():.1f}{spread(j, 1)}  [{setup_dir}]")
 
 
-def _workers(jobs: int | None, multirun: bool) -> int:
-    """jobs as validated by config.options: None = all cores, or 1 inside a multirun (the launcher is
-    already parallel); -1 = all cores."""
+def _workers(p: Plan, multirun: bool) -> int:
+    """jobs as validated by config.options: None = as many cores as the work pays for (workers_for), or 1 inside a
+    multirun (the launcher is already parallel); -1 = all cores; N = N."""
+    jobs = p.opts.jobs
     if jobs is None:
-        return 1 if multirun else (os.cpu_count() or 1)
+        return 1 if multirun else workers_for([p], os.cpu_count() or 1, automatic=True)
     return (os.cpu_count() or 1) if jobs == -1 else jobs
 
 
@@ -210,7 +230,7 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     opts, results_dir = p.opts, p.results_dir
     todo = p.todo()
     shared = pool.current()  # a multirun through hydra/launcher=cores: one pool for every job's sessions
-    workers = shared.workers if shared else _workers(opts.jobs, multirun)
+    workers = shared.workers if shared else _workers(p, multirun)
     in_pool = shared is not None or (workers > 1 and opts.sessions * len(todo) > 1)
     if todo and not in_pool:  # the compiled kernel (numba) loads before the lock is taken, only if it runs here
         from . import kernel  # noqa: F401

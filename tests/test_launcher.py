@@ -1,6 +1,8 @@
 """hydra/launcher=cores (hydra_plugins/ctrl_exp_launcher): Hydra's own job configs, and the joblib launcher's
 bits, with one pool of sessions for every job."""
 
+import os
+
 import pytest
 from hydra import initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
@@ -130,13 +132,99 @@ logged(preflight.Validator, "__call__", "check")
 logged(pool.SessionPool, "__init__", "pool")
 logged(pool.SessionPool, "submit", "queue")
 logged(pool.SessionPool, "take", "take")
+sizes = []  # each pool's workers, in the order the pools start
+start = pool.SessionPool.__init__
+def sized(self, workers, warm_up=None):
+    sizes.append(workers)
+    start(self, workers, warm_up)
+pool.SessionPool.__init__ = sized
+if "WORKER_START_SECONDS" in os.environ:  # the span of estimated computing that pays for a worker
+    pool.WORKER_START_SECONDS = float(os.environ["WORKER_START_SECONDS"])
 sys.argv = ["ctrl_exp", *sys.argv[1:]]
 try:
     app.cli()
 finally:
     with open(os.environ["EVENTS"], "w") as f:
         json.dump(events, f)
+    if "SIZES" in os.environ:
+        with open(os.environ["SIZES"], "w") as f:
+            json.dump(sizes, f)
 """
+
+
+def _pools(tmp_path, args: list[str], **env) -> tuple[list[int], str]:
+    """The workers of each pool a command starts (through the _EVENTS script), and its output."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _EVENTS, *args, f"hydra.sweep.dir={tmp_path}/s",
+                          f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path, capture_output=True, text=True, timeout=240,
+                         env=dict(os.environ, EVENTS=str(tmp_path / "events.json"), SIZES=str(tmp_path / "sizes.json"),
+                                  **env))
+    assert out.returncode == 0, out.stderr
+    return json.loads((tmp_path / "sizes.json").read_text()), out.stdout + out.stderr
+
+
+def test_workers_are_started_as_the_work_pays_for(tmp_path):
+    """Hand-computed cases of pool.worth and runner.estimated_seconds: a worker per WORKER_START_SECONDS of estimated
+    computing, at least one, at most one per session and the most allowed; every learning and rollout step counted."""
+    from hydra import compose
+
+    from ctrl_exp import pool
+    from ctrl_exp.runner import draft, estimated_seconds, workers_for
+
+    assert pool.worth(2, 13, 0.0001) == 1  # tiny: one worker
+    assert pool.worth(2, 130, 36.0) == 2  # the paper grid: every core
+    assert pool.worth(8, 3, 100.0) == 3  # no more than sessions
+    assert pool.worth(8, 40, 2.5) == 2  # one per second of computing
+    assert pool.worth(1, 40, 100.0) == 1
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        sizes = ["sessions=3", "episodes=20", "steps=50", "metrics.n_minus=30", "robustness.setups=4",
+                 f"results_dir={tmp_path}/r"]
+        tutored = draft(compose("config", ["agent=ctql", *sizes]))
+        alone = draft(compose("config", ["agent=ql", *sizes]))
+        paper = draft(compose("config", ["agent=ql", f"results_dir={tmp_path}/r"]))  # 10 x 10000 x 400: ~2.8 s
+    # sessions x steps x (episodes + nominal + design rows), and the tutor alone once per tutored set-up
+    assert estimated_seconds([tutored]) == pytest.approx((3 * 50 * (20 + 5) + 50 * 5) * 70e-9)
+    assert estimated_seconds([alone]) == pytest.approx(3 * 50 * (20 + 5) * 70e-9)
+    both = estimated_seconds([tutored]) + estimated_seconds([alone])
+    assert estimated_seconds([tutored, alone]) == pytest.approx(both)
+    assert workers_for([paper], 2, automatic=True) == 2 and workers_for([alone], 2, automatic=True) == 1
+    assert workers_for([alone], 5, automatic=False) == 5  # an integer n_jobs / jobs is kept
+
+
+@pytest.mark.parametrize("args, sizes", [
+    ([], [1]),  # n_jobs null: a tiny sweep on one worker
+    (["hydra.launcher.n_jobs=-1"], [os.cpu_count()]),
+    (["hydra.launcher.n_jobs=3"], [3]),
+])
+def test_a_tiny_multirun_starts_one_worker_unless_told(tmp_path, args, sizes):
+    got, out = _pools(tmp_path, ["-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r", *args])
+    assert got == sizes
+    assert ("their sessions are estimated at" in out) == (args == []), out  # the launcher's log line says why
+
+
+def test_a_pool_started_for_the_first_job_grows_for_the_others(tmp_path):
+    """The workers start after the first job's check, as many as its work times the jobs pays for; when every job's
+    work pays for more (a later job is larger), that pool is replaced before anything is queued in it."""
+    tiny = [a for a in TINY if not a.startswith(("episodes=", "sessions=", "robustness.setups="))]
+    args = ["-m", "agent=ql", *tiny, "sessions=2", "robustness.setups=0", "episodes=2,400", f"results_dir={tmp_path}/r"]
+    # the first job's two sessions, twice, are ~1e-5 s; both jobs ~6e-4 s: with 1e-4 s a worker, one early then two
+    got, _ = _pools(tmp_path, args, WORKER_START_SECONDS="1e-4")
+    assert got == [1, min(2, os.cpu_count())]
+    events = __import__("json").loads((tmp_path / "events.json").read_text())
+    assert events.count("queue") == 2 and events.count("take") == 2
+    assert _pools(tmp_path, [*args, "force=true"])[0] == [1]  # at 1 s a worker: one, from the first check
+
+
+def test_a_tiny_single_run_computes_in_the_process_unless_told(tmp_path):
+    """A single run with jobs null computes tiny sessions in its own process (no worker to start); jobs=2 uses two."""
+    base = ["agent=ql", *[a for a in TINY if a != "sessions=2"], "sessions=3", f"results_dir={tmp_path}/r",
+            "force=true"]
+    assert _pools(tmp_path, base)[0] == []
+    assert _pools(tmp_path, [*base, "jobs=2"])[0] == [2]
 
 
 @pytest.mark.parametrize("args, setups", [([], 5), (["hydra.launcher.n_jobs=1"], 5), (["seed=1,2"], 10),
@@ -290,7 +378,8 @@ def test_cores_gives_the_joblib_launchers_store(tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["jobs=2"], "error: jobs=2 is not allowed: expected null in a multirun through hydra/launcher=cores"),
     (["jobs=null,2"], "error: jobs=2 is not allowed: expected null in a multirun through hydra/launcher=cores"),
-    (["hydra.launcher.n_jobs=0"], "error: hydra.launcher.n_jobs=0 is not allowed: expected -1 (every core)"),
+    (["hydra.launcher.n_jobs=0"], "error: hydra.launcher.n_jobs=0 is not allowed: expected null (as many workers as "
+     "the work pays for), -1 (every core) or an integer >= 1"),
 ])
 def test_cores_refuses_before_any_job_runs(args, message, tmp_path):
     """The cores launcher's refusals come from the preflight: one line, exit 2, before any folder is made (a later

@@ -242,7 +242,7 @@ def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):
 
 
 @pytest.mark.parametrize("launcher,target,n_jobs", [
-    (None, "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher", -1),
+    (None, "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher", "null"),
     ("joblib", "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", -1),
     ("slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher", None),
     ("local", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher", None),
@@ -252,8 +252,8 @@ def test_launcher_configs_compose(launcher, target, n_jobs):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
     assert cfg.hydra.launcher._target_ == target
-    if n_jobs is not None:
-        assert cfg.hydra.launcher.n_jobs == n_jobs  # cores and joblib use every core by default
+    if n_jobs is not None:  # cores: as many workers as the work pays for; joblib: every core
+        assert cfg.hydra.launcher.n_jobs == (None if n_jobs == "null" else n_jobs)
     if launcher == "slurm":
         assert cfg.hydra.launcher.timeout_min == 120 and cfg.hydra.launcher.mem_gb == 4
 

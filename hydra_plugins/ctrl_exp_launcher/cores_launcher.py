@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 
 
 class CoresLauncher(Launcher):
-    def __init__(self, n_jobs: int = -1) -> None:
+    def __init__(self, n_jobs: int | None = None) -> None:
         self.n_jobs = n_jobs
         self.config: DictConfig | None = None
         self.task_function: TaskFunction | None = None
@@ -40,7 +40,7 @@ class CoresLauncher(Launcher):
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
         from ctrl_exp.errors import ConfigError
-        from ctrl_exp.runner import warm_up
+        from ctrl_exp.runner import estimated_seconds, warm_up, workers_for
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None and self.task_function is not None
@@ -48,19 +48,24 @@ class CoresLauncher(Launcher):
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         configs = sweep_configs(self.hydra_context.config_loader, self.config, job_overrides)
         try:  # a user mistake: one line and exit 2, before any job runs
-            workers = pool.checked_workers(self.n_jobs)
+            most = pool.checked_workers(self.n_jobs)
             for cfg in configs:
                 pool.check_job(cfg)
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None
-        log.info(f"ctrl-exp cores launcher: {len(job_overrides)} jobs, their sessions on {workers} worker(s)")
         for idx, cfg in enumerate(configs, start=initial_job_idx):
             with open_dict(cfg):
                 cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
         plans = [p for p in map(_plan, configs) if p is not None]
+        early = pool.early()
+        workers = early.workers if early is not None else workers_for(plans, most, self.n_jobs is None)
+        why = "" if workers == most or self.n_jobs is not None else (
+            f" (n_jobs null: their sessions are estimated at ~{estimated_seconds(plans):.2g} s, and a worker is "
+            f"started per {pool.WORKER_START_SECONDS:g} s of them, up to one per core)")
+        log.info(f"ctrl-exp cores launcher: {len(job_overrides)} jobs, their sessions on {workers} worker(s){why}")
         with pool.shared(workers, warm_up(plans, workers)) as sessions:
             for p in plans:  # every job's sessions queued before the first job runs
                 p.queue(sessions, p.todo())
