@@ -368,16 +368,19 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             for i, overrides in enumerate(jobs):
                 if not a.multirun:  # the one job (no sweep gets here), its overrides in the command line's order
                     overrides = list(a.overrides)
-                if i == 0:  # one job's Hydra settings tell where Hydra writes; the node then goes
+                if not a.multirun:  # its Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
-                    if not a.multirun and not extra:
+                    if not extra:
                         RUN_CONFIG = _as_hydra_composes(name, overrides, cfg, RunMode.RUN)
                     _check_output_dir(cfg, a.multirun)
-                    mode = (base if base is not None else cfg).hydra.mode
+                    mode = cfg.hydra.mode
                     with open_dict(cfg):
                         del cfg["hydra"]
                 else:  # the jobs of a sweep share their config groups' composition (config.cached_compose)
                     from .config import cached_compose
+                    if i == 0:  # the sweep's folder is the multirun config's, as Hydra's launchers make it
+                        _check_output_dir(base, a.multirun)
+                        mode = base.hydra.mode
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
                     validator(cfg, extra + overrides)

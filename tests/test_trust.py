@@ -219,8 +219,10 @@ def test_no_writable_numba_cache_means_uncached_with_one_warning(monkeypatch, ca
     assert kernel._cache_usable() is True
 
 
-def test_read_only_working_folder_is_one_line(tmp_path):
-    """Hydra writes its output folder before the app runs: from a read-only folder the command stops first."""
+@pytest.mark.parametrize("run, key", [(["agent=ql"], "hydra.run.dir"), (["-m", "agent=ql,ctql"], "hydra.sweep.dir")])
+def test_read_only_working_folder_is_one_line(tmp_path, run, key):
+    """Hydra writes its output folder before the app runs: from a read-only folder the command stops first (a
+    multirun's sweep folder as its multirun config names it, which is where Hydra's launchers make it)."""
     import subprocess
     import sys
     ro = tmp_path / "ro"
@@ -228,13 +230,13 @@ def test_read_only_working_folder_is_one_line(tmp_path):
     if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro", "tmpfs", str(ro)], capture_output=True).returncode:
         pytest.skip("cannot mount a read-only folder here (needs root)")
     try:
-        res = subprocess.run([sys.executable, "-m", "ctrl_exp", "agent=ql", "sessions=1", "episodes=5", "steps=10",
+        res = subprocess.run([sys.executable, "-m", "ctrl_exp", *run, "sessions=1", "episodes=5", "steps=10",
                               "metrics.n_minus=5", f"results_dir={tmp_path}/s"], cwd=ro, capture_output=True,
                              text=True, timeout=120)
     finally:
         subprocess.run(["umount", str(ro)], capture_output=True)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
-    assert res.stderr.startswith("error: hydra.run.dir=") and "read-only" in res.stderr
+    assert res.stderr.startswith(f"error: {key}=") and "read-only" in res.stderr
     assert not (tmp_path / "s").exists()
 
 
