@@ -9,8 +9,17 @@ gives the same bits in both.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import inspect
+import json
+import os
 import sys
+import tempfile
 import warnings
+import zipfile
+from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 
@@ -38,9 +47,16 @@ def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> n
 
 
 def _lhs(factors: int, samples: int, seed: int) -> np.ndarray:
-    """The classic random Latin hypercube of pyDOE2/pyDOE3, seeded through ``RandomState(seed)``.
-    Imported here, not at module level: the libraries cost half a second and most commands never need them."""
-    if sys.version_info < (3, 12):
+    """The classic random Latin hypercube of pyDOE2/pyDOE3, seeded through ``RandomState(seed)``, kept between
+    processes (``design_cache``): importing either library costs 0.5-1.4 s here (scipy.stats), more than the rest of
+    a small run, and the design is a pure function of the library's version and these arguments."""
+    library = "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3"
+    return design_cache(_lhs_computed, library, factors, samples, seed)
+
+
+def _lhs_computed(library: str, factors: int, samples: int, seed: int) -> np.ndarray:
+    """The design from the library itself, imported here: most commands never need it."""
+    if library == "pyDOE2":
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "the imp module is deprecated", DeprecationWarning)
             import pyDOE2
@@ -52,6 +68,57 @@ def _lhs(factors: int, samples: int, seed: int) -> np.ndarray:
         warnings.filterwarnings("ignore", "Passing a seed or integer to random_state is deprecated",
                                 DeprecationWarning)
         return lhs(factors, samples=samples, random_state=seed)
+
+
+def cache_dir() -> Path | None:
+    """Where ctrl-exp keeps what it computed once between processes (the designs): CTRL_EXP_CACHE_DIR, else the
+    user's cache folder (XDG_CACHE_HOME or ~/.cache)/ctrl-exp; None where there is no such folder. Deleting it at any
+    time only costs the next command the computation."""
+    if os.environ.get("CTRL_EXP_CACHE_DIR"):
+        return Path(os.environ["CTRL_EXP_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or (os.environ.get("HOME") and os.path.join(os.environ["HOME"], ".cache"))
+    return Path(base) / "ctrl-exp" if base else None
+
+
+def design_cache(compute, library: str, factors: int, samples: int, seed: int) -> np.ndarray:
+    """compute(library, factors, samples, seed), kept in cache_dir()/designs. The file's name is a hash of everything
+    the design depends on (the library and its version, numpy's version, the arguments, this module's code of the
+    computation); its content carries that key and the sha256 of the design's bytes, checked with its shape and range
+    on every read: a damaged file (truncated, bits changed, another format) is computed and written anew, never used.
+    A folder that cannot be written only leaves the design uncached. (joblib.Memory would keep it too, but costs
+    0.15 s to import in a process that otherwise never imports joblib, and does not check what it reads.)"""
+    try:
+        code = inspect.getsource(compute)
+    except OSError:  # no source installed: its bytecode (a key per Python version)
+        code = compute.__code__.co_code.hex() + repr(compute.__code__.co_consts)
+    try:
+        key = json.dumps([library, metadata.version(library), np.__version__, factors, samples, seed, code])
+    except metadata.PackageNotFoundError:  # not installed: the computation says so
+        return compute(library, factors, samples, seed)
+    folder = cache_dir()
+    path = folder / "designs" / f"{hashlib.sha256(key.encode()).hexdigest()[:40]}.npz" if folder else None
+    if path is not None and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                unit, digest, kept_key = f["unit"], f["sha256"], str(f["key"])
+            if (kept_key == key and unit.dtype == np.float64 and unit.shape == (samples, factors)
+                    and bytes(digest) == hashlib.sha256(unit.tobytes()).digest()
+                    and bool(np.all((unit >= 0) & (unit < 1)))):
+                return unit
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # computed anew below, and the file replaced
+    unit = np.ascontiguousarray(compute(library, factors, samples, seed), dtype=np.float64)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
+                np.savez(tmp, unit=unit, sha256=np.frombuffer(hashlib.sha256(unit.tobytes()).digest(), np.uint8),
+                         key=np.array(key))
+            os.replace(tmp.name, path)  # whole or not at all, also with another process writing the same design
+        except OSError:
+            with contextlib.suppress(OSError, NameError):
+                os.unlink(tmp.name)
+    return unit
 
 
 def nominal_setup(setup: Setup) -> np.ndarray:

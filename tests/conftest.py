@@ -4,8 +4,24 @@ are plain functions (the command line, store digests, synthetic stores) live in 
 Markers (registered in pyproject.toml, ``--strict-markers``): ``slow`` (DVC, submitit, kill: many seconds each;
 ``-m 'not slow'`` deselects them)."""
 
+import os
 import sys
 from importlib import metadata
+
+import pytest
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _own_cache_dir(tmp_path_factory):
+    """The suite keeps its robustness designs (evaluation.design_cache) in a folder of its own, not the user's: its
+    processes and the commands they start (which inherit the environment)."""
+    before = os.environ.get("CTRL_EXP_CACHE_DIR")
+    os.environ["CTRL_EXP_CACHE_DIR"] = str(tmp_path_factory.mktemp("ctrl-exp-cache"))
+    yield
+    if before is None:
+        os.environ.pop("CTRL_EXP_CACHE_DIR", None)
+    else:
+        os.environ["CTRL_EXP_CACHE_DIR"] = before
 
 
 def pytest_report_header(config):

@@ -264,6 +264,84 @@ def test_robustness_design_bounds_and_reproducible():
     assert np.array_equal(d, robustness_design(1000, 3, p))
 
 
+def _library_lhs(factors, samples, seed):
+    """The design straight from the library, as independent truth for the cache."""
+    import sys
+    import warnings
+
+    warnings.simplefilter("ignore", DeprecationWarning)
+    if sys.version_info < (3, 12):
+        import pyDOE2
+        return pyDOE2.lhs(factors, samples=samples, random_state=seed)
+    from pyDOE3 import lhs
+    return lhs(factors, samples=samples, random_state=seed)
+
+
+def test_the_design_cache_gives_the_librarys_bits_and_never_uses_a_damaged_file(tmp_path, monkeypatch):
+    """evaluation.design_cache: the library's design, bit for bit, computed once per key and then read; a damaged
+    file (garbage, bits changed, another shape) is computed anew and replaced; a folder that cannot be written only
+    leaves the design uncached."""
+    import sys
+
+    from ctrl_exp import evaluation
+
+    library = "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3"
+    monkeypatch.setenv("CTRL_EXP_CACHE_DIR", str(tmp_path / "cache"))
+    calls = []
+
+    def counted(lib, factors, samples, seed):
+        calls.append(seed)
+        return evaluation._lhs_computed(lib, factors, samples, seed)
+
+    want = _library_lhs(4, 50, 7)
+    for _ in range(2):
+        got = evaluation.design_cache(counted, library, 4, 50, 7)
+        assert got.tobytes() == want.tobytes()
+    assert calls == [7]
+    (kept,) = (tmp_path / "cache" / "designs").iterdir()
+    assert evaluation.design_cache(counted, library, 4, 50, 8).tobytes() == _library_lhs(4, 50, 8).tobytes()
+    assert calls == [7, 8] and len(list((tmp_path / "cache" / "designs").iterdir())) == 2  # a key per seed
+
+    with np.load(kept) as f:
+        fields = {k: f[k] for k in f.files}
+    changed = fields["unit"].copy()
+    changed[3, 1] = np.nextafter(changed[3, 1], 1)  # one bit of one value
+    damages = [b"not a design", kept.read_bytes()[:100], dict(fields, unit=changed),
+               dict(fields, unit=fields["unit"][:10]), dict(fields, key=np.array("another key"))]
+    for i, damage in enumerate(damages):
+        if isinstance(damage, bytes):
+            kept.write_bytes(damage)
+        else:
+            with open(kept, "wb") as f:
+                np.savez(f, **damage)
+        assert evaluation.design_cache(counted, library, 4, 50, 7).tobytes() == want.tobytes()
+        assert calls == [7, 8] + [7] * (i + 1)  # computed anew each time, and the file replaced:
+        assert evaluation.design_cache(counted, library, 4, 50, 7).tobytes() == want.tobytes()
+        assert calls == [7, 8] + [7] * (i + 1)
+
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("CTRL_EXP_CACHE_DIR", str(tmp_path / "file" / "cache"))  # below a file: cannot be made
+    for _ in range(2):
+        assert evaluation.design_cache(counted, library, 4, 50, 7).tobytes() == want.tobytes()
+    assert calls[-2:] == [7, 7]
+
+
+def test_a_kept_design_spares_the_library_import(tmp_path):
+    """Once a design is kept, another process gets the same bits without importing pyDOE2/pyDOE3 (0.5-1.4 s)."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import sys\nfrom ctrl_exp.evaluation import robustness_design\nfrom ctrl_exp.plants import Pendulum\n"
+              "d = robustness_design(300, 5, Pendulum())\n"
+              "print(d.tobytes().hex()[:64], any(m.startswith('pyDOE') for m in sys.modules))")
+    env = dict(os.environ, CTRL_EXP_CACHE_DIR=str(tmp_path))
+    first, second = (subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                                    timeout=120, check=True).stdout.split() for _ in range(2))
+    assert first[1] == "True" and second == [first[0], "False"]
+    assert first[0] == robustness_design(300, 5, Pendulum()).tobytes().hex()[:64]
+
+
 # ---- bad input ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("kwargs,name", [
     (dict(agent="sarsa"), "agent"), (dict(omega=0.98), "omega"), (dict(omega=-0.1), "omega"),
