@@ -17,7 +17,6 @@ import os
 import sys
 import tempfile
 import warnings
-import zipfile
 from importlib import metadata
 from pathlib import Path
 
@@ -72,8 +71,9 @@ def _lhs_computed(library: str, factors: int, samples: int, seed: int) -> np.nda
 
 def cache_dir() -> Path | None:
     """Where ctrl-exp keeps what it computed once between processes (the designs): CTRL_EXP_CACHE_DIR, else the
-    user's cache folder (XDG_CACHE_HOME or ~/.cache)/ctrl-exp; None where there is no such folder. Deleting it at any
-    time only costs the next command the computation."""
+    user's cache folder (XDG_CACHE_HOME or ~/.cache)/ctrl-exp; None where there is no such folder. An empty value is as
+    unset; a relative one is relative to the working folder of the moment. Deleting it at any time only costs the next
+    command the computation."""
     if os.environ.get("CTRL_EXP_CACHE_DIR"):
         return Path(os.environ["CTRL_EXP_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or (os.environ.get("HOME") and os.path.join(os.environ["HOME"], ".cache"))
@@ -105,19 +105,24 @@ def design_cache(compute, library: str, factors: int, samples: int, seed: int) -
                     and bytes(digest) == hashlib.sha256(unit.tobytes()).digest()
                     and bool(np.all((unit >= 0) & (unit < 1)))):
                 return unit
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-            pass  # computed anew below, and the file replaced
+        except Exception:  # noqa: BLE001 (whatever np.load makes of a damaged file: computed anew, the file replaced)
+            pass
     unit = np.ascontiguousarray(compute(library, factors, samples, seed), dtype=np.float64)
     if path is not None:
+        tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
                 np.savez(tmp, unit=unit, sha256=np.frombuffer(hashlib.sha256(unit.tobytes()).digest(), np.uint8),
                          key=np.array(key))
+            os.chmod(tmp.name, 0o644)  # readable by the other users of a shared cache folder
             os.replace(tmp.name, path)  # whole or not at all, also with another process writing the same design
-        except OSError:
-            with contextlib.suppress(OSError, NameError):
-                os.unlink(tmp.name)
+        except BaseException as err:  # a half-written file goes, also on Ctrl-C; a folder that cannot be written
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp.name)
+            if not isinstance(err, OSError):
+                raise
     return unit
 
 

@@ -140,6 +140,16 @@ def job_overrides(args: list[str], sweeper_params: dict | None = None) -> list[l
     return [list(c) + [x[0] for x in first] for c in itertools.product(*(v for _, v in dependent))]
 
 
+def copies(args: list[str], sweeper_params: dict | None = None) -> int:
+    """How many jobs Hydra launches for each one job_overrides lists: the product of the independent keys' values
+    (a seed sweep's jobs are one configuration to check, and as many jobs to compute)."""
+    n = 1
+    for key, values in _axes(Args(args).overrides, sweeper_params or {}):
+        if key in INDEPENDENT:
+            n *= len(values)
+    return n
+
+
 def _check_independent(args: list[str], sweeper_params: dict) -> None:
     parser = OverridesParser.create()
     for key, values in _axes(Args(args).overrides, sweeper_params):
@@ -273,13 +283,14 @@ def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int)
         pool.start_early(n, loads)
 
 
-def start_pool(workers: tuple[int, bool], jobs: list[tuple]) -> None:
+def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) -> None:
     """Once every job is checked: queue every job's sessions, in the jobs' order, as the launcher would, in the pool
     ``warm_pool`` started or in one started now (pool.start_early). Sessions then compute while Hydra composes the jobs
     again and launches them (~2 s of a paper grid). A job that cannot be planned here is left to the launcher, which
     plans it again (a set-up queued twice is one). With null n_jobs, a pool started early with fewer workers than
     every job's work pays for (the first job was smaller than the others) is replaced by one with as many: its workers
-    were still loading the kernel."""
+    were still loading the kernel. copies: the jobs Hydra launches for each checked one (a seed sweep's), whose work
+    counts as much; the launcher queues their sessions in this pool."""
     from .runner import plan, sessions_to_compute, warm_up, workers_for
 
     plans = []
@@ -292,11 +303,11 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple]) -> None:
             continue
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
-    n = workers_for(plans, *workers)
+    n = workers_for(plans * copies, *workers)
     if pool.early() is not None and pool.early().workers < n:
         pool.drop_early()
     if pool.early() is None:
-        pool.start_early(n, warm_up(plans, n))
+        pool.start_early(n, warm_up(plans * copies, n))
     for p in plans:
         p.queue(pool.early(), p.todo())
 
@@ -359,6 +370,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
             params = {k: str(v) for k, v in params.items()}
             jobs = job_overrides(args, params if a.multirun else None)
+            launched = copies(args, params) if a.multirun else 1  # Hydra's jobs for each of these
             if a.multirun:
                 _check_independent(args, params)
             validator = Validator() if validate == "run" else None
@@ -388,11 +400,11 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         pool.check_job(cfg)
                     checked.append((cfg, extra + overrides))
                     if i == 0 and workers is not None and early_pool:
-                        warm_pool(workers, cfg, extra + overrides, len(jobs))
+                        warm_pool(workers, cfg, extra + overrides, len(jobs) * launched)
             if validator is not None:
                 validator.finish()
                 if workers is not None and early_pool:
-                    start_pool(workers, checked)
+                    start_pool(workers, checked, launched)
             CHECKED = True
             if jobs and mode_known:
                 MODE_KNOWN, MODE = True, mode

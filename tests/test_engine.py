@@ -279,8 +279,8 @@ def _library_lhs(factors, samples, seed):
 
 def test_the_design_cache_gives_the_librarys_bits_and_never_uses_a_damaged_file(tmp_path, monkeypatch):
     """evaluation.design_cache: the library's design, bit for bit, computed once per key and then read; a damaged
-    file (garbage, bits changed, another shape) is computed anew and replaced; a folder that cannot be written only
-    leaves the design uncached."""
+    file (garbage, truncated, a zip header's bits changed, one value's bit changed, another shape or key, a .npy in
+    its place) is computed anew and replaced; a folder that cannot be written only leaves the design uncached."""
     import sys
 
     from ctrl_exp import evaluation
@@ -306,11 +306,19 @@ def test_the_design_cache_gives_the_librarys_bits_and_never_uses_a_damaged_file(
         fields = {k: f[k] for k in f.files}
     changed = fields["unit"].copy()
     changed[3, 1] = np.nextafter(changed[3, 1], 1)  # one bit of one value
-    damages = [b"not a design", kept.read_bytes()[:100], dict(fields, unit=changed),
-               dict(fields, unit=fields["unit"][:10]), dict(fields, key=np.array("another key"))]
+    good = kept.read_bytes()
+    encrypted, compressed = bytearray(good), bytearray(good)
+    central = good.index(b"PK\x01\x02")  # the zip's central directory, which zipfile reads first
+    encrypted[central + 8] |= 1  # its first entry's flags: "encrypted" (np.load raises RuntimeError)
+    compressed[central + 10] = 99  # its compression method: one zipfile does not know (NotImplementedError)
+    damages = [b"not a design", good[:100], bytes(encrypted), bytes(compressed), dict(fields, unit=changed),
+               dict(fields, unit=fields["unit"][:10]), dict(fields, key=np.array("another key")), fields["unit"]]
     for i, damage in enumerate(damages):
         if isinstance(damage, bytes):
             kept.write_bytes(damage)
+        elif isinstance(damage, np.ndarray):  # a .npy file where the .npz was
+            with open(kept, "wb") as f:
+                np.save(f, damage)
         else:
             with open(kept, "wb") as f:
                 np.savez(f, **damage)

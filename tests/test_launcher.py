@@ -203,7 +203,7 @@ def test_workers_are_started_as_the_work_pays_for(tmp_path):
 def test_a_tiny_multirun_starts_one_worker_unless_told(tmp_path, args, sizes):
     got, out = _pools(tmp_path, ["-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/r", *args])
     assert got == sizes
-    assert ("their sessions are estimated at" in out) == (args == []), out  # the launcher's log line says why
+    assert ("session(s) to compute, estimated at" in out) == (args == []), out  # the launcher's log line says why
 
 
 def test_a_pool_started_for_the_first_job_grows_for_the_others(tmp_path):
@@ -217,6 +217,15 @@ def test_a_pool_started_for_the_first_job_grows_for_the_others(tmp_path):
     events = __import__("json").loads((tmp_path / "events.json").read_text())
     assert events.count("queue") == 2 and events.count("take") == 2
     assert _pools(tmp_path, [*args, "force=true"])[0] == [1]  # at 1 s a worker: one, from the first check
+
+
+def test_a_seed_sweeps_jobs_all_count(tmp_path):
+    """A seed sweep is one configuration to check and as many jobs to compute: the pool is sized by all of them (each
+    job ~2.5e-4 s: with 2e-4 s a worker, one job pays for one and two for two), and the log line counts them all."""
+    args = ["-m", "agent=ql", "seed=0,1", *TINY, f"results_dir={tmp_path}/r"]
+    got, out = _pools(tmp_path, args, WORKER_START_SECONDS="2e-4")
+    assert got == [min(2, os.cpu_count())]
+    assert "4 session(s) to compute" in out, out
 
 
 def test_a_tiny_single_run_computes_in_the_process_unless_told(tmp_path):

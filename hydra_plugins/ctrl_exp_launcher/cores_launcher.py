@@ -40,7 +40,7 @@ class CoresLauncher(Launcher):
         from ctrl_exp import pool
         from ctrl_exp.config import sweep_configs
         from ctrl_exp.errors import ConfigError
-        from ctrl_exp.runner import estimated_seconds, warm_up, workers_for
+        from ctrl_exp.runner import estimated_seconds, sessions_to_compute, warm_up, workers_for
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None and self.task_function is not None
@@ -60,11 +60,12 @@ class CoresLauncher(Launcher):
                 cfg.hydra.job.num = idx
         runs: list[JobReturn] = []
         plans = [p for p in map(_plan, configs) if p is not None]
-        early = pool.early()
+        early = pool.early()  # the preflight's, sized as below from the jobs it planned
         workers = early.workers if early is not None else workers_for(plans, most, self.n_jobs is None)
-        why = "" if workers == most or self.n_jobs is not None else (
-            f" (n_jobs null: their sessions are estimated at ~{estimated_seconds(plans):.2g} s, and a worker is "
-            f"started per {pool.WORKER_START_SECONDS:g} s of them, up to one per core)")
+        why = "" if self.n_jobs is not None else (
+            f" (n_jobs null: {sessions_to_compute(plans)} session(s) to compute, estimated at "
+            f"~{estimated_seconds(plans):.2g} s; a worker per {pool.WORKER_START_SECONDS:g} s of them, at most one "
+            f"per session and {most} in all)")
         log.info(f"ctrl-exp cores launcher: {len(job_overrides)} jobs, their sessions on {workers} worker(s){why}")
         with pool.shared(workers, warm_up(plans, workers)) as sessions:
             for p in plans:  # every job's sessions queued before the first job runs
