@@ -21,7 +21,9 @@ run in turn in that checkout and in this one (A B A B, each with its own package
 cache), and both medians are printed. Python writes its bytecode caches (``__pycache__/*.pyc``) in both checkouts
 during an untimed warm-up, as a user's Python does, also where PYTHONDONTWRITEBYTECODE is set (it is on the
 reference machine, where each process would otherwise compile the package's modules anew). The load average is
-printed at the start and the end: the figures are wall times, and other work on the machine shows in them.
+printed at the start and the end, with the seconds of a plain Python loop (the machine's speed of the moment, which
+changes by 2x within a day on the reference machine): the figures are wall times, and other work on the machine shows
+in them.
 """
 
 import argparse
@@ -79,6 +81,15 @@ def figures(checkout: Path, tmp: Path, grid: bool) -> dict[str, float]:
     return out
 
 
+def machine_speed() -> float:
+    """Seconds of a plain Python loop of 10^7 additions: how fast the machine runs Python at the moment (0.89 s on the
+    reference machine on a quiet morning, up to ~2 s when its host is busy), to read the figures beside."""
+    code = compile("s = 0\nfor i in range(10**7):\n    s += i\n", "<loop>", "exec")
+    t = time.perf_counter()
+    exec(code, {})  # at module level, as `python -c` runs it: its names are globals (a function's locals are faster)
+    return time.perf_counter() - t
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
@@ -89,7 +100,8 @@ def main():
     checkouts = {"this code": HERE}
     if args.baseline:
         checkouts = {"baseline": Path(args.baseline).resolve(), **checkouts}
-    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores); "
+          f"a Python loop of 10^7 additions: {machine_speed():.2f} s")
     runs: dict[str, list[dict]] = {name: [] for name in checkouts}
     with tempfile.TemporaryDirectory() as tmp:
         for checkout in checkouts.values():  # compile or load each checkout's numba cache once, untimed
@@ -120,7 +132,8 @@ def main():
     ]
     if not args.no_grid:
         rows.append(("the paper grid end to end (-m experiment=paper)", lambda n: median(n, "grid"), 22.0))
-    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}; "
+          f"the loop: {machine_speed():.2f} s")
     print(f"medians of {args.repeats} runs" + ("" if args.no_grid else f" ({args.grid_repeats} for the paper grid)")
           + (f", in turn with {args.baseline}" if args.baseline else ""))
     for label, f, target in rows:
