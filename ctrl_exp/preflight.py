@@ -277,8 +277,8 @@ def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int)
         first = draft(cfg, overrides)
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
         return
-    n = workers_for([first] * n_jobs, *workers)
-    loads = warm_up([first] * n_jobs, n)
+    n = workers_for([first], *workers, copies=n_jobs)
+    loads = warm_up([first], n, copies=n_jobs)
     if loads is not None:
         pool.start_early(n, loads)
 
@@ -303,11 +303,11 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) ->
             continue
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
-    n = workers_for(plans * copies, *workers)
+    n = workers_for(plans, *workers, copies=copies)
     if pool.early() is not None and pool.early().workers < n:
         pool.drop_early()
     if pool.early() is None:
-        pool.start_early(n, warm_up(plans * copies, n))
+        pool.start_early(n, warm_up(plans, n, copies))
     for p in plans:
         p.queue(pool.early(), p.todo())
 
@@ -378,9 +378,8 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             workers = _cores_workers(base, parsed, params) if a.multirun and validator is not None else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool
             for i, overrides in enumerate(jobs):
-                if not a.multirun:  # the one job (no sweep gets here), its overrides in the command line's order
-                    overrides = list(a.overrides)
-                if not a.multirun:  # its Hydra settings tell where Hydra writes; the node then goes
+                if not a.multirun:  # the one job (no sweep gets here), its overrides in the command line's order;
+                    overrides = list(a.overrides)  # its Hydra settings tell where Hydra writes; the node then goes
                     cfg = compose(config_name=name, overrides=extra + overrides, return_hydra_config=True)
                     if not extra:
                         RUN_CONFIG = _as_hydra_composes(name, overrides, cfg, RunMode.RUN)

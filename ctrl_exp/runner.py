@@ -35,12 +35,13 @@ PACKAGES = ("ctrl-exp", "numpy", "numba", "llvmlite", "scipy", "pandas", "pyarro
             "joblib", "pyDOE2" if sys.version_info < (3, 12) else "pyDOE3")  # the design's library on this Python
 
 
-def warm_up(plans: list[Plan], workers: int):
+def warm_up(plans: list[Plan], workers: int, copies: int = 1):
     """What each pool worker does first, as a call for SessionPool: load the compiled session and rollouts of the
     first set-up's plant that is to be computed, as its first session would (a tiny session, its result dropped).
-    None when the plans leave fewer sessions than workers (a worker would load the kernel for nothing)."""
+    None when the plans (each ``copies`` times) leave fewer sessions than workers (a worker would load the kernel
+    for nothing)."""
     todo = [p.setups[k] for p in plans for k in p.todo()]
-    if sessions_to_compute(plans) < workers:
+    if copies * sessions_to_compute(plans) < workers:
         return None
     return functools.partial(load, todo[0].plant)
 
@@ -50,23 +51,25 @@ def sessions_to_compute(plans: list[Plan]) -> int:
     return sum(p.opts.sessions * len(p.todo()) for p in plans)
 
 
-def estimated_seconds(plans: list[Plan]) -> float:
-    """What computing these plans' set-ups takes on one core, roughly: each session's learning steps and greedy
-    rollouts (from the nominal start and every robustness set-up), and a tutored set-up's tutor alone, at
-    pool.NS_PER_STEP a step."""
+def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
+    """What computing these plans' set-ups (each ``copies`` times: a seed sweep's jobs) takes on one core, roughly:
+    each session's learning steps and greedy rollouts (from the nominal start and every robustness set-up), and a
+    tutored set-up's tutor alone, at pool.NS_PER_STEP a step."""
     steps = 0
     for p in plans:
         rows = 1 + p.opts.robustness_setups
         for k in p.todo():
             s = p.setups[k]
             steps += p.opts.sessions * s.steps * (s.episodes + rows) + (s.steps * rows if s.agent != "ql" else 0)
-    return steps * pool.NS_PER_STEP * 1e-9
+    return copies * steps * pool.NS_PER_STEP * 1e-9
 
 
-def workers_for(plans: list[Plan], most: int, automatic: bool) -> int:
-    """The workers for these plans' sessions: ``most`` as set (jobs / n_jobs an integer), or with null as many as
-    their work pays for (pool.worth)."""
-    return pool.worth(most, sessions_to_compute(plans), estimated_seconds(plans)) if automatic else most
+def workers_for(plans: list[Plan], most: int, automatic: bool, copies: int = 1) -> int:
+    """The workers for these plans' sessions (each ``copies`` times): ``most`` as set (jobs / n_jobs an integer), or
+    with null as many as their work pays for (pool.worth)."""
+    if not automatic:
+        return most
+    return pool.worth(most, copies * sessions_to_compute(plans), estimated_seconds(plans, copies))
 
 
 def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
@@ -163,11 +166,10 @@ def summary_line(setup_dir: Path) -> str:
 
 def _workers(p: Plan, multirun: bool) -> int:
     """jobs as validated by config.options: None = as many cores as the work pays for (workers_for), or 1 inside a
-    multirun (the launcher is already parallel); -1 = all cores; N = N."""
-    jobs = p.opts.jobs
-    if jobs is None:
-        return 1 if multirun else workers_for([p], os.cpu_count() or 1, automatic=True)
-    return (os.cpu_count() or 1) if jobs == -1 else jobs
+    multirun (the launcher is already parallel); -1 = all cores; N = N (pool.workers_for)."""
+    if p.opts.jobs is None and multirun:
+        return 1
+    return workers_for([p], pool.workers_for(p.opts.jobs), automatic=p.opts.jobs is None)
 
 
 @dataclass
