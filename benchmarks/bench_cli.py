@@ -9,7 +9,8 @@ the median CPU seconds of the same runs are printed after them. The figures:
 - a trivial run: one set-up computed anew, ``agent=ql sessions=1 episodes=10 steps=10 metrics.n_minus=5
   robustness.setups=0 force=true`` (1 session of 10 episodes of 10 steps, no robustness design: the time is the
   command's, not the learning's); target <= 1.5 s. The same command without ``force=true`` once the set-up is
-  stored (it prints the stored result) is printed beside it.
+  stored (it prints the stored result) is printed beside it, and the same run with the default robustness design
+  (1000 rows, without ``robustness.setups=0``; the design kept from the warm-up run, evaluation.design_cache).
 - the per-job overhead of a multirun: (T13 - T1) / 12, where T13 is the trivial sizes above over the 13 cells of
   the paper grid (``-m experiment=paper ...``, the launcher spreads them over the cores) and T1 the same command
   with ``cell=0`` (one job, through the same launcher); what a 13-job multirun costs beyond a 1-job one, per
@@ -71,6 +72,8 @@ def figures(checkout: Path, tmp: Path, grid: bool) -> dict[str, float]:
         "help": timed(checkout, ["--help"], (c, "help")),
         "run": timed(checkout, [*one, "force=true", *run], (c, "run")),
         "stored": timed(checkout, [*one, *run], (c, "stored")),
+        "design": timed(checkout, [*[a for a in one if a != "robustness.setups=0"], "force=true", *run],
+                        (c, "design")),
         "multirun13": timed(checkout, many, (c, "multirun13")),
         "multirun1": timed(checkout, [*many, "cell=0"], (c, "multirun1")),
     }
@@ -107,6 +110,8 @@ def main():
         for checkout in checkouts.values():  # compile or load each checkout's numba cache once, untimed
             timed(checkout, ["-m", "experiment=paper", *TRIVIAL, f"results_dir={tmp}/warm", "force=true",
                              f"hydra.sweep.dir={tmp}/warm-sweep"])
+            timed(checkout, ["agent=ql", *[a for a in TRIVIAL if a != "robustness.setups=0"],  # keeps the design
+                             f"results_dir={tmp}/warm-design", f"hydra.run.dir={tmp}/warm-run"])
         for i in range(max(args.repeats, 0 if args.no_grid else args.grid_repeats)):
             for name, checkout in checkouts.items():
                 grid = not args.no_grid and i < args.grid_repeats
@@ -126,6 +131,7 @@ def main():
         ("python -m ctrl_exp --help", lambda n: median(n, "help"), 1.0),
         ("trivial run, computed (1 session x 10 episodes x 10 steps)", lambda n: median(n, "run"), 1.5),
         ("the same run, already stored", lambda n: median(n, "stored"), 1.5),
+        ("the same run with the default 1000-row robustness design", lambda n: median(n, "design"), None),
         ("trivial 13-job multirun (paper grid cells, trivial sizes)", lambda n: median(n, "multirun13"), None),
         ("trivial 1-job multirun (cell=0)", lambda n: median(n, "multirun1"), None),
         ("per-job overhead of a multirun, (T13 - T1) / 12", overhead, 0.1),
@@ -146,7 +152,7 @@ def main():
             text += f"  target <= {target:g} s: {'met' if now <= target else 'NOT met'}"
         print(text)
     print("CPU seconds (user + system, the command's processes; medians), less sensitive to other work:")
-    for fig in ("help", "run", "stored", "multirun13", "multirun1", "grid"):
+    for fig in ("help", "run", "stored", "design", "multirun13", "multirun1", "grid"):
         cpu = {n: statistics.median(CPU[(str(c), fig)]) for n, c in checkouts.items() if (str(c), fig) in CPU}
         if cpu:
             print(f"  {fig:<11} this code {cpu['this code']:7.2f} s"
