@@ -160,6 +160,8 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     (["name=../evil"], "error: name='../evil' is not allowed"),
     (["bogus=1"], "error: Could not override 'bogus'"),
     (["figures=[curves,bogus]"], "error: figures=['curves', 'bogus'] is not allowed: expected null (every figure)"),
+    (["figures=bogus"], "error: figures='bogus' is not allowed: expected null (every figure)"),  # as written
+    (["figures=''"], "error: figures='' is not allowed: expected null (every figure)"),
 ])
 def test_report_bad_input(synthetic, args, message, tmp_path):
     store = synthetic[0]

@@ -162,10 +162,11 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         check(value is None or isinstance(value, str) or (isinstance(value, list)
                                                           and all(isinstance(v, str) for v in value)),
               key, value, "null, a glob pattern or a list of glob patterns")
+    given = figures  # echoed as the user wrote it
     if isinstance(figures, str):  # one name, as curves and select take one pattern
         figures = [figures]
     check(figures is None or (isinstance(figures, list) and all(isinstance(f, str) for f in figures)
-                              and set(figures) <= set(FIGURE_NAMES)), "figures", figures,
+                              and set(figures) <= set(FIGURE_NAMES)), "figures", given,
           f"null (every figure), a name or a list of names among {FIGURE_NAMES}")
     drawn = FIGURE_NAMES if figures is None else [n for n in FIGURE_NAMES if n in figures]
     check_dir(report_dir, name, results_dir)
