@@ -247,7 +247,7 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
     assert img.search(two).group(1) == img.search(every).group(1)  # the same figure, bit for bit
     one = report.build(store, tmp_path, name="one", figures="tutor_used").read_text()  # a name alone
     assert re.findall(r'<img alt="([^"]+)"', one) == ["Steps that used the control tutor"]
-    with pytest.raises(report.ConfigError, match=r"^figures=\['learn'\] is not allowed"):
+    with pytest.raises(report.ConfigError, match=r"^figures='learn' is not allowed"):
         report.build(store, tmp_path, name="bad", figures="learn")
 
 
