@@ -96,10 +96,15 @@ def _anchors(page: Path) -> set[str]:
 
 
 def test_docs_sections_cited_exist():
-    anchors = {name: _anchors(ROOT / "docs" / f"{name}.md") for name in ("model", "deviations")}
+    pages = {"README": ROOT / "README.md", **{p.stem: p for p in (ROOT / "docs").glob("*.md")}}
+    assert {"model", "deviations", "performance"} <= set(pages)
+    anchors = {name: _anchors(page) for name, page in pages.items()}
     assert {"plant", "grid", "tutor", "agents", "rewards", "metrics", "robustness"} <= anchors["model"]
     cited = [(p.relative_to(ROOT), m.group(1), m.group(2)) for p in _repo_files()
-             for m in re.finditer(r"\b(model|deviations)\.md#([\w-]+)", p.read_text(errors="replace"))]
-    assert cited
+             for m in re.finditer(r"\b(" + "|".join(pages) + r")\.md#([\w-]+)", p.read_text(errors="replace"))]
+    assert {c[1] for c in cited} >= {"model", "deviations", "performance", "README"}
     missing = [c for c in cited if c[2] not in anchors[c[1]]]
     assert not missing, missing
+    linked = [(p.relative_to(ROOT), m.group(1)) for p in [pages["README"], *(ROOT / "docs").glob("*.md")]
+              for m in re.finditer(r"\]\(([^)#:]+\.md)", p.read_text())]  # relative links to pages
+    assert not [(p, t) for p, t in linked if not ((ROOT / p).parent / t).is_file()]
