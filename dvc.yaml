@@ -1,6 +1,6 @@
 # dvc repro                 rebuilds the paper's results stores and reports (Gym's integrator and forward Euler) and the
 #                           small smoke variant
-# dvc repro report@smoke    only the small variant: about a minute
+# dvc repro report@smoke    only the small variant: well under a minute (plus the kernel's first compilation)
 # dvc exp run -S sessions=2 report@smoke
 #                           an experiment: params.yaml's keys are Hydra overrides of the runs (see params.yaml)
 # dvc params diff, dvc metrics show|diff, dvc plots show|diff, dvc exp show: see README.md, "The DVC pipeline"

@@ -49,3 +49,8 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  help:  # --help: Hydra's page (the groups, then this config) under this app's name
+    app_name: ctrl-exp
+    header: |
+      ctrl-exp: Q-learning, alone (QL) or tutored by a controller (CTQL, pCTQL), for one set-up or a grid of them.
+      One set-up: ctrl-exp key=value ...; a grid or a sweep: ctrl-exp -m ...; the model is docs/model.md.

@@ -19,3 +19,15 @@ hydra:
   output_subdir: null
   job:
     chdir: false
+  help:  # --help: this config alone (the report takes no config groups)
+    app_name: ctrl-exp-report
+    header: |
+      ctrl-exp-report: a results store -> reports/<name>.html, its tables in reports/<name>/, and reports/index.html.
+    template: |
+      ${hydra.help.header}
+      == Config ==
+      Override any key (key=value), e.g. results_dir=outputs/store/paper name=paper figures=[curves,learning]
+
+      $CONFIG
+
+      ${hydra.help.footer}

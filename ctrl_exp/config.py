@@ -153,6 +153,52 @@ def build_setup(c: dict) -> Setup:
 _PARSED: dict[str, object] = {}  # override line -> Hydra's parse of it, per process
 
 
+def _tutor_uses(tutor: dict) -> set[str]:
+    """The keys of a tutor's config that its set-up reads (build_setup; the store's identity has them)."""
+    method = tutor.get("method", "gain")
+    shaped = method in ("energy", "near_top")
+    inner = tutor.get("inner", "gain") if shaped else method
+    uses = {"method", "eps_c", "action"} | {"gain": {"k"}, "poles": {"poles"}, "lqr": {"q", "r"}}.get(inner, set())
+    if shaped:
+        uses |= {"inner", "switch_angle"} | ({"pump_gain", "model"} if method == "energy" else set())
+    return uses
+
+
+def unused_keys(c: dict) -> dict[str, str]:
+    """The keys of a set-up's config that its set-up never reads, each with why: QL asks no tutor, omega is pCTQL's,
+    the state threshold CTQL's, and a tutor reads only its method's keys. An override of one of them (or below
+    one) changes nothing: the preflight refuses it where it reaches no set-up of the command (``reaches``)."""
+    agent = c["agent"]["name"]
+    out = {}
+    if agent == "ql":
+        out["tutor"] = "a scheme with a tutor (agent=ctql or agent=pctql): QL never asks the tutor"
+    else:
+        tutor = c.get("tutor") or {}
+        uses = _tutor_uses(tutor)
+        method = tutor.get("method", "gain")
+        name = f"{method} tutor with inner={tutor.get('inner', 'gain')}" if "inner" in uses else f"{method} tutor"
+        for k in sorted(set(tutor) - uses):
+            out[f"tutor.{k}"] = f"a key the {name} reads: {sorted(uses)} (another tutor reads this one: tutor=...)"
+    if agent != "pctql":
+        out["omega"] = "agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"
+    if agent != "ctql":
+        out["agent.state_threshold"] = "agent=ctql: the threshold of CTQL's state rule"
+    return out
+
+
+def reaches(c: dict, override: str) -> str | None:
+    """None where the override (``key=value``, a plus or a group choice) can change the set-up of config c, else
+    why not (what it needs). A deletion (``~key``) and Hydra's own keys always reach."""
+    if override.startswith("~"):
+        return None
+    key = key_of(override).split("@", 1)[0].replace("/", ".")
+    if key.startswith("hydra"):
+        return None
+    unused = unused_keys(c)
+    parts = key.split(".")
+    return next((unused[p] for p in (".".join(parts[:i]) for i in range(1, len(parts) + 1)) if p in unused), None)
+
+
 def parse_overrides(overrides) -> list:
     """Hydra's parse of each override line (``OverridesParser.parse_overrides``). Its grammar takes ~0.35 ms a line
     and a multirun asks for the same lines in every job (preflight, queue, the job itself): each line is parsed
@@ -169,12 +215,12 @@ def parse_overrides(overrides) -> list:
     return out
 
 
-def _key_of(override: str) -> str:
+def key_of(override: str) -> str:
     return override.lstrip("+~").split("=", 1)[0].strip()
 
 
 def is_group_override(override: str) -> bool:
-    key = _key_of(override)
+    key = key_of(override)
     return key in GROUPS or key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
@@ -307,7 +353,7 @@ def composer(config_name: str = "config"):
             yield _compose
 
 
-_NOT_IN_STRUCT = re.compile(r"Could not override '([^']+)'")
+NOT_IN_STRUCT = re.compile(r"Could not override '([^']+)'")
 
 
 def cell_overrides(entry: dict) -> list[str]:
@@ -320,7 +366,7 @@ def cell_overrides(entry: dict) -> list[str]:
 
 
 def _grid_keys(entry: dict) -> set[str]:
-    return {k for k in entry if k != "set"} | {_key_of(o) for o in entry.get("set") or []}
+    return {k for k in entry if k != "set"} | {key_of(o) for o in entry.get("set") or []}
 
 
 def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, int]) -> dict:
@@ -334,8 +380,8 @@ def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, 
             cfg = compose(active + cell)
             break
         except ConfigCompositionException as err:
-            m = _NOT_IN_STRUCT.search(str(err))
-            dropped = [o for o in active if m and not o.startswith("+") and _key_of(o) == m.group(1)]
+            m = NOT_IN_STRUCT.search(str(err))
+            dropped = [o for o in active if m and not o.startswith("+") and key_of(o) == m.group(1)]
             if not dropped:
                 raise
             active = [o for o in active if o not in dropped]
@@ -427,11 +473,11 @@ def _setup_configs(c: dict, overrides: list[str] | None, config_name: str) -> li
               f"an index into the grid, 0 ... {len(grid) - 1}")
     if overrides is None:
         raise TypeError("setup_configs needs the job's overrides to compose the cells of a grid")
-    user = [o for o in overrides if _key_of(o) not in ("cell", "grid")]
+    user = [o for o in overrides if key_of(o) not in ("cell", "grid")]
     set_by_grid = {k for entry in grid for k in _grid_keys(entry)}
     for o in user:
-        check(_key_of(o) not in set_by_grid, _key_of(o), o.split("=", 1)[-1],
-              f"no value here: the grid sets {_key_of(o)} per set-up ({', '.join(sorted(set_by_grid))}); "
+        check(key_of(o) not in set_by_grid, key_of(o), o.split("=", 1)[-1],
+              f"no value here: the grid sets {key_of(o)} per set-up ({', '.join(sorted(set_by_grid))}); "
               "drop experiment= or this override")
     chosen = range(len(grid)) if cell is None else [cell]
     applied: dict[str, int] = {}
@@ -439,7 +485,7 @@ def _setup_configs(c: dict, overrides: list[str] | None, config_name: str) -> li
         configs = [_compose_cell(compose, user, cell_overrides(grid[i]), applied) for i in chosen]
     if cell is None:
         for o in user:
-            check(applied.get(o, 0) > 0, _key_of(o), o.split("=", 1)[-1], "a key of at least one set-up of the grid")
+            check(applied.get(o, 0) > 0, key_of(o), o.split("=", 1)[-1], "a key of at least one set-up of the grid")
     for c_ in configs:
         c_["grid"], c_["cell"] = None, None
     return configs

@@ -173,6 +173,50 @@ def _one_line(err: Exception) -> str:
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
 
 
+def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | None:
+    """Hydra's "Could not override 'x.y'" (a key the config does not have) as one line with the keys there are: the
+    nearest one where it looks like a typo, else how to add it (a plus). None where it is another error, or where
+    the config cannot be composed without that override either."""
+    import difflib
+
+    from omegaconf import DictConfig, OmegaConf
+
+    from .config import NOT_IN_STRUCT, SECTIONS, key_of
+
+    found = NOT_IN_STRUCT.search(str(err))
+    if not found or " not in " not in f"{err} {err.__cause__}":  # "not in struct", "not in 'JobConf'"
+        return None
+    key = found.group(1)
+    a = Args(args)
+    line = next((o for o in a.overrides if not o.startswith(("+", "~")) and key_of(o) == key), None)
+    if line is None:
+        return None
+    extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"] if a.config_dir else []
+    parser = OverridesParser.create()
+    rest = [o for o in a.overrides if o != line and not parser.parse_override(o).is_sweep_override()]
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+            cfg = compose(config_name=a.config_name or config_name, overrides=extra + rest,
+                          return_hydra_config=key.startswith("hydra."))
+    except Exception:  # noqa: BLE001 - the composition fails for another reason too: Hydra's own line
+        return None
+    parts, node, depth = key.split("."), cfg, 0
+    while depth < len(parts) - 1 and isinstance(node.get(parts[depth]), DictConfig):
+        node, depth = node[parts[depth]], depth + 1
+    where = ".".join(parts[:depth])
+    keys = sorted(k for k in node if where or k != "hydra")
+    close = difflib.get_close_matches(parts[depth], keys, n=1)
+    value = line.split("=", 1)[1]
+    # ++ adds a key the chosen option of a group lacks (agent.state_threshold beside agent=pctql), and overrides it
+    # in a grid's cells that have it (a plus there fails): where ctrl-exp knows the key, or in Hydra's own config
+    known = (key.startswith("hydra.") and OmegaConf.get_type(node) is dict) or (  # not a structured config node
+        config_name == "config" and len(parts) == 2 and parts[1] in SECTIONS.get(parts[0], ((), ()))[0])
+    hint = f"is it a typo of {'.'.join([*parts[:depth], close[0]])}?" if close else \
+        f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
+        else "is it a typo?"
+    return f"{key}={value} is not allowed: expected a key of {where or 'the config'}: {keys} ({hint})"
+
+
 def check_sizes(c: dict, n_setups: int) -> str | None:
     """Refuse sizes that are surely typos; return an estimate line for long runs."""
     for name, limit in SIZE_LIMITS.items():
@@ -196,12 +240,18 @@ class Validator:
         self.seen: set[str] = set()
         self.results_dirs: set[str] = set()
         self.notes: list[str] = []
+        self.unreached: dict[str, str | None] = {}  # override -> why it reached no set-up so far (None: it did)
 
     def __call__(self, cfg, overrides: list[str]) -> None:
-        from .config import build_setup, options, setup_configs  # the engine, only when there is a job to check
+        from .config import build_setup, options, reaches, setup_configs  # the engine, only with a job to check
 
         configs = setup_configs(cfg, overrides)
         options(configs[0])
+        for o in overrides:
+            if self.unreached.get(o, "") is not None:
+                why = next((w for w in (reaches(c, o) for c in configs) if w is not None), None) \
+                    if all(reaches(c, o) is not None for c in configs) else None
+                self.unreached[o] = why
         for c in configs:
             text = json.dumps({k: v for k, v in c.items() if k not in ("results_dir",)}, sort_keys=True,
                               default=str)
@@ -215,6 +265,12 @@ class Validator:
         self.results_dirs.add(configs[0]["results_dir"])
 
     def finish(self) -> None:
+        # an override that no set-up of the command reads (in a grid or a sweep, one set-up that reads it is enough:
+        # it reaches every set-up it applies to)
+        for o, why in self.unreached.items():
+            if why is not None:
+                raise ConfigError(o.lstrip("+").split("=", 1)[0], o.split("=", 1)[-1], why,
+                                  message=f"{o} is not allowed: it reaches no set-up of this command; expected {why}")
         # last: a command refused for another reason must not create the results folder
         for d in sorted(self.results_dirs):
             path = Path(d)
@@ -411,5 +467,5 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     except (HydraException, OmegaConfBaseException, ValueError, KeyError, TypeError) as err:
-        print(f"error: {_one_line(err)}", file=sys.stderr)
+        print(f"error: {_not_in_config(err, args, config_name) or _one_line(err)}", file=sys.stderr)
         raise SystemExit(2) from None

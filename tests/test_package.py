@@ -64,10 +64,12 @@ def _script(name: str) -> str:
 
 
 def test_console_scripts_help(tmp_path):
-    for name, expected in (("ctrl-exp", "omega"), ("ctrl-exp-report", "results_dir")):
+    for name, expected, groups in (("ctrl-exp", "omega", True), ("ctrl-exp-report", "results_dir", False)):
         res = subprocess.run([_script(name), "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr[-2000:]
-        assert "== Configuration groups ==" in res.stdout and expected in res.stdout
+        assert res.stdout.startswith(f"{name}: ") and expected in res.stdout, res.stdout[:300]
+        # the report takes no config group: its page lists none (the runner's groups would be refused there)
+        assert ("== Configuration groups ==" in res.stdout) == groups and ("\nagent: " in res.stdout) == groups
 
 
 def test_version_in_one_place_and_license():

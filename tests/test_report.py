@@ -158,7 +158,7 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     (["results_dir=/nonexistent/store"], "error: results_dir='/nonexistent/store' is not allowed"),
     (["select=[nothing-*]"], "error: select=['nothing-*'] is not allowed"),
     (["name=../evil"], "error: name='../evil' is not allowed"),
-    (["bogus=1"], "error: Could not override 'bogus'"),
+    (["bogus=1"], "error: bogus=1 is not allowed: expected a key of the config: ['curves', 'figures', 'name'"),
     (["figures=[curves,bogus]"], "error: figures=['curves', 'bogus'] is not allowed: expected null (every figure)"),
     (["figures=bogus"], "error: figures='bogus' is not allowed: expected null (every figure)"),  # as written
     (["figures=''"], "error: figures='' is not allowed: expected null (every figure)"),

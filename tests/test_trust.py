@@ -92,6 +92,102 @@ def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
     assert not results.exists()  # a refused command creates no results folder
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["agent=ql", "tutor=lqr"], "tutor=lqr is not allowed: it reaches no set-up of this command; expected a scheme "
+                                "with a tutor (agent=ctql or agent=pctql): QL never asks the tutor"),
+    (["agent=ql", "tutor.eps_c=0.5"], "tutor.eps_c=0.5 is not allowed: it reaches no set-up"),
+    (["agent=ctql", "omega=0.5"], "omega=0.5 is not allowed: it reaches no set-up of this command; expected "
+                                  "agent=pctql"),
+    (["-m", "agent=ql,ctql", "omega=0.5"], "omega=0.5 is not allowed: it reaches no set-up"),
+    (["+agent.state_threshold=0.1"], "+agent.state_threshold=0.1 is not allowed: it reaches no set-up of this "
+                                     "command; expected agent=ctql"),
+    (["+tutor.switch_angle=1"], "+tutor.switch_angle=1 is not allowed: it reaches no set-up of this command; "
+                                "expected a key the gain tutor reads: ['action', 'eps_c', 'k', 'method']"),
+    (["tutor=poles", "+tutor.k=[1,2]"], "a key the poles tutor reads: ['action', 'eps_c', 'method', 'poles']"),
+    (["tutor=energy", "+tutor.q=[[1,0],[0,1]]"], "a key the energy tutor with inner=gain reads"),
+    (["tutor=near_top", "+tutor.pump_gain=1"], "+tutor.pump_gain=1 is not allowed"),
+    (["+tutor.model.m=2"], "+tutor.model.m=2 is not allowed"),
+    (["-m", "experiment=smoke", "+tutor.switch_angle=1"], "+tutor.switch_angle=1 is not allowed"),
+])
+def test_an_override_no_set_up_reads_is_refused(args, needle, capsys, tmp_path):
+    """Before, each of these ran and gave the set-up without it, under the same identity as without it."""
+    results = tmp_path / "never"
+    err = _refused([*args, f"results_dir={results}"], capsys)
+    assert err.startswith("error: ") and needle in err, err
+    assert not results.exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["-m", "agent=ql,pctql", "tutor=lqr"],  # the tutor reaches the pCTQL job: enough in a sweep
+    ["-m", "agent=ql,ctql,pctql", "omega=0.1,0.2"],
+    ["-m", "experiment=smoke", "tutor.eps_c=0.05"],  # and in a grid: it reaches every set-up it applies to
+    ["-m", "experiment=smoke", "++agent.state_threshold=0.1"],  # the ctql cell has the key, the others do not
+    ["agent=ctql", "agent.state_threshold=0.1"],
+    ["tutor=energy", "tutor.inner=poles", "+tutor.poles=[0.9,0.8]"],
+    ["agent=ql", "learner=sarsa", "agent.eps_rl=0.1"],
+])
+def test_an_override_some_set_up_reads_is_accepted(args, tmp_path):
+    preflight([*args, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"], "config")
+
+
+def test_unused_keys_are_the_keys_the_store_identity_ignores():
+    """config.unused_keys against the independent truth of what a set-up is: a changed value of a key changes the
+    set-up's identity in the store exactly when the key is not unused, for every scheme and tutor."""
+    import copy
+
+    from ctrl_exp.config import unused_keys
+
+    foreign = {"k": [4.0, 1.5], "poles": [0.9, 0.8], "q": [[2.0, 0.0], [0.0, 1.0]], "r": 2.0, "switch_angle": 0.3,
+               "pump_gain": 0.5, "model": {"l": 1.3}, "inner": "poles", "action": "continuous", "eps_c": 0.05}
+    checked = 0
+    for agent in ("ql", "ctql", "pctql"):
+        for tutor in ("paper", "poles", "lqr", "energy", "near_top"):
+            base = _configs([f"agent={agent}", f"tutor={tutor}"])[0]
+
+            def ident(c):
+                return store.identity(build_setup(c), 1, 0, c["robustness"])
+
+            before = ident(base)
+            changes = [(f"tutor.{k}", ("tutor", k, v)) for k, v in foreign.items()] + [
+                ("omega", (None, "omega", 0.2)), ("agent.state_threshold", ("agent", "state_threshold", 0.1))]
+            for key, (section, name, value) in changes:
+                c = copy.deepcopy(base)
+                (c[section] if section else c)[name] = value
+                if name == "inner":  # pole placement near the top needs its poles
+                    c["tutor"].setdefault("poles", foreign["poles"])
+                used = not any(key == u or key.startswith(u + ".") for u in unused_keys(c))
+                assert (ident(c) != before) == used, (agent, tutor, key, used)
+                checked += 1
+    assert checked == 3 * 5 * 12
+
+
+@pytest.mark.parametrize("config,args,needle", [
+    ("config", ["sesions=2"], "sesions=2 is not allowed: expected a key of the config: ['agent', 'cell', "),
+    ("config", ["sesions=2"], "(is it a typo of sessions?)"),
+    ("config", ["-m", "sesions=1,2"], "sesions=1,2 is not allowed: expected a key of the config: "),
+    ("config", ["learning.gama=0.9"], "learning.gama=0.9 is not allowed: expected a key of learning: "
+                                      "['alpha_scale', 'gamma', 'q_init'] (is it a typo of learning.gamma?)"),
+    ("config", ["lerning.gamma=0.9"], "(is it a typo of learning?)"),
+    ("config", ["env.mass=2"], "env.mass=2 is not allowed: expected a key of env: ['dt', 'g', "),
+    ("config", ["env.mass=2"], "'theta_dot0'] (is it a typo?)"),  # no key near it, none to add: no plus offered
+    ("config", ["agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: expected a key of agent: "
+                                              "['eps_rl', 'name'] (a key it does not have is added with ++ "),
+    ("config", ["-m", "experiment=smoke", "agent.state_threshold=0.1"], "++agent.state_threshold=0.1)"),
+    ("config", ["tutor=energy", "tutor.switch_angl=0.3"], "(is it a typo of tutor.switch_angle?)"),
+    ("config", ["hydra.job.chdr=true"], "hydra.job.chdr=true is not allowed: expected a key of hydra.job: "),
+    ("config", ["hydra.job.chdr=true"], "(is it a typo of hydra.job.chdir?)"),
+    ("config", ["hydra.job.foo=1"], "(is it a typo?)"),  # Hydra's structured node takes no new key
+    ("report", ["nme=x"], "nme=x is not allowed: expected a key of the config: ['curves', 'figures', 'name', "
+                          "'report_dir', 'results_dir', 'select', 'title'] (is it a typo of name?)"),
+])
+def test_a_key_the_config_lacks_names_the_keys_there_are(config, args, needle, capsys, tmp_path):
+    """Hydra's "Could not override 'x'. To append to your config use +x=..." offered a plus that the checks then
+    refused: the line names the keys there are, the nearest one, or how to add a key ctrl-exp knows."""
+    err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
+    assert err.startswith("error: ") and needle in err, err
+    assert "Could not override" not in err
+
+
 def test_long_seed_sweep_is_checked_fast(capsys, tmp_path):
     import time
     start = time.perf_counter()
