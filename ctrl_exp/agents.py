@@ -132,7 +132,8 @@ class Setup:
         integer("episodes", self.episodes)
         integer("steps", self.steps)
         check(integer("metrics.n_minus", self.n_minus, 0) < self.steps, "metrics.n_minus", self.n_minus,
-              f"an integer in [0, steps) = [0, {self.steps})")
+              f"an integer in [0, steps) = [0, {self.steps}) (the goal test's window within an episode: with so few "
+              "steps, set metrics.n_minus too)")
         positive("metrics.eta_fraction", self.eta_fraction)
         for value in self.k:
             number("tutor.k", value)

@@ -37,6 +37,7 @@ def lqr(plant, q, r) -> np.ndarray:
     n, _ = _size(plant)
     for name, value in (("tutor.q", q), ("tutor.r", r)):
         check(value is not None and not isinstance(value, (str, bool, dict)), name, value, "numbers")
+    given_r = r  # echoed as written (a number), not as the 1x1 matrix it becomes
     try:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         r = np.atleast_2d(np.asarray(r, dtype=float))
@@ -46,7 +47,7 @@ def lqr(plant, q, r) -> np.ndarray:
           f"a {n}x{n} matrix of finite numbers ({plant.name}: state {list(plant.state)})")
     check(bool(np.all(np.linalg.eigvalsh((q + q.T) / 2) >= 0)), "tutor.q", q.tolist(),
           f"a {n}x{n} positive semi-definite matrix")
-    check(r.shape == (1, 1) and bool(np.isfinite(r[0, 0])) and r[0, 0] > 0, "tutor.r", r.tolist(),
+    check(r.shape == (1, 1) and bool(np.isfinite(r[0, 0])) and r[0, 0] > 0, "tutor.r", given_r,
           "a finite number > 0")
     import scipy.linalg
 

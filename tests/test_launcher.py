@@ -366,15 +366,16 @@ def test_a_job_refused_after_the_workers_started_is_one_line_and_leaves_no_worke
 
 
 def test_cores_gives_the_joblib_launchers_store(tmp_path):
-    """The same multirun through Hydra's joblib launcher (each job whole in a worker) and through cores (all the
-    jobs' sessions in one pool): the same store, bit for bit; one line per set-up, in the jobs' order."""
+    """The same multirun through Hydra's joblib launcher (each job whole in a worker), through Hydra's basic one (the
+    jobs in turn in this process) and through cores (all the jobs' sessions in one pool): the same store, bit for bit;
+    one line per set-up, in the jobs' order."""
     runs = {}
-    for launcher in ("joblib", "cores"):
+    for launcher in ("joblib", "basic", "cores"):
         res = cli(["-m", "experiment=smoke", *TINY, f"hydra/launcher={launcher}", f"results_dir={tmp_path}/{launcher}",
                    f"hydra.sweep.dir={tmp_path}/sweep-{launcher}"], cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-3000:]
         runs[launcher] = res
-    assert store_digest(tmp_path / "joblib") == store_digest(tmp_path / "cores")
+    assert store_digest(tmp_path / "joblib") == store_digest(tmp_path / "basic") == store_digest(tmp_path / "cores")
     lines = [line.split("[")[0].split()[1] for line in runs["cores"].stdout.splitlines() if line.startswith("computed")]
     assert lines == ["QL", "CTQL", "pCTQL", "QL", "pCTQL"]
     # each job has Hydra's output folder: its config, its overrides, its log

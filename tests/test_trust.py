@@ -83,6 +83,11 @@ def _refused(args, capsys, config="config"):
     (["tutor.k=[a,b]"], "tutor.k="),
     (["episodes=2000000000"], "episodes=2000000000"),
     (["agent=ql", "agent=ctql"], "agent is given twice"),
+    (["env.m=0"], "env.m=0 is not allowed: expected a number in [0.001, 1000]"),  # as for env.m=0.0001
+    (["env=cartpole", "env.masscart=0"], "env.masscart=0 is not allowed: expected a number in [0.001, 1000]"),
+    (["tutor=lqr", "tutor.r=-1"], "tutor.r=-1 is not allowed: expected a finite number > 0"),  # as written
+    (["steps=100"], "metrics.n_minus=300 is not allowed: expected an integer in [0, steps) = [0, 100) (the goal "
+                    "test's window within an episode: with so few steps, set metrics.n_minus too)"),
 ])
 def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
     results = tmp_path / "never"

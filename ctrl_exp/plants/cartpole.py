@@ -77,7 +77,7 @@ class CartPole:
     def __post_init__(self):
         for name, (lo, hi) in RANGES.items():
             value = number(f"env.{name}", getattr(self, name))
-            check(lo <= value <= hi, f"env.{name}", value, f"a number in [{lo:g}, {hi:g}]")
+            check(lo <= value <= hi, f"env.{name}", getattr(self, name), f"a number in [{lo:g}, {hi:g}]")
         for name in ("x0", "x_dot0", "theta0", "theta_dot0"):
             number(f"env.{name}", getattr(self, name))
         check(abs(self.x0) <= self.x_threshold and abs(self.theta0) <= self.theta_threshold, "env.x0/theta0",

@@ -21,7 +21,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import check, number, positive
+from ..errors import check, number
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
@@ -82,8 +82,8 @@ class Pendulum:
 
     def __post_init__(self):
         for name, (lo, hi) in RANGES.items():
-            value = positive(f"env.{name}", getattr(self, name))
-            check(lo <= value <= hi, f"env.{name}", value, f"a number in [{lo:g}, {hi:g}]")
+            value = number(f"env.{name}", getattr(self, name))  # one message for 0 and for 1e-9: the range
+            check(lo <= value <= hi, f"env.{name}", getattr(self, name), f"a number in [{lo:g}, {hi:g}]")
         for name in ("theta0", "theta_dot0"):
             number(f"env.{name}", getattr(self, name))
         check(self.integrator in INTEGRATORS, "env.integrator", self.integrator,
