@@ -110,5 +110,6 @@ def test_docs_sections_cited_exist():
     linked = [(p.relative_to(ROOT), m.group(1)) for p in [pages["README"], *(ROOT / "docs").glob("*.md")]
               for m in re.finditer(r"\]\(([^)#:]+\.md)", p.read_text())]  # relative links to pages
     assert not [(p, t) for p, t in linked if not ((ROOT / p).parent / t).is_file()]
-    own = [(name, m.group(1)) for name, page in pages.items() for m in re.finditer(r"\]\(#([\w-]+)\)", page.read_text())]
+    own = [(name, m.group(1)) for name, page in pages.items()
+           for m in re.finditer(r"\]\(#([\w-]+)\)", page.read_text())]
     assert own and not [(n, a) for n, a in own if a not in anchors[n]]  # links within a page
