@@ -78,6 +78,8 @@ def check_keys(c: dict) -> None:
     extra = sorted(set(c) - TOP_LEVEL)
     check(not extra, extra[0] if extra else "", c.get(extra[0]) if extra else None,
           f"a known key: {sorted(TOP_LEVEL)} (is it a typo?)")
+    for name in ("omega", "sessions", "episodes", "steps", "seed"):  # deleted with ~key: one line, not a KeyError
+        check(name in c, name, None, "a value (the key is required)")
     for name in SECTIONS:
         if name == "discretization" and c.get(name) is None:
             continue  # null: the paper's grid
@@ -164,39 +166,50 @@ def _tutor_uses(tutor: dict) -> set[str]:
     return uses
 
 
-def unused_keys(c: dict) -> dict[str, str]:
-    """The keys of a set-up's config that its set-up never reads, each with why: QL asks no tutor, omega is pCTQL's,
-    the state threshold CTQL's, and a tutor reads only its method's keys. An override of one of them (or below
-    one) changes nothing: the preflight refuses it where it reaches no set-up of the command (``reaches``)."""
-    agent = c["agent"]["name"]
-    out = {}
-    if agent == "ql":
-        out["tutor"] = "a scheme with a tutor (agent=ctql or agent=pctql): QL never asks the tutor"
-    else:
+def unread(c: dict, key: str) -> str | None:
+    """Why the set-up of config c never reads ``key`` (a dotted key or a group), or None where it may: QL asks no
+    tutor, omega is pCTQL's, the state threshold CTQL's, a tutor reads only its method's keys, a reward only its
+    weights. Whether the key is in c or not: an override left out of a grid cell that does not read it is still
+    not read there."""
+    agent = (c.get("agent") or {}).get("name")
+    part = key.split(".")
+    if part[0] == "tutor":
+        if agent == "ql":
+            return "a scheme with a tutor (agent=ctql or agent=pctql): QL never asks the tutor"
         tutor = c.get("tutor") or {}
         uses = _tutor_uses(tutor)
-        method = tutor.get("method", "gain")
-        name = f"{method} tutor with inner={tutor.get('inner', 'gain')}" if "inner" in uses else f"{method} tutor"
-        for k in sorted(set(tutor) - uses):
-            out[f"tutor.{k}"] = f"a key the {name} reads: {sorted(uses)} (another tutor reads this one: tutor=...)"
-    if agent != "pctql":
-        out["omega"] = "agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"
-    if agent != "ctql":
-        out["agent.state_threshold"] = "agent=ctql: the threshold of CTQL's state rule"
-    return out
+        if len(part) > 1 and part[1] not in uses:
+            method = tutor.get("method", "gain")
+            name = f"{method} tutor with inner={tutor.get('inner', 'gain')}" if "inner" in uses else f"{method} tutor"
+            return f"a key the {name} reads: {sorted(uses)} (another tutor reads this one: tutor=...)"
+    if part[0] == "reward" and len(part) > 1 and part[1] != "name":
+        reward = c.get("reward") or {}
+        plant = PLANTS.get((c.get("env") or {}).get("name", "pendulum"))
+        reads = {"distance": ("velocity_weight", "prize", "prize_radius"),
+                 "gym": getattr(plant, "gym_reward_weights", ())}.get(reward.get("name"), (part[1],))
+        if part[1] not in reads:
+            return f"a key the {reward.get('name')} reward reads here: {sorted({'name', *reads})}"
+    if key == "omega" and agent != "pctql":
+        return "agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"
+    if key == "agent.state_threshold" and agent != "ctql":
+        return "agent=ctql: the threshold of CTQL's state rule"
+    return None
+
+
+def unused_keys(c: dict) -> dict[str, str]:
+    """The keys present in a set-up's config that its set-up never reads (``unread``), each with why."""
+    present = ["omega", "tutor", *(f"{s}.{k}" for s in ("agent", "tutor", "reward") for k in c.get(s) or {})]
+    return {k: why for k in present if (why := unread(c, k))}
 
 
 def reaches(c: dict, override: str) -> str | None:
-    """None where the override (``key=value``, a plus or a group choice) can change the set-up of config c, else
-    why not (what it needs). A deletion (``~key``) and Hydra's own keys always reach."""
-    if override.startswith("~"):
-        return None
+    """None where the override (``key=value``, a plus, a deletion or a group choice) can change the set-up of config
+    c, else why not (what it needs). Hydra's own keys always reach."""
     key = key_of(override).split("@", 1)[0].replace("/", ".")
     if key.startswith("hydra"):
         return None
-    unused = unused_keys(c)
-    parts = key.split(".")
-    return next((unused[p] for p in (".".join(parts[:i]) for i in range(1, len(parts) + 1)) if p in unused), None)
+    part = key.split(".")
+    return next((w for w in (unread(c, ".".join(part[:i])) for i in range(1, len(part) + 1)) if w), None)
 
 
 def parse_overrides(overrides) -> list:
@@ -371,24 +384,29 @@ def _grid_keys(entry: dict) -> set[str]:
 
 def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, int]) -> dict:
     """One grid cell: the user's overrides, then the cell's choices. A value override whose key the
-    cell's config does not have (reward.prize on a gym-reward cell) does not apply to that cell."""
+    cell's config does not have (reward.prize on a gym-reward cell), or that its set-up does not read (a tutor on a
+    QL cell, reward.velocity_weight on the cart-pole's gym reward: ``reaches``), does not apply to that cell."""
     from hydra.errors import ConfigCompositionException
 
     active = list(user)
     while True:
         try:
             cfg = compose(active + cell)
-            break
         except ConfigCompositionException as err:
             m = NOT_IN_STRUCT.search(str(err))
             dropped = [o for o in active if m and not o.startswith("+") and key_of(o) == m.group(1)]
             if not dropped:
                 raise
             active = [o for o in active if o not in dropped]
+            continue
+        c = OmegaConf.to_container(cfg, resolve=True)
+        c.pop("hydra", None)
+        unread = [o for o in active if reaches(c, o) is not None]
+        if not unread:
+            break
+        active = [o for o in active if o not in unread]
     for o in active:
         applied[o] = applied.get(o, 0) + 1
-    c = OmegaConf.to_container(cfg, resolve=True)
-    c.pop("hydra", None)
     return c
 
 
@@ -476,16 +494,19 @@ def _setup_configs(c: dict, overrides: list[str] | None, config_name: str) -> li
     user = [o for o in overrides if key_of(o) not in ("cell", "grid")]
     set_by_grid = {k for entry in grid for k in _grid_keys(entry)}
     for o in user:
-        check(key_of(o) not in set_by_grid, key_of(o), o.split("=", 1)[-1],
-              f"no value here: the grid sets {key_of(o)} per set-up ({', '.join(sorted(set_by_grid))}); "
-              "drop experiment= or this override")
+        if key_of(o) in set_by_grid:
+            raise ConfigError(key_of(o), o.split("=", 1)[-1], "", message=(
+                f"{o} is not allowed: expected no value here: the grid sets {key_of(o)} per set-up "
+                f"({', '.join(sorted(set_by_grid))}); drop experiment= or this override"))
     chosen = range(len(grid)) if cell is None else [cell]
     applied: dict[str, int] = {}
     with composer(config_name) as compose:
         configs = [_compose_cell(compose, user, cell_overrides(grid[i]), applied) for i in chosen]
     if cell is None:
         for o in user:
-            check(applied.get(o, 0) > 0, key_of(o), o.split("=", 1)[-1], "a key of at least one set-up of the grid")
+            if not applied.get(o, 0):
+                raise ConfigError(key_of(o), o.split("=", 1)[-1], "", message=(
+                    f"{o} is not allowed: expected a key that at least one set-up of the grid has and reads"))
     for c_ in configs:
         c_["grid"], c_["cell"] = None, None
     return configs

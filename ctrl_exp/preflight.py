@@ -211,10 +211,34 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
     # in a grid's cells that have it (a plus there fails): where ctrl-exp knows the key, or in Hydra's own config
     known = (key.startswith("hydra.") and OmegaConf.get_type(node) is dict) or (  # not a structured config node
         config_name == "config" and len(parts) == 2 and parts[1] in SECTIONS.get(parts[0], ((), ()))[0])
+    if known and not close and config_name == "config" and not parser.parse_override(line).is_sweep_override():
+        refused = _added_refused(a.config_name or config_name, extra + rest, line)
+        if refused:  # ++ would be refused too: that line at once (the key the set-up does not read, the plant's)
+            return refused
     hint = f"is it a typo of {'.'.join([*parts[:depth], close[0]])}?" if close else \
         f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
         else "is it a typo?"
     return f"{key}={value} is not allowed: expected a key of {where or 'the config'}: {keys} ({hint})"
+
+
+def _added_refused(config_name: str, overrides: list[str], line: str) -> str | None:
+    """What the checks would say of the command with ``++line`` in place of ``line``, where they refuse that key:
+    None where they would take it (or refuse something else, which the command's own check then names)."""
+    from .config import build_setup, key_of, reaches, setup_configs
+
+    key = key_of(line)
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+            added = [*overrides, f"++{line}"]
+            configs = setup_configs(compose(config_name=config_name, overrides=added), added)
+            for c in configs:
+                build_setup(c)
+    except ConfigError as err:
+        return str(err) if err.parameter == key else None
+    except Exception:  # noqa: BLE001 - another failure: the ++ hint stands
+        return None
+    whys = [reaches(c, line) for c in configs]
+    return f"{line} is not allowed: it reaches no set-up of this command; expected {whys[0]}" if all(whys) else None
 
 
 def check_sizes(c: dict, n_setups: int) -> str | None:
@@ -236,22 +260,28 @@ def check_sizes(c: dict, n_setups: int) -> str | None:
 class Validator:
     """What the runner would reject, checked without running anything; each distinct config once."""
 
-    def __init__(self):
+    def __init__(self, command_line: list[str] | None = None):
         self.seen: set[str] = set()
         self.results_dirs: set[str] = set()
         self.notes: list[str] = []
-        self.unreached: dict[str, str | None] = {}  # override -> why it reached no set-up so far (None: it did)
+        # the user's overrides by key (the command line's, a sweep's values included; not a preset's sweeper
+        # params): each must reach a set-up of the command; key -> (the override as written, why not yet | None)
+        from .config import key_of
+        self.user = {key_of(o).removeprefix("hydra.sweeper.params."): o for o in command_line or []}
+        self.unreached: dict[str, tuple[str, str | None]] = {}
+        self.grid = False
 
     def __call__(self, cfg, overrides: list[str]) -> None:
-        from .config import build_setup, options, reaches, setup_configs  # the engine, only with a job to check
+        from .config import build_setup, key_of, options, reaches, setup_configs  # the engine, with a job to check
 
         configs = setup_configs(cfg, overrides)
         options(configs[0])
+        self.grid = self.grid or cfg.get("grid") is not None
         for o in overrides:
-            if self.unreached.get(o, "") is not None:
-                why = next((w for w in (reaches(c, o) for c in configs) if w is not None), None) \
-                    if all(reaches(c, o) is not None for c in configs) else None
-                self.unreached[o] = why
+            k = key_of(o)
+            if k in self.user and self.unreached.get(k, ("", ""))[1] is not None:
+                whys = [reaches(c, o) for c in configs]
+                self.unreached[k] = (self.user[k], whys[0] if all(whys) else None)
         for c in configs:
             text = json.dumps({k: v for k, v in c.items() if k not in ("results_dir",)}, sort_keys=True,
                               default=str)
@@ -267,10 +297,11 @@ class Validator:
     def finish(self) -> None:
         # an override that no set-up of the command reads (in a grid or a sweep, one set-up that reads it is enough:
         # it reaches every set-up it applies to)
-        for o, why in self.unreached.items():
+        for key, (o, why) in self.unreached.items():
             if why is not None:
-                raise ConfigError(o.lstrip("+").split("=", 1)[0], o.split("=", 1)[-1], why,
-                                  message=f"{o} is not allowed: it reaches no set-up of this command; expected {why}")
+                where = " (its grid sets each set-up's agent, reward and omega)" if self.grid else ""
+                raise ConfigError(key, o.split("=", 1)[-1], why, message=(
+                    f"{o} is not allowed: it reaches no set-up of this command{where}; expected {why}"))
         # last: a command refused for another reason must not create the results folder
         for d in sorted(self.results_dirs):
             path = Path(d)
@@ -429,7 +460,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             launched = copies(args, params) if a.multirun else 1  # Hydra's jobs for each of these
             if a.multirun:
                 _check_independent(args, params)
-            validator = Validator() if validate == "run" else None
+            validator = Validator(a.overrides) if validate == "run" else None
             # the cores launcher's own refusals (n_jobs, a job's ``jobs``), here before anything is made
             workers = _cores_workers(base, parsed, params) if a.multirun and validator is not None else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool

@@ -22,6 +22,8 @@ def _size(plant) -> tuple[int, str]:
 def place(plant, poles) -> np.ndarray:
     n, _ = _size(plant)
     allowed = f"{n} real discrete-time poles inside the unit circle ({plant.name})"
+    check(poles is not None, "tutor.poles", poles,
+          f"{allowed}; a tutor without the key gets it with ++tutor.poles=[...]")
     check(isinstance(poles, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                    for v in poles), "tutor.poles", poles, allowed)
     poles = np.asarray(poles, dtype=float)
@@ -36,7 +38,8 @@ def place(plant, poles) -> np.ndarray:
 def lqr(plant, q, r) -> np.ndarray:
     n, _ = _size(plant)
     for name, value in (("tutor.q", q), ("tutor.r", r)):
-        check(value is not None and not isinstance(value, (str, bool, dict)), name, value, "numbers")
+        check(value is not None, name, value, f"numbers; a tutor without the key gets it with ++{name}=...")
+        check(not isinstance(value, (str, bool, dict)), name, value, "numbers")
     given_r = r  # echoed as written (a number), not as the 1x1 matrix it becomes
     try:
         q = np.atleast_2d(np.asarray(q, dtype=float))

@@ -27,7 +27,8 @@ def test_overrides_reach_every_cell_of_a_preset():
     assert len(configs) == 5
     setups = [build_setup(c) for c in configs]
     assert all(s.eps_rl == 0.1 and s.reward.velocity_weight == 0.5 and s.gamma == 0.9 for s in setups)
-    assert all(s.eps_c == 0.05 and s.plant.m == 1.1 for s in setups)
+    assert all(s.plant.m == 1.1 for s in setups)
+    assert all(s.eps_c == 0.05 for s in setups if s.agent != "ql")  # QL reads no tutor: its cells leave it out
     assert all(c["sessions"] == 2 for c in configs)
     # the prize exists only in the distance reward: it reaches those cells, and only those
     assert [s.reward.prize for s in setups if s.reward.name == "distance"] == [3, 3, 3]
@@ -86,6 +87,9 @@ def _refused(args, capsys, config="config"):
     (["env.m=0"], "env.m=0 is not allowed: expected a number in [0.001, 1000]"),  # as for env.m=0.0001
     (["env=cartpole", "env.masscart=0"], "env.masscart=0 is not allowed: expected a number in [0.001, 1000]"),
     (["tutor=lqr", "tutor.r=-1"], "tutor.r=-1 is not allowed: expected a finite number > 0"),  # as written
+    (["agent=ctql", "~omega"], "omega=None is not allowed: expected a value (the key is required)"),
+    (["tutor=energy", "tutor.inner=lqr"], "tutor.q=None is not allowed: expected numbers; a tutor without the key "
+                                          "gets it with ++tutor.q=..."),
     (["steps=100"], "metrics.n_minus=300 is not allowed: expected an integer in [0, steps) = [0, 100) (the goal "
                     "test's window within an episode: with so few steps, set metrics.n_minus too)"),
 ])
@@ -113,6 +117,13 @@ def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
     (["tutor=near_top", "+tutor.pump_gain=1"], "+tutor.pump_gain=1 is not allowed"),
     (["+tutor.model.m=2"], "+tutor.model.m=2 is not allowed"),
     (["-m", "experiment=smoke", "+tutor.switch_angle=1"], "+tutor.switch_angle=1 is not allowed"),
+    (["++reward.torque_weight=0.5"], "++reward.torque_weight=0.5 is not allowed: it reaches no set-up of this "
+                                     "command; expected a key the distance reward reads here: ['name', 'prize', "),
+    (["reward=gym", "++reward.prize=1"], "expected a key the gym reward reads here: ['name', 'torque_weight', "),
+    (["agent=ql", "~tutor.action"], "~tutor.action is not allowed: it reaches no set-up"),
+    (["-m", "agent=ql", "omega=0.02,0.05"], "omega=0.02,0.05 is not allowed: it reaches no set-up"),  # as written
+    (["-m", "experiment=ctql_ablation", "omega=0.05"], "omega=0.05 is not allowed: it reaches no set-up of this "
+                                                       "command (its grid sets each set-up's agent, reward and omega)"),
 ])
 def test_an_override_no_set_up_reads_is_refused(args, needle, capsys, tmp_path):
     """Before, each of these ran and gave the set-up without it, under the same identity as without it."""
@@ -130,6 +141,9 @@ def test_an_override_no_set_up_reads_is_refused(args, needle, capsys, tmp_path):
     ["agent=ctql", "agent.state_threshold=0.1"],
     ["tutor=energy", "tutor.inner=poles", "+tutor.poles=[0.9,0.8]"],
     ["agent=ql", "learner=sarsa", "agent.eps_rl=0.1"],
+    # a preset's own sweep (tutor_study's omega and tutor) is not the user's: the QL and CTQL jobs do not need it
+    ["-m", "experiment=tutor_study", "agent=ql,ctql", "tutor=paper", "env.integrator=euler"],
+    ["-m", "experiment=cartpole", "reward.velocity_weight=0.2"],  # its distance cells read it, its gym ones do not
 ])
 def test_an_override_some_set_up_reads_is_accepted(args, tmp_path):
     preflight([*args, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"], "config")
@@ -175,9 +189,15 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
     ("config", ["lerning.gamma=0.9"], "(is it a typo of learning?)"),
     ("config", ["env.mass=2"], "env.mass=2 is not allowed: expected a key of env: ['dt', 'g', "),
     ("config", ["env.mass=2"], "'theta_dot0'] (is it a typo?)"),  # no key near it, none to add: no plus offered
-    ("config", ["agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: expected a key of agent: "
-                                              "['eps_rl', 'name'] (a key it does not have is added with ++ "),
-    ("config", ["-m", "experiment=smoke", "agent.state_threshold=0.1"], "++agent.state_threshold=0.1)"),
+    # a key ctrl-exp knows: ++ where it would reach a set-up, else at once what ++ would get
+    ("config", ["-m", "experiment=smoke", "agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: "
+     "expected a key of agent: ['eps_rl', 'name'] (a key it does not have is added with ++ (add or override, also in "
+     "a grid): ++agent.state_threshold=0.1)"),
+    ("config", ["agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: it reaches no set-up of "
+                                              "this command; expected agent=ctql"),
+    ("config", ["tutor=paper", "tutor.inner=lqr"], "tutor.inner=lqr is not allowed: it reaches no set-up of this "
+                                                   "command; expected a key the gain tutor reads"),
+    ("config", ["env=cartpole", "env.m=1"], "env.m=1 is not allowed: expected a key of the cartpole: ['force_mag', "),
     ("config", ["tutor=energy", "tutor.switch_angl=0.3"], "(is it a typo of tutor.switch_angle?)"),
     ("config", ["hydra.job.chdr=true"], "hydra.job.chdr=true is not allowed: expected a key of hydra.job: "),
     ("config", ["hydra.job.chdr=true"], "(is it a typo of hydra.job.chdir?)"),
@@ -191,6 +211,41 @@ def test_a_key_the_config_lacks_names_the_keys_there_are(config, args, needle, c
     err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
     assert err.startswith("error: ") and needle in err, err
     assert "Could not override" not in err
+
+
+def test_unread_reward_weights_are_the_keys_the_store_identity_ignores():
+    """The rewards' part of config.unused_keys against the store identity: a changed weight the reward reads
+    changes the set-up's identity; one it does not read leaves it or is refused (the cart-pole's gym reward)."""
+    import copy
+
+    from ctrl_exp.config import ConfigError, unused_keys
+
+    checked = 0
+    for env in ("pendulum", "cartpole"):
+        for reward in ("distance", "gym"):
+            extra = ["tutor=cartpole_lqr", "metrics=cartpole"] if env == "cartpole" else []
+            base = _configs([f"env={env}", f"reward={reward}", *extra])[0]
+            before = store.identity(build_setup(base), 1, 0, base["robustness"])
+            for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
+                c = copy.deepcopy(base)
+                c["reward"][name] = 0.5
+                used = f"reward.{name}" not in unused_keys(c)
+                try:
+                    changed = store.identity(build_setup(c), 1, 0, c["robustness"]) != before
+                except ConfigError:
+                    assert not used, (env, reward, name)  # refused where it is not read: never silent
+                    checked += 1
+                    continue
+                assert changed == used, (env, reward, name, used)
+                checked += 1
+    assert checked == 16
+
+
+def test_a_grid_cell_leaves_out_what_its_set_up_does_not_read():
+    configs = _configs(["experiment=cartpole", "reward.velocity_weight=0.2"])
+    weights = {(c["agent"]["name"], c["reward"]["name"]): c["reward"].get("velocity_weight") for c in configs}
+    assert {w for (_, r), w in weights.items() if r == "distance"} == {0.2}
+    assert {w for (_, r), w in weights.items() if r == "gym"} <= {None, 0.1}  # the preset's: the gym reward's default
 
 
 def test_long_seed_sweep_is_checked_fast(capsys, tmp_path):
