@@ -5,8 +5,8 @@ the run as the Hydra override ``sessions=2``. params.yaml lists the keys a DVC e
 ``null`` ("the value of the item's preset, conf/experiment/<item>.yaml, else conf/config.yaml"); a non-null
 value, nested keys joined with dots (``robustness: {setups: 5}`` -> ``robustness.setups=5``), is appended
 to the command line, after the preset, so it wins over the preset as on the command line. ``-S +key=value``
-adds any other key of conf/ to params.yaml; a string at a config group's key picks a file of that group
-(``learner: sarsa`` -> ``learner=sarsa``).
+adds any other key of conf/ to params.yaml (passed on as ``++key=value`` below a section: ``overrides``); a string at
+a config group's key picks a file of that group (``learner: sarsa`` -> ``learner=sarsa``).
 
 Why not DVC's Hydra composition (``hydra.enabled``): it writes the composition of conf/config.yaml (S = 10,
 E = 10000) into params.yaml, where the smoke preset runs S = 3, E = 1500, and an override there cannot be
@@ -49,15 +49,24 @@ def value(v) -> str:
     raise TypeError(f"{PARAMS}: cannot pass {v!r} ({type(v).__name__}) as a Hydra override")
 
 
+# the committed params.yaml's keys: every preset has them, so each is a plain override
+COMMITTED = ("sessions", "episodes", "steps", "seed", "learner", "learning.gamma", "learning.alpha_scale",
+             "metrics.eta_fraction", "metrics.n_minus", "robustness.setups", "robustness.seed",
+             "robustness.perturbation", "env.integrator", "env.m", "env.l")
+
+
 def overrides(params: dict | None, prefix: str = "") -> list[str]:
-    """The non-null leaves of params as ``key=value`` Hydra overrides, in the file's order."""
+    """The non-null leaves of params as ``key=value`` Hydra overrides, in the file's order. A key that ``-S +key=...``
+    added below a section (``tutor.switch_angle``, ``agent.state_threshold``) goes as ``++key=value`` (add or
+    override): a config group's option may lack it, or a grid's cells may have it or not, where a plain override
+    fails on the preset's own option (the checks then refuse a key that is unknown or that no set-up reads)."""
     out = []
     for k, v in (params or {}).items():
         key = f"{prefix}{k}"
         if isinstance(v, dict):
             out.extend(overrides(v, key + "."))
         elif v is not None:
-            out.append(f"{key}={value(v)}")
+            out.append(f"{'++' if '.' in key and key not in COMMITTED else ''}{key}={value(v)}")
     return out
 
 

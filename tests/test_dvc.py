@@ -43,8 +43,8 @@ def test_params_become_hydra_overrides_in_order_nulls_dropped():
               "force": True, "title": "two words", "odd": "null", "learning": {"gamma": 1e-05}}
     assert pipeline.overrides(params) == [
         "sessions=2", "learner=sarsa", "robustness.setups=5", "env.integrator=euler", "env.m=1.25",
-        "tutor.model.l=1.3", "tutor.k=[5.83,1.83]", "force=true", "title='two words'", "odd='null'",
-        "learning.gamma=1e-05"]
+        "++tutor.model.l=1.3", "++tutor.k=[5.83,1.83]", "force=true", "title='two words'", "odd='null'",
+        "learning.gamma=1e-05"]  # a key -S +... added below a section: ++ (the preset's option may lack it)
     assert pipeline.overrides({}) == [] and pipeline.overrides(None) == []
 
 
@@ -61,6 +61,7 @@ def test_committed_params_override_nothing_and_name_real_keys():
     for key, value in _leaves(params):
         assert value is None, key
         assert OmegaConf.select(cfg, key, default="<absent>") != "<absent>", f"params.yaml: {key} is not in conf/"
+    assert [k for k, _ in _leaves(params)] == list(pipeline.COMMITTED)  # the keys passed as plain overrides
 
 
 def test_pipeline_command_appends_the_overrides(tmp_path):
@@ -68,6 +69,20 @@ def test_pipeline_command_appends_the_overrides(tmp_path):
     cmd = pipeline.command(["-m", "experiment=smoke"], tmp_path / "params.yaml")
     assert cmd == [sys.executable, "-m", "ctrl_exp", "-m", "experiment=smoke", "sessions=2"]
     assert pipeline.command(["x=1"], tmp_path / "absent.yaml")[3:] == ["x=1"]
+
+
+def test_a_key_added_with_a_plus_reaches_the_grid_cells_that_read_it(tmp_path):
+    """dvc exp run -S +agent.state_threshold=0.1 report@smoke: the smoke preset's option (pCTQL) lacks the key, its
+    CTQL cell has it: the pipeline's ++ passes the command's check (a plain override failed in Hydra)."""
+    from ctrl_exp.preflight import preflight
+    (tmp_path / "params.yaml").write_text("agent:\n  state_threshold: 0.1\nreward:\n  torque_weight: 0.01\n")
+    extra = pipeline.read(tmp_path / "params.yaml")
+    assert extra == ["++agent.state_threshold=0.1", "++reward.torque_weight=0.01"]
+    preflight(["-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m", *extra],
+              "config")
+    with pytest.raises(SystemExit):  # plain, as before: Hydra's composition of the preset fails
+        preflight(["-m", "experiment=smoke", *TINY, f"results_dir={tmp_path}/s2", "agent.state_threshold=0.1"],
+                  "config")
 
 
 # ---- the store: run-to-run facts apart --------------------------------------------------------------------
