@@ -181,7 +181,7 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
 
     from omegaconf import DictConfig, OmegaConf
 
-    from .config import NOT_IN_STRUCT, SECTIONS, key_of
+    from .config import NOT_IN_STRUCT, SECTIONS, is_group_override, key_of
 
     found = NOT_IN_STRUCT.search(str(err))
     if not found or " not in " not in f"{err} {err.__cause__}":  # "not in struct", "not in 'JobConf'"
@@ -204,7 +204,21 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
     while depth < len(parts) - 1 and isinstance(node.get(parts[depth]), DictConfig):
         node, depth = node[parts[depth]], depth + 1
     where = ".".join(parts[:depth])
-    keys = sorted(k for k in node if where or k != "hydra")
+    keys = set(node)
+    # a swept config group's other options have keys too (-m tutor=paper,energy tutor.swich_angle=0.3)
+    swept = [o for o in map(parser.parse_override, a.overrides) if o.is_sweep_override() and o.input_line != line
+             and is_group_override(o.input_line) and where.split(".")[0] == o.key_or_group.split("/")[0]]
+    for o in swept:
+        for v in o.sweep_string_iterator():
+            try:
+                with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+                    other = compose(config_name=a.config_name or config_name,
+                                    overrides=extra + rest + [f"{o.key_or_group}={v}"])
+            except Exception:  # noqa: BLE001 - that option fails for another reason: its own check says it
+                continue
+            picked = OmegaConf.select(other, where) if where else other
+            keys |= set(picked) if isinstance(picked, DictConfig) else set()
+    keys = sorted(k for k in keys if where or k != "hydra")
     close = difflib.get_close_matches(parts[depth], keys, n=1)
     value = line.split("=", 1)[1]
     # ++ adds a key the chosen option of a group lacks (agent.state_threshold beside agent=pctql), and overrides it

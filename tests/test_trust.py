@@ -199,6 +199,7 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
                                                    "command; expected a key the gain tutor reads"),
     ("config", ["env=cartpole", "env.m=1"], "env.m=1 is not allowed: expected a key of the cartpole: ['force_mag', "),
     ("config", ["tutor=energy", "tutor.switch_angl=0.3"], "(is it a typo of tutor.switch_angle?)"),
+    ("config", ["-m", "tutor=paper,energy", "tutor.swich_angle=0.3"], "(is it a typo of tutor.switch_angle?)"),
     ("config", ["hydra.job.chdr=true"], "hydra.job.chdr=true is not allowed: expected a key of hydra.job: "),
     ("config", ["hydra.job.chdr=true"], "(is it a typo of hydra.job.chdir?)"),
     ("config", ["hydra.job.foo=1"], "(is it a typo?)"),  # Hydra's structured node takes no new key
