@@ -17,7 +17,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from . import CONF_DIR
-from .agents import Reward, Setup
+from .agents import REWARDS, Reward, Setup
 from .errors import ConfigError, check, integer, number
 from .evaluation import check_perturbation
 from .grid import Grid
@@ -128,11 +128,9 @@ def build_setup(c: dict) -> Setup:
     agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
     plant = _plant(env)
     rw = Reward(**reward)
-    method = tutor.get("method", "gain")
-    energy = method in ("energy", "near_top")
+    method, energy, inner = _tutor_kind(tutor)
     check(not energy or method in plant.tutors, "tutor.method", method,
           f"a tutor for the {plant.name}: {list(plant.tutors)}")
-    inner = tutor.get("inner", "gain") if energy else method  # the -K x near the top of these two
     k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
     extra = {}
     if energy:
@@ -155,11 +153,17 @@ def build_setup(c: dict) -> Setup:
 _PARSED: dict[str, object] = {}  # override line -> Hydra's parse of it, per process
 
 
-def _tutor_uses(tutor: dict) -> set[str]:
-    """The keys of a tutor's config that its set-up reads (build_setup; the store's identity has them)."""
+def _tutor_kind(tutor: dict) -> tuple[str, bool, str]:
+    """A tutor config's method, whether it shapes the swing (energy, near_top), and how its -K x near the top is
+    obtained (gain, poles or lqr: its own method, or ``inner`` for the two shaped ones)."""
     method = tutor.get("method", "gain")
     shaped = method in ("energy", "near_top")
-    inner = tutor.get("inner", "gain") if shaped else method
+    return method, shaped, tutor.get("inner", "gain") if shaped else method
+
+
+def _tutor_uses(tutor: dict) -> set[str]:
+    """The keys of a tutor's config that its set-up reads (build_setup; the store's identity has them)."""
+    method, shaped, inner = _tutor_kind(tutor)
     uses = {"method", "eps_c", "action"} | {"gain": {"k"}, "poles": {"poles"}, "lqr": {"q", "r"}}.get(inner, set())
     if shaped:
         uses |= {"inner", "switch_angle"} | ({"pump_gain", "model"} if method == "energy" else set())
@@ -179,14 +183,15 @@ def unread(c: dict, key: str) -> str | None:
         tutor = c.get("tutor") or {}
         uses = _tutor_uses(tutor)
         if len(part) > 1 and part[1] not in uses:
-            method = tutor.get("method", "gain")
-            name = f"{method} tutor with inner={tutor.get('inner', 'gain')}" if "inner" in uses else f"{method} tutor"
+            method, shaped, inner = _tutor_kind(tutor)
+            name = f"{method} tutor with inner={inner}" if shaped else f"{method} tutor"
             return f"a key the {name} reads: {sorted(uses)} (another tutor reads this one: tutor=...)"
     if part[0] == "reward" and len(part) > 1 and part[1] != "name":
         reward = c.get("reward") or {}
         plant = PLANTS.get((c.get("env") or {}).get("name", "pendulum"))
-        reads = {"distance": ("velocity_weight", "prize", "prize_radius"),
-                 "gym": getattr(plant, "gym_reward_weights", ())}.get(reward.get("name"), (part[1],))
+        if reward.get("name") not in REWARDS or plant is None:
+            return None  # build_setup refuses the config itself
+        reads = set(Reward(name=reward["name"]).identity(plant.gym_reward_weights)) - {"name"}  # what the store keys
         if part[1] not in reads:
             return f"a key the {reward.get('name')} reward reads here: {sorted({'name', *reads})}"
     if key == "omega" and agent != "pctql":

@@ -173,6 +173,13 @@ def _one_line(err: Exception) -> str:
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
 
 
+def _search_path(a: Args) -> list[str]:
+    """The override that puts a ``--config-dir`` other than conf/ on Hydra's search path (none for conf/ itself)."""
+    if a.config_dir and Path(a.config_dir).resolve() != CONF_DIR.resolve():
+        return [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"]
+    return []
+
+
 def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | None:
     """Hydra's "Could not override 'x.y'" (a key the config does not have) as one line with the keys there are: the
     nearest one where it looks like a typo, else how to add it (a plus). None where it is another error, or where
@@ -191,14 +198,20 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
     line = next((o for o in a.overrides if not o.startswith(("+", "~")) and key_of(o) == key), None)
     if line is None:
         return None
-    extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"] if a.config_dir else []
+    extra = _search_path(a)
     parser = OverridesParser.create()
     rest = [o for o in a.overrides if o != line and not parser.parse_override(o).is_sweep_override()]
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
-            cfg = compose(config_name=a.config_name or config_name, overrides=extra + rest,
-                          return_hydra_config=key.startswith("hydra."))
-    except Exception:  # noqa: BLE001 - the composition fails for another reason too: Hydra's own line
+
+    def composed(overrides):  # None where it fails for another reason too: Hydra's own line (or that option's)
+        try:
+            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+                return compose(config_name=a.config_name or config_name, overrides=extra + overrides,
+                               return_hydra_config=key.startswith("hydra."))
+        except Exception:  # noqa: BLE001
+            return None
+
+    cfg = composed(rest)
+    if cfg is None:
         return None
     parts, node, depth = key.split("."), cfg, 0
     while depth < len(parts) - 1 and isinstance(node.get(parts[depth]), DictConfig):
@@ -210,13 +223,8 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
              and is_group_override(o.input_line) and where.split(".")[0] == o.key_or_group.split("/")[0]]
     for o in swept:
         for v in o.sweep_string_iterator():
-            try:
-                with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
-                    other = compose(config_name=a.config_name or config_name,
-                                    overrides=extra + rest + [f"{o.key_or_group}={v}"])
-            except Exception:  # noqa: BLE001 - that option fails for another reason: its own check says it
-                continue
-            picked = OmegaConf.select(other, where) if where else other
+            other = composed([*rest, f"{o.key_or_group}={v}"])
+            picked = (OmegaConf.select(other, where) if where else other) if other is not None else None
             keys |= set(picked) if isinstance(picked, DictConfig) else set()
     keys = sorted(k for k in keys if where or k != "hydra")
     close = difflib.get_close_matches(parts[depth], keys, n=1)
@@ -282,7 +290,8 @@ class Validator:
         # params): each must reach a set-up of the command; key -> (the override as written, why not yet | None)
         from .config import key_of
         self.user = {key_of(o).removeprefix("hydra.sweeper.params."): o for o in command_line or []}
-        self.unreached: dict[str, tuple[str, str | None]] = {}
+        self.reached: set[str] = set()
+        self.unread: dict[str, str] = {}  # key -> why its first set-up does not read it
         self.grid = False
 
     def __call__(self, cfg, overrides: list[str]) -> None:
@@ -293,9 +302,12 @@ class Validator:
         self.grid = self.grid or cfg.get("grid") is not None
         for o in overrides:
             k = key_of(o)
-            if k in self.user and self.unreached.get(k, ("", ""))[1] is not None:
+            if k in self.user and k not in self.reached:
                 whys = [reaches(c, o) for c in configs]
-                self.unreached[k] = (self.user[k], whys[0] if all(whys) else None)
+                if all(whys):
+                    self.unread.setdefault(k, whys[0])
+                else:
+                    self.reached.add(k)
         for c in configs:
             text = json.dumps({k: v for k, v in c.items() if k not in ("results_dir",)}, sort_keys=True,
                               default=str)
@@ -311,8 +323,9 @@ class Validator:
     def finish(self) -> None:
         # an override that no set-up of the command reads (in a grid or a sweep, one set-up that reads it is enough:
         # it reaches every set-up it applies to)
-        for key, (o, why) in self.unreached.items():
-            if why is not None:
+        for key, why in self.unread.items():
+            if key not in self.reached:
+                o = self.user[key]
                 where = " (its grid sets each set-up's agent, reward and omega)" if self.grid else ""
                 raise ConfigError(key, o.split("=", 1)[-1], why, message=(
                     f"{o} is not allowed: it reaches no set-up of this command{where}; expected {why}"))
@@ -443,11 +456,9 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         if a.hands_off:
             return
         config_dir = CONF_DIR
-        extra = []
         if a.config_dir:
             check(Path(a.config_dir).is_dir(), "--config-dir", a.config_dir, "an existing folder")
-            if Path(a.config_dir).resolve() != CONF_DIR.resolve():
-                extra = [f"hydra.searchpath=[file://{Path(a.config_dir).resolve()}]"]
+        extra = _search_path(a)
         name = a.config_name or config_name
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name=job_name):
             parsed = OverridesParser.create().parse_overrides(a.overrides)
