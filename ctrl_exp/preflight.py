@@ -200,15 +200,10 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
         return None
     extra = _search_path(a)
     parser = OverridesParser.create()
-    rest = [o for o in a.overrides if o != line and not parser.parse_override(o).is_sweep_override()]
+    rest = _others(a, line)
 
-    def composed(overrides):  # None where it fails for another reason too: Hydra's own line (or that option's)
-        try:
-            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
-                return compose(config_name=a.config_name or config_name, overrides=extra + overrides,
-                               return_hydra_config=key.startswith("hydra."))
-        except Exception:  # noqa: BLE001
-            return None
+    def composed(overrides):
+        return _composed(a, config_name, overrides, key)
 
     cfg = composed(rest)
     if cfg is None:
@@ -241,6 +236,64 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
         f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
         else "is it a typo?"
     return f"{key}={value} is not allowed: expected a key of {where or 'the config'}: {keys} ({hint})"
+
+
+def _composed(a: Args, config_name: str, overrides: list[str], key: str):
+    """The command's config composed with these overrides (Hydra's own where ``key`` is one of its keys), or None
+    where that fails too: then Hydra's own line (or that option's) stands."""
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+            return compose(config_name=a.config_name or config_name, overrides=_search_path(a) + overrides,
+                           return_hydra_config=key.startswith("hydra."))
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _others(a: Args, line: str) -> list[str]:
+    """The command's overrides but ``line`` and the sweeps (one job of the command, as far as composing goes)."""
+    parser = OverridesParser.create()
+    return [o for o in a.overrides if o != line and not parser.parse_override(o).is_sweep_override()]
+
+
+def _into_value(args: list[str], config_name: str) -> str | None:
+    """An override whose dotted key goes on into a list by a name or past its end (``tutor.k.foo=1``,
+    ``tutor.k.5=1``) or into a single value as if it were a section (``learning.gamma.x=1``), as one line saying
+    what is there and how to set it. Hydra says only "Error merging override", an int() message, or its
+    "To append use +key" hint, which the checks then refuse. None where no override does that."""
+    from omegaconf import OmegaConf
+
+    from .config import is_group_override, key_of
+
+    a = Args(args)
+    for line in a.overrides:
+        if line.startswith(("+", "~")) or "=" not in line or is_group_override(line) or "." not in key_of(line):
+            continue
+        key = key_of(line)
+        parts = key.split(".")
+        cfg = _composed(a, config_name, _others(a, line), key)
+        if cfg is None:
+            continue
+        # plain dicts and lists, interpolations as written ("${...}") and "???" where a value is missing
+        node, value = OmegaConf.to_container(cfg, resolve=False), line.split("=", 1)[1]
+        for depth, part in enumerate(parts):
+            where = ".".join(parts[:depth])
+            if isinstance(node, list):
+                if not (part.isdigit() and int(part) < len(node)):
+                    whole = f"the whole list as {where}={json.dumps(node, default=str)}"
+                    items = f"set one of them as {where}.0 to {where}.{len(node) - 1}, or {whole}" if node \
+                        else f"set {whole.replace('[]', '[...]')}"
+                    return f"{line} is not allowed: {where} is a list of {len(node)} item(s): {items}"
+                node = node[int(part)]
+            elif isinstance(node, dict):
+                if part not in node:  # a key the config lacks: _not_in_config's case, or the checks'
+                    break
+                node = node[part]
+            else:
+                # Hydra's own values differ between this composition and the job's (hydra.job.name)
+                shown = "" if key.startswith("hydra.") else f" ({json.dumps(node, default=str)})"
+                return (f"{line} is not allowed: {where} is a single value{shown}, not a section: "
+                        f"set it as {where}={value}")
+    return None
 
 
 def _added_refused(config_name: str, overrides: list[str], line: str) -> str | None:
@@ -523,5 +576,6 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     except (HydraException, OmegaConfBaseException, ValueError, KeyError, TypeError) as err:
-        print(f"error: {_not_in_config(err, args, config_name) or _one_line(err)}", file=sys.stderr)
+        line = _into_value(args, config_name) or _not_in_config(err, args, config_name) or _one_line(err)
+        print(f"error: {line}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -203,6 +203,18 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
     ("config", ["hydra.job.chdr=true"], "hydra.job.chdr=true is not allowed: expected a key of hydra.job: "),
     ("config", ["hydra.job.chdr=true"], "(is it a typo of hydra.job.chdir?)"),
     ("config", ["hydra.job.foo=1"], "(is it a typo?)"),  # Hydra's structured node takes no new key
+    # a key that goes on into a list by a name or past its end, or into a single value (Hydra: "Error merging
+    # override", int()'s "invalid literal", or its +key hint)
+    ("config", ["tutor.k.foo=1"], "tutor.k.foo=1 is not allowed: tutor.k is a list of 2 item(s): set one of them as "
+                                  "tutor.k.0 to tutor.k.1, or the whole list as tutor.k=[5.83, 1.83]"),
+    ("config", ["agent=ctql", "tutor.k.2=1"], "tutor.k.2=1 is not allowed: tutor.k is a list of 2 item(s)"),
+    ("config", ["agent=ctql", "tutor.k.0.x=1"], "tutor.k.0.x=1 is not allowed: tutor.k.0 is a single value (5.83), "
+                                                "not a section: set it as tutor.k.0=1"),
+    ("config", ["learning.gamma.x=1"], "learning.gamma.x=1 is not allowed: learning.gamma is a single value (0.97), "
+                                       "not a section: set it as learning.gamma=1"),
+    ("config", ["hydra.job.name.x=1"], "hydra.job.name.x=1 is not allowed: hydra.job.name is a single value, not a "
+                                       "section: set it as hydra.job.name=1"),
+    ("report", ["figures.x=1"], "figures.x=1 is not allowed: figures is a single value (null), not a section"),
     ("report", ["nme=x"], "nme=x is not allowed: expected a key of the config: ['curves', 'figures', 'name', "
                           "'report_dir', 'results_dir', 'select', 'title'] (is it a typo of name?)"),
 ])
@@ -211,7 +223,7 @@ def test_a_key_the_config_lacks_names_the_keys_there_are(config, args, needle, c
     refused: the line names the keys there are, the nearest one, or how to add a key ctrl-exp knows."""
     err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
     assert err.startswith("error: ") and needle in err, err
-    assert "Could not override" not in err
+    assert "Could not override" not in err and "Error merging" not in err and "invalid literal" not in err
 
 
 def test_unread_reward_weights_are_the_keys_the_store_identity_ignores():
