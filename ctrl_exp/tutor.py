@@ -3,15 +3,90 @@ plant: K is given (the paper's [5.83, 1.83] for the pendulum), or synthesised on
 linearisation ``x_{k+1} = A x_k + B u_k`` (``Plant.linearised``): pole placement on given discrete-time poles,
 or discrete-time LQR on given weights. The tutor policy picks the action nearest to ``v(x)``, or with
 probability eps_c a uniform one. The pendulum also has an energy-pumping swing-up tutor (``kernel.tutor_action``).
+
+A synthesised gain is the same bits on every machine (docs/model.md#tutor). The gain is part of a set-up's store
+key, and LAPACK's and BLAS's last bits depend on the CPU's kernels: scipy's LQR gain of the cart-pole differed
+by ~1e-13 between this machine's three OpenBLAS kernels, so one configuration had three keys. So pole placement
+is Ackermann's formula in exact rational arithmetic, rounded once. LQR starts from scipy's Riccati solution and
+refines it by Hewer's Newton steps in 60-digit decimal arithmetic until it is settled far below a float's
+precision, then rounds. Both give the float nearest to the exact gain. scipy.signal.place_poles and
+scipy.linalg.solve_discrete_are check both in the tests.
 """
 
 from __future__ import annotations
+
+import itertools
+from decimal import Decimal, localcontext
+from fractions import Fraction
 
 import numpy as np
 
 from .errors import ConfigError, check
 
 METHODS = ("gain", "poles", "lqr")
+_DIGITS = 60  # Hewer's steps in decimal: settled to 1e-45 relative, far below a float's 1e-16
+_HEWER_STEPS = 12  # from scipy's solution, 3 or 4 steps settle it (each squares the error)
+
+
+def _exact(m, number=Fraction) -> list[list]:
+    """A float matrix as exact rationals (Fraction) or decimals (Decimal): every float is both exactly."""
+    return [[number(float(v)) for v in row] for row in np.atleast_2d(np.asarray(m, dtype=float))]
+
+
+def _mul(x, y) -> list[list]:
+    return [[sum((a * b for a, b in zip(row, col)), start=0 * row[0]) for col in zip(*y)] for row in x]
+
+
+def _sub(x, y) -> list[list]:
+    return [[a - b for a, b in zip(r, s)] for r, s in zip(x, y)]
+
+
+def _t(x) -> list[list]:
+    return [list(col) for col in zip(*x)]
+
+
+def _solve(m, rhs) -> list | None:
+    """m z = rhs by Gaussian elimination with the largest pivot; None where m is singular."""
+    n = len(m)
+    rows = [list(row) + [v] for row, v in zip(m, rhs)]
+    for c in range(n):
+        pivot = max(range(c, n), key=lambda i: abs(rows[i][c]))
+        if rows[pivot][c] == 0:
+            return None
+        rows[c], rows[pivot] = rows[pivot], rows[c]
+        for i in range(c + 1, n):
+            f = rows[i][c] / rows[c][c]
+            rows[i] = [a - f * b for a, b in zip(rows[i], rows[c])]
+    z = [0 * rhs[0]] * n
+    for i in reversed(range(n)):
+        z[i] = (rows[i][n] - sum((rows[i][j] * z[j] for j in range(i + 1, n)), start=0 * rhs[0])) / rows[i][i]
+    return z
+
+
+def _det(m) -> Fraction:
+    """The determinant of an exact (Fraction) matrix by elimination."""
+    rows, det = [list(r) for r in m], Fraction(1)
+    for c in range(len(rows)):
+        pivot = next((i for i in range(c, len(rows)) if rows[i][c] != 0), None)
+        if pivot is None:
+            return Fraction(0)
+        if pivot != c:
+            rows[c], rows[pivot], det = rows[pivot], rows[c], -det
+        det *= rows[c][c]
+        for i in range(c + 1, len(rows)):
+            f = rows[i][c] / rows[c][c]
+            rows[i] = [a - f * b for a, b in zip(rows[i], rows[c])]
+    return det
+
+
+def positive_semidefinite(q) -> bool:
+    """Whether the symmetric part of q is positive semi-definite, exactly: every principal minor >= 0 (an
+    eigenvalue solver says -1e-17 or +1e-17 for a singular one, by CPU)."""
+    e = _exact(q)
+    n = len(e)
+    sym = [[(e[i][j] + e[j][i]) / 2 for j in range(n)] for i in range(n)]
+    return all(_det([[sym[i][j] for j in idx] for i in idx]) >= 0
+               for size in range(1, n + 1) for idx in itertools.combinations(range(n), size))
 
 
 def _size(plant) -> tuple[int, str]:
@@ -29,10 +104,19 @@ def place(plant, poles) -> np.ndarray:
     poles = np.asarray(poles, dtype=float)
     check(poles.shape == (n,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(), allowed)
     check(len(set(poles.tolist())) == n, "tutor.poles", poles.tolist(), f"{n} distinct poles (single input)")
-    import scipy.signal  # lazily: 1.5 s of import that only pole placement needs
-
-    a, b = plant.linearised()
-    return scipy.signal.place_poles(a, b, poles).gain_matrix.ravel()
+    # Ackermann: K = e_n' C^-1 phi(A), C = [B, AB, ..., A^(n-1) B], phi(A) = prod_i (A - p_i I), all exact
+    a, b = (_exact(m) for m in plant.linearised())
+    columns, column = [], [row[0] for row in b]
+    for _ in range(n):
+        columns.append(column)
+        column = [sum((x * y for x, y in zip(row, column)), start=Fraction(0)) for row in a]
+    w = _solve(columns, [Fraction(0)] * (n - 1) + [Fraction(1)])  # C' w = e_n, C' rows are the columns
+    check(w is not None, "tutor.poles", poles.tolist(), f"{allowed}, for a plant whose linearisation is "
+          "controllable (this one's is not: no gain places its poles)")
+    phi = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    for p in poles.tolist():
+        phi = _mul(phi, _sub(a, [[Fraction(p) * int(i == j) for j in range(n)] for i in range(n)]))
+    return np.array([float(v) for v in _mul([w], phi)[0]])
 
 
 def lqr(plant, q, r) -> np.ndarray:
@@ -48,8 +132,7 @@ def lqr(plant, q, r) -> np.ndarray:
         raise ConfigError("tutor.q", q, f"a {n}x{n} matrix of numbers and r a number") from None
     check(q.shape == (n, n) and bool(np.all(np.isfinite(q))), "tutor.q", q.tolist(),
           f"a {n}x{n} matrix of finite numbers ({plant.name}: state {list(plant.state)})")
-    check(bool(np.all(np.linalg.eigvalsh((q + q.T) / 2) >= 0)), "tutor.q", q.tolist(),
-          f"a {n}x{n} positive semi-definite matrix")
+    check(positive_semidefinite(q), "tutor.q", q.tolist(), f"a {n}x{n} positive semi-definite matrix")
     check(r.shape == (1, 1) and bool(np.isfinite(r[0, 0])) and r[0, 0] > 0, "tutor.r", given_r,
           "a finite number > 0")
     import scipy.linalg
@@ -60,7 +143,41 @@ def lqr(plant, q, r) -> np.ndarray:
     except (np.linalg.LinAlgError, ValueError) as err:
         raise ConfigError("tutor.q", q.tolist(),
                           f"weights for which the Riccati equation has a solution ({err})") from None
-    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
+    start = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
+    k = _hewer(a, b, q, float(r[0, 0]), start)
+    check(k is not None, "tutor.q", q.tolist(), "weights for which the Riccati equation has a stabilising "
+          "solution (Newton's steps from scipy's did not settle)")
+    return k
+
+
+def _hewer(a, b, q, r: float, k0) -> np.ndarray | None:
+    """Hewer's Newton steps for the discrete LQR gain in decimal arithmetic, from a stabilising gain k0: the
+    closed loop's cost P solves P = Ac' P Ac + Q + K' r K (Ac = A - B K), then K = (r + B'PB)^-1 B'PA. None
+    where they do not settle."""
+    with localcontext() as ctx:
+        ctx.prec = _DIGITS
+        a_, b_, q_ = _exact(a, Decimal), _exact(b, Decimal), _exact(q, Decimal)
+        r_, n = Decimal(r), len(a_)
+        k = [Decimal(float(v)) for v in k0]
+        tolerance = Decimal(10) ** (15 - _DIGITS)
+        for _ in range(_HEWER_STEPS):
+            ac = _sub(a_, [[b_[i][0] * k[j] for j in range(n)] for i in range(n)])
+            rhs = [q_[i][j] + k[i] * r_ * k[j] for i in range(n) for j in range(n)]
+            # the Stein equation row by row: P_ij - sum_kl Ac_ki P_kl Ac_lj = rhs_ij
+            m = [[int(i * n + j == kk * n + ll) - ac[kk][i] * ac[ll][j] for kk in range(n) for ll in range(n)]
+                 for i in range(n) for j in range(n)]
+            vec = _solve(m, rhs)
+            if vec is None:
+                return None
+            p = [vec[i * n:(i + 1) * n] for i in range(n)]
+            pb = _mul(p, b_)
+            denominator = r_ + sum(b_[i][0] * pb[i][0] for i in range(n))
+            new = [v / denominator for v in _mul(_t(pb), a_)[0]]
+            change = max(abs(x - y) for x, y in zip(new, k))
+            k = new
+            if change <= tolerance * max(abs(v) for v in k):
+                return np.array([float(v) for v in k])
+    return None
 
 
 def gain(plant, method: str = "gain", k=(5.83, 1.83), poles=None, q=None, r=None) -> np.ndarray:

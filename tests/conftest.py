@@ -10,6 +10,8 @@ from importlib import metadata
 
 import pytest
 
+import ctrl_exp  # noqa: F401 - before any test module imports numpy: the loops ctrl-exp's processes use
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _own_cache_dir(tmp_path_factory):

@@ -136,6 +136,106 @@ def test_lqr_gain_stabilises_and_matches_riccati():
     np.testing.assert_allclose((1 + b.T @ p @ b) @ k[None, :], b.T @ p @ a)
 
 
+def test_pole_placement_is_the_exact_gain_rounded_once():
+    """By hand for the pendulum: A - B K = [[1, T], [a - b k1, 1 - b k2]] has the characteristic polynomial
+    l^2 - (2 - b k2) l + (1 - b k2) - T (a - b k1), whose roots are p1, p2 for k2 = (2 - p1 - p2) / b and
+    k1 = (p1 p2 - 1 + b k2 + T a) / (T b): in exact rationals of the float A, B and poles, rounded once."""
+    from fractions import Fraction as F
+
+    import scipy.signal
+
+    from ctrl_exp.plants.cartpole import CartPole
+
+    a, b = Pendulum().linearised()
+    t, a21, b2 = F(a[0, 1]), F(a[1, 0]), F(b[1, 0])
+    for p1, p2 in ([0.975, 0.75], [0.7, 0.8], [-0.5, 0.3]):
+        k2 = (2 - F(p1) - F(p2)) / b2
+        k1 = (F(p1) * F(p2) - 1 + b2 * k2 + t * a21) / (t * b2)
+        assert place(Pendulum(), [p1, p2]).tolist() == [float(k1), float(k2)]
+        np.testing.assert_allclose(place(Pendulum(), [p1, p2]),
+                                   scipy.signal.place_poles(a, b, [p1, p2]).gain_matrix.ravel(), rtol=1e-12)
+    a, b = CartPole().linearised()
+    for poles in ([0.9, 0.92, 0.95, 0.97], [0.5, 0.6, 0.7, 0.8], [-0.2, 0.1, 0.4, 0.99]):
+        np.testing.assert_allclose(place(CartPole(), poles),
+                                   scipy.signal.place_poles(a, b, poles).gain_matrix.ravel(), rtol=1e-9)
+
+
+def test_lqr_gain_is_scipys_refined():
+    """Hewer's steps from scipy's solution land on the gain of scipy's Riccati solution (to its precision), for
+    the pendulum and the cart-pole, and satisfy the Riccati equation better than scipy's own."""
+    import scipy.linalg
+
+    from ctrl_exp.plants.cartpole import CartPole
+
+    for plant, q, r in ((Pendulum(), np.eye(2), 1.0), (Pendulum(), np.diag([10.0, 0.0]), 0.01),
+                        (CartPole(), np.diag([1.0, 1.0, 10.0, 1.0]), 0.1), (CartPole(), np.eye(4), 5.0)):
+        a, b = plant.linearised()
+        p = scipy.linalg.solve_discrete_are(a, b, q, np.array([[r]]))
+        scipys = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
+        k = lqr(plant, q, r)
+        np.testing.assert_allclose(k, scipys, rtol=1e-9)
+        assert np.all(np.abs(np.linalg.eigvals(a - b @ k[None, :])) < 1)
+
+
+def _openblas_coretypes() -> list[str]:
+    """OpenBLAS kernels this CPU can run (OPENBLAS_CORETYPE; numpy's and scipy's OpenBLAS pick one by CPU)."""
+    import platform
+
+    if platform.system() != "Linux" or platform.machine() != "x86_64":
+        return []
+    flags = open("/proc/cpuinfo").read()
+    return ["Prescott"] + ["Sandybridge"] * (" avx " in flags) + ["Haswell"] * (" avx2 " in flags)
+
+
+@pytest.mark.skipif(not _openblas_coretypes(), reason="OpenBLAS kernels are chosen here only on Linux x86-64")
+def test_synthesised_gains_are_the_same_bits_whatever_blas_kernel_the_cpu_picks():
+    """scipy's LQR gain of the cart-pole was three different floats under this machine's own kernel, Haswell's
+    and Sandybridge's (~1e-13 apart), and the gain is in the set-up's store key: one configuration, three keys.
+    The synthesis gives one float per entry under every kernel."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from ctrl_exp import tutor; from ctrl_exp.plants.cartpole import CartPole; "
+            "from ctrl_exp.plants.pendulum import Pendulum; import numpy as np; "
+            "print([tutor.lqr(CartPole(), np.diag([1.0, 1.0, 10.0, 1.0]), 0.1).tolist(), "
+            "tutor.lqr(Pendulum(), np.eye(2), 1.0).tolist(), "
+            "tutor.place(CartPole(), [0.9, 0.92, 0.95, 0.97]).tolist(), "
+            "tutor.positive_semidefinite([[1.0, 1.0], [1.0, 1.0]])])")
+    gains = set()
+    for coretype in [None, *_openblas_coretypes()]:
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        env |= {"OPENBLAS_CORETYPE": coretype} if coretype else {}
+        gains.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                 check=True).stdout)
+    assert len(gains) == 1, gains
+
+
+def test_a_semidefinite_q_is_decided_exactly():
+    """A singular positive semi-definite Q (eigenvalue 0, which an eigenvalue solver gives as +-1e-17 by CPU) is
+    accepted, an indefinite one refused; random integer matrices agree with numpy's eigenvalues where those are
+    clear of 0."""
+    from ctrl_exp.tutor import positive_semidefinite
+
+    assert positive_semidefinite([[1, 1], [1, 1]]) and positive_semidefinite(np.zeros((4, 4)))
+    assert positive_semidefinite([[4, 2, 0], [2, 1, 0], [0, 0, 0]])
+    assert not positive_semidefinite([[1, 2], [2, 1]]) and not positive_semidefinite([[0, 1], [1, 0]])
+    assert not positive_semidefinite([[1, 0, 0], [0, 0, 0], [0, 0, -1e-300]])
+    rng, checked = np.random.default_rng(0), 0
+    for _ in range(300):
+        m = rng.integers(-3, 4, (4, 4)).astype(float)
+        m = m @ m.T if rng.random() < 0.5 else m
+        low = np.linalg.eigvalsh((m + m.T) / 2).min()
+        if abs(low) > 1e-9:
+            assert positive_semidefinite(m) == (low > 0)
+            checked += 1
+    assert checked > 200
+    with pytest.raises(ConfigError, match=r"^tutor.q=\[\[1.0, 2.0\], \[2.0, 1.0\]\] is not allowed: expected a 2x2 "
+                                          r"positive semi-definite matrix"):
+        lqr(Pendulum(), [[1, 2], [2, 1]], 1.0)
+    assert np.all(np.isfinite(lqr(Pendulum(), [[1, 1], [1, 1]], 1.0)))
+
+
 def _tutor_rollout(plant, x0, steps=400):
     g, k = Grid.paper(), gain(plant)
     theta, theta_dot = x0

@@ -63,6 +63,34 @@ def _script(name: str) -> str:
     return str(path)
 
 
+def _numpy_in_a_process(env: dict) -> tuple[str, str]:
+    """numpy's variable and the loop of its float64 power in a new process that imports ctrl_exp first."""
+    code = ("import os, ctrl_exp, numpy; from numpy.lib.introspect import opt_func_info; "
+            "print(os.environ.get('NPY_DISABLE_CPU_FEATURES'), "
+            "opt_func_info(func_name='^power$', signature='float64')['power']['ddd']['current'], sep='|')")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return tuple(out.stdout.strip().split("|"))
+
+
+def test_numpy_runs_no_avx512_loop_in_ctrl_exp_processes():
+    """numpy's AVX-512 pow (SVML) moved a bootstrap bound of the report by 1 ulp between machines with and without
+    AVX-512: a ctrl-exp process (and the workers it starts, which inherit the variable) asks numpy for the loops
+    of every x86-64 CPU, unless the user set numpy's own variables."""
+    import os
+
+    from numpy.lib.introspect import opt_func_info
+
+    avx512 = set(" ".join(ctrl_exp.AVX512_TARGETS.values()).split())
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NPY_")}
+    variable, loop = _numpy_in_a_process(env)
+    assert variable == ctrl_exp.AVX512_TARGETS[np.lib.NumpyVersion(np.__version__) >= "2.4.0"]
+    assert loop not in avx512
+    # this process too: conftest.py imports ctrl_exp before any test module imports numpy
+    assert opt_func_info(func_name="^power$", signature="float64")["power"]["ddd"]["current"] not in avx512
+    assert _numpy_in_a_process(env | {"NPY_DISABLE_CPU_FEATURES": "X86_V3"})[0] == "X86_V3"  # the user's stands
+    assert _numpy_in_a_process(env | {"NPY_ENABLE_CPU_FEATURES": "X86_V3"})[0] == "None"
+
+
 def test_console_scripts_help(tmp_path):
     for name, expected, groups in (("ctrl-exp", "omega", True), ("ctrl-exp-report", "results_dir", False)):
         res = subprocess.run([_script(name), "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
