@@ -145,8 +145,11 @@ def lqr(plant, q, r) -> np.ndarray:
                           f"weights for which the Riccati equation has a solution ({err})") from None
     start = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a).ravel()
     k = _hewer(a, b, q, float(r[0, 0]), start)
-    check(k is not None, "tutor.q", q.tolist(), "weights for which the Riccati equation has a stabilising "
-          "solution (Newton's steps from scipy's did not settle)")
+    if k is None:  # the modulus for the message only: Hewer's steps decide
+        radius = float(np.abs(np.linalg.eigvals(a - b @ start[None, :])).max())
+        raise ConfigError("tutor.q", q.tolist(), "weights for which the Riccati equation has a stabilising "
+                          f"solution (with these the closed loop keeps an eigenvalue of modulus "
+                          f"{radius:.6g}: a mode Q does not weigh)")
     return k
 
 

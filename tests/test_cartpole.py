@@ -210,6 +210,11 @@ def test_cartpole_preset_composes_every_cell():
     (["env=cartpole", "+env.m=1.0"], "env.m"),
     (["env=cartpole", "env.theta0=0.5"], "env.x0/theta0"),
     (["env=pendulum", "tutor=cartpole_lqr"], "tutor.q="),
+    # Q = 0 weighs neither the cart's position nor its speed, whose modes sit on the unit circle: no stabilising
+    # solution (scipy gives one whose closed loop keeps them there)
+    (["env=cartpole", "tutor.q=[[0,0,0,0],[0,0,0,0],[0,0,0,0],[0,0,0,0]]"],
+     "expected weights for which the Riccati equation has a stabilising solution (with these the closed loop keeps "
+     "an eigenvalue of modulus 1: a mode Q does not weigh)"),
     (["env=spring"], "env"),
     (["env.name=spring"], "env="),
     (["learner=td_lambda"], "learner"),
