@@ -116,10 +116,18 @@ def _grid(plant, d: dict | None) -> Grid:
                                                    for v in values),
                   f"discretization.{name}", values, "null (the plant's default) or a list of numbers")
             arrays[name] = np.array(values, dtype=float)
+    if "actions" in arrays and arrays["actions"].size and np.all(np.isfinite(arrays["actions"])):
+        bound = plant.action_bound
+        # the plant clips a larger action: it would act as the bound under another store key, or as a duplicate
+        check(bool(np.all(np.abs(arrays["actions"]) <= bound)), "discretization.actions", d["actions"],
+              f"actions within the {plant.name}'s bound [{-bound:g}, {bound:g}] (the plant clips a larger one to "
+              f"it; {'env.max_torque' if plant.name == 'pendulum' else 'env.force_mag'} sets the bound)")
     try:
         return Grid.of(plant, arrays)
     except ConfigError as err:
-        raise ConfigError(err.parameter.replace("grid.", "discretization."), err.value, err.allowed) from None
+        name = err.parameter.replace("grid.", "discretization.")
+        value = d.get(name.removeprefix("discretization."), err.value)  # as written (Grid holds floats)
+        raise ConfigError(name, value, err.allowed) from None
 
 
 def build_setup(c: dict) -> Setup:

@@ -71,7 +71,7 @@ class Grid:
         if self.circular:
             first, angles = next(iter(dims.items()))
             check(math.isclose(angles[0], -math.pi) and math.isclose(angles[-1], math.pi),
-                  f"grid.{first}", [float(angles[0]), float(angles[-1])],
+                  f"grid.{first}", angles.tolist(),
                   "a grid from -pi to pi, both ends included (they are one cell)")
             # the ends must be the exact same angle for the circle mapping
             angles[0], angles[-1] = -math.pi, math.pi

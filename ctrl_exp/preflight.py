@@ -21,7 +21,7 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.errors import HydraException, MissingConfigException
+from hydra.errors import HydraException, MissingConfigException, OverrideParseException
 from hydra.types import RunMode
 from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
@@ -84,10 +84,38 @@ class Args:
                 self.overrides.append(a)
 
 
+def _parser() -> OverridesParser:
+    """Hydra's override parser, with its config loader where Hydra is initialised: ``glob()`` of a config group
+    lists the group's options through it (as Hydra's basic sweeper's parser does)."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    hydra = GlobalHydra.instance()
+    return OverridesParser.create(config_loader=hydra.config_loader() if hydra.is_initialized() else None)
+
+
+def _values(o) -> list[str]:
+    """A sweep's values as override strings; an empty or unreadable sweep refused in one line (Hydra: an IndexError
+    or ValueError traceback, or "Can only enumerate CHOICE and RANGE sweeps")."""
+    def refused(allowed: str) -> ConfigError:  # the sweep echoed as written
+        return ConfigError(o.get_key_element(), o.input_line.split("=", 1)[1], allowed,
+                           message=f"{o.input_line} is not allowed: expected {allowed}")
+
+    if o.is_interval_sweep():
+        raise refused("choice(...), range(...), glob(...) or a,b,c: an interval is sampled by sweepers such as "
+                      "Optuna's, not listed by the basic sweeper")
+    try:
+        values = list(o.sweep_string_iterator())
+    except (ValueError, HydraException) as err:
+        raise refused(f"a sweep Hydra can list ({_one_line(err)})") from None
+    if not values:
+        raise refused("a sweep of at least one value")
+    return values
+
+
 def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[str]]]:
     """(key, [override per value]) for every key, sweeps expanded; the command line wins over the preset's
     sweeper params (as in Hydra's basic sweeper)."""
-    parser = OverridesParser.create()
+    parser = _parser()
     parsed = parser.parse_overrides(overrides)
     seen: dict[str, str] = {}
     for o in parsed:
@@ -110,7 +138,7 @@ def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[st
             params[k[len("hydra.sweeper.params."):]] = o.input_line.split("=", 1)[1].strip("'\"")
             continue
         if o.is_sweep_override():
-            axes.append((k, [f"{k}={v}" for v in o.sweep_string_iterator()]))
+            axes.append((k, [f"{k}={v}" for v in _values(o)]))
         else:
             axes.append((k, [o.input_line]))
     given = {k for k, _ in axes}
@@ -118,7 +146,7 @@ def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[st
         if key in given:
             continue
         (o,) = parser.parse_overrides([f"{key}={spec}"])
-        values = list(o.sweep_string_iterator()) if o.is_sweep_override() else [str(o.value())]
+        values = _values(o) if o.is_sweep_override() else [str(o.value())]
         axes.append((key, [f"{key}={v}" for v in values]))
     return axes
 
@@ -151,7 +179,7 @@ def copies(args: list[str], sweeper_params: dict | None = None) -> int:
 
 
 def _check_independent(args: list[str], sweeper_params: dict) -> None:
-    parser = OverridesParser.create()
+    parser = _parser()
     for key, values in _axes(Args(args).overrides, sweeper_params):
         if key in INDEPENDENT:
             for v in values:
@@ -160,6 +188,17 @@ def _check_independent(args: list[str], sweeper_params: dict) -> None:
 
 
 def _one_line(err: Exception) -> str:
+    if isinstance(err, OverrideParseException):  # its message: ANTLR's why (or a caret under the character), a link
+        lines = err.message.splitlines()
+        why = next((line for line in lines if line.strip() and not line.startswith(
+            ("See https", "Error parsing override", "LexerNoViableAltException")) and "^" not in line), None)
+        caret = next((line.index("^") - len("LexerNoViableAltException: ") for line in lines if line.endswith("^")),
+                     None)
+        if why is None and caret is not None and 0 <= caret < len(err.override):
+            why = f"it does not read {err.override[caret]!r} at position {caret + 1}"
+        why = why or "it does not read this line"
+        return (f"{err.override} is not allowed: expected key=value in Hydra's override grammar ({why}; "
+                "https://hydra.cc/docs/1.2/advanced/override_grammar/basic)")
     if isinstance(err, MissingConfigException) and err.missing_cfg_file:
         group, _, name = err.missing_cfg_file.rpartition("/")
         # Hydra lists the options it knows (plugins' included) after "Available options in ..."
@@ -171,6 +210,21 @@ def _one_line(err: Exception) -> str:
         return type(err).__name__
     # Hydra's messages put the what first and the why last ("Could not override 'x'. ... not in struct")
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
+
+
+def _explained(err: Exception, args: list[str], config_name: str) -> str:
+    """The one line for a failure of Hydra's or OmegaConf's: what the override met (_into_value), the keys there
+    are (_not_in_config), else Hydra's own message in one line. The explanations compose the config again: where
+    that fails too (another override Hydra cannot parse), Hydra's line stands."""
+    if not isinstance(err, OverrideParseException):
+        for explain in (lambda: _into_value(args, config_name), lambda: _not_in_config(err, args, config_name)):
+            try:
+                line = explain()
+            except Exception:  # noqa: BLE001 - an explanation never hides the error it explains
+                line = None
+            if line:
+                return line
+    return _one_line(err)
 
 
 def _search_path(a: Args) -> list[str]:
@@ -514,7 +568,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         extra = _search_path(a)
         name = a.config_name or config_name
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name=job_name):
-            parsed = OverridesParser.create().parse_overrides(a.overrides)
+            parsed = _parser().parse_overrides(a.overrides)
             for o in parsed:  # Hydra refuses these in several lines (exit 1), after the results folder was made
                 if o.is_sweep_override() and not a.multirun \
                         and not o.get_key_element().startswith("hydra.sweeper.params."):
@@ -576,6 +630,5 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     except (HydraException, OmegaConfBaseException, ValueError, KeyError, TypeError) as err:
-        line = _into_value(args, config_name) or _not_in_config(err, args, config_name) or _one_line(err)
-        print(f"error: {line}", file=sys.stderr)
+        print(f"error: {_explained(err, args, config_name)}", file=sys.stderr)
         raise SystemExit(2) from None

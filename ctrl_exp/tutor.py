@@ -103,7 +103,6 @@ def place(plant, poles) -> np.ndarray:
                                                    for v in poles), "tutor.poles", poles, allowed)
     poles = np.asarray(poles, dtype=float)
     check(poles.shape == (n,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(), allowed)
-    check(len(set(poles.tolist())) == n, "tutor.poles", poles.tolist(), f"{n} distinct poles (single input)")
     # Ackermann: K = e_n' C^-1 phi(A), C = [B, AB, ..., A^(n-1) B], phi(A) = prod_i (A - p_i I), all exact
     a, b = (_exact(m) for m in plant.linearised())
     columns, column = [], [row[0] for row in b]

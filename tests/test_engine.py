@@ -148,12 +148,16 @@ def test_pole_placement_is_the_exact_gain_rounded_once():
 
     a, b = Pendulum().linearised()
     t, a21, b2 = F(a[0, 1]), F(a[1, 0]), F(b[1, 0])
-    for p1, p2 in ([0.975, 0.75], [0.7, 0.8], [-0.5, 0.3]):
+    for p1, p2 in ([0.975, 0.75], [0.7, 0.8], [-0.5, 0.3], [0.9, 0.9], [0.0, 0.0]):
         k2 = (2 - F(p1) - F(p2)) / b2
         k1 = (F(p1) * F(p2) - 1 + b2 * k2 + t * a21) / (t * b2)
         assert place(Pendulum(), [p1, p2]).tolist() == [float(k1), float(k2)]
-        np.testing.assert_allclose(place(Pendulum(), [p1, p2]),
-                                   scipy.signal.place_poles(a, b, [p1, p2]).gain_matrix.ravel(), rtol=1e-12)
+        if p1 != p2:  # scipy places a repeated pole only as often as B has columns; Ackermann any
+            np.testing.assert_allclose(place(Pendulum(), [p1, p2]),
+                                       scipy.signal.place_poles(a, b, [p1, p2]).gain_matrix.ravel(), rtol=1e-12)
+    # deadbeat: the closed loop is nilpotent, (A - B K)^2 = 0 to rounding
+    closed = a - b @ place(Pendulum(), [0.0, 0.0])[None, :]
+    np.testing.assert_allclose(closed @ closed, 0, atol=1e-12)
     a, b = CartPole().linearised()
     for poles in ([0.9, 0.92, 0.95, 0.97], [0.5, 0.6, 0.7, 0.8], [-0.2, 0.1, 0.4, 0.99]):
         np.testing.assert_allclose(place(CartPole(), poles),

@@ -226,6 +226,45 @@ def test_a_key_the_config_lacks_names_the_keys_there_are(config, args, needle, c
     assert "Could not override" not in err and "Error merging" not in err and "invalid literal" not in err
 
 
+@pytest.mark.parametrize("config,args,needle", [
+    # lines Hydra's grammar cannot read: its message and a link, never the traceback of an explanation that parses
+    # the other overrides again (a dotted key beside them)
+    ("config", ["seed=${", "metrics.n_minus=5"], "error: seed=${ is not allowed: expected key=value in Hydra's "
+                                                 "override grammar (extraneous input '{' expecting <EOF>; https://"),
+    ("config", ["seed=\u00fc", "metrics.n_minus=5"], "(it does not read '\u00fc' at position 6; "),
+    ("config", ["omega", "tutor.eps_c=0.1"], "error: omega is not allowed: expected key=value in Hydra's override "
+                                             "grammar (missing EQUAL at '<EOF>'"),
+    ("config", ["tutor.k=[1,2", "metrics.n_minus=5"], "error: tutor.k=[1,2 is not allowed: expected key=value"),
+    ("report", ["name=${", "figures=[curves]"], "error: name=${ is not allowed: expected key=value"),
+    # sweeps that list nothing, or that the basic sweeper does not list
+    ("config", ["-m", "seed=range(3,0)", "metrics.n_minus=5"], "error: seed=range(3,0) is not allowed: expected a "
+                                                               "sweep of at least one value"),
+    ("config", ["-m", "agent=glob(zz*)"], "error: agent=glob(zz*) is not allowed: expected a sweep of at least one"),
+    ("config", ["-m", "seed=range(0,3,0)"], "error: seed=range(0,3,0) is not allowed: expected a sweep Hydra can "
+                                            "list (range() arg 3 must not be zero)"),
+    ("config", ["-m", "omega=interval(0,0.5)"], "error: omega=interval(0,0.5) is not allowed: expected choice(...), "
+                                                "range(...), glob(...) or a,b,c"),
+    ("config", ["-m", "omega=choice()"], "empty choice is not legal"),
+])
+def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, capsys, tmp_path):
+    err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
+    assert needle in err, err
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_glob_sweep_of_a_config_group_lists_its_options():
+    """glob() of a config group is Hydra's (its parser needs the config loader): the preflight lists the same
+    jobs as the basic sweeper would, instead of refusing it with "ConfigLoader is not set"."""
+    from hydra import initialize_config_dir
+
+    from ctrl_exp import CONF_DIR
+    from ctrl_exp.preflight import job_overrides
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        jobs = job_overrides(["-m", "agent=glob(*ctql)", "seed=1"])
+    assert sorted(j[0] for j in jobs) == ["agent=ctql", "agent=pctql"]
+
+
 def test_unread_reward_weights_are_the_keys_the_store_identity_ignores():
     """The rewards' part of config.unused_keys against the store identity: a changed weight the reward reads
     changes the set-up's identity; one it does not read leaves it or is refused (the cart-pole's gym reward)."""
