@@ -22,7 +22,7 @@ from .errors import ConfigError, check, integer, number
 from .evaluation import check_perturbation
 from .grid import Grid
 from .plants import PLANTS
-from .tutor import gain
+from .tutor import METHODS, gain
 
 GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: further overrides of that cell
 # config groups: overrides that pick a file
@@ -97,6 +97,11 @@ def _plant(env: dict):
     cls = PLANTS[name]
     fields = {f.name for f in dataclasses.fields(cls)}
     extra = sorted(set(env) - fields - {"name"})
+    # env.name=cartpole beside the pendulum's keys: the plant is chosen by the group, which brings its own keys
+    others = [p for p in PLANTS if p != name and not set(env) - {"name"} - {f.name for f in dataclasses.fields(
+        PLANTS[p])}]
+    check(not (extra and others), "env.name", name, f"{others[0] if others else ''}, the plant whose keys env "
+          f"has: a plant is chosen with env={name}, which brings its own keys")
     check(not extra, f"env.{extra[0]}" if extra else "env", env.get(extra[0]) if extra else None,
           f"a key of the {name}: {sorted(fields)}")
     return cls(**{k: v for k, v in env.items() if k != "name"})
@@ -130,16 +135,36 @@ def _grid(plant, d: dict | None) -> Grid:
         raise ConfigError(name, value, err.allowed) from None
 
 
+def _signless_zeros(node):
+    """-0.0 as 0.0 everywhere: a zero's sign means nothing in a configuration, and omega=-0.0 was a set-up of its own
+    (another store key, the same numbers), q_init=-0.0 the same key with other bytes."""
+    if isinstance(node, dict):
+        return {k: _signless_zeros(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_signless_zeros(v) for v in node]
+    return 0.0 if isinstance(node, float) and node == 0.0 else node
+
+
 def build_setup(c: dict) -> Setup:
     """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
+    c = _signless_zeros(c)
     check_keys(c)
     agent, reward, env, tutor = c["agent"], c["reward"], c["env"], c["tutor"]
     plant = _plant(env)
     rw = Reward(**reward)
     method, energy, inner = _tutor_kind(tutor)
-    check(not energy or method in plant.tutors, "tutor.method", method,
-          f"a tutor for the {plant.name}: {list(plant.tutors)}")
-    k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
+    if energy and method not in plant.tutors:  # the tutor's option, as a user picks it (tutor=energy)
+        raise ConfigError("tutor.method", method, "", message=(
+            f"tutor.method={method} is not allowed: the {method} tutor is the pendulum's; expected a linear "
+            f"tutor -K x for the {plant.name} (tutor.method gain, poles or lqr: "
+            f"{'tutor=cartpole_lqr or cartpole_pole_only' if plant.name == 'cartpole' else 'tutor=paper'})"))
+    try:
+        k = gain(plant, inner, k=tutor.get("k"), poles=tutor.get("poles"), q=tutor.get("q"), r=tutor.get("r"))
+    except ConfigError as err:  # the shaped tutors' local gain comes from tutor.inner
+        if not (energy and err.parameter == "tutor.method"):
+            raise
+        raise ConfigError("tutor.inner", inner, f"one of {list(METHODS)} (how the {method} tutor's -K x near the "
+                                                 "top is obtained)") from None
     extra = {}
     if energy:
         model = tutor.get("model") or {}

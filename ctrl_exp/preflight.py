@@ -16,6 +16,7 @@ import itertools
 import json
 import logging
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -62,6 +63,7 @@ class Args:
         self.multirun = False
         self.config_name = None
         self.config_dir = None
+        self.config_path = None
         self.overrides: list[str] = []
         it = iter(args)
         for a in it:
@@ -77,7 +79,7 @@ class Args:
                 elif flag in ("-cd", "--config-dir"):
                     self.config_dir = value
                 else:  # --config-path replaces conf/: a different app, leave it to Hydra
-                    self.hands_off = True
+                    self.config_path, self.hands_off = value, True
             elif a.startswith("-"):
                 self.hands_off = True  # a flag we do not know: Hydra will say what it makes of it
             else:
@@ -199,6 +201,9 @@ def _one_line(err: Exception) -> str:
         why = why or "it does not read this line"
         return (f"{err.override} is not allowed: expected key=value in Hydra's override grammar ({why}; "
                 "https://hydra.cc/docs/1.2/advanced/override_grammar/basic)")
+    if isinstance(err, MissingConfigException) and err.missing_cfg_file and "/" not in err.missing_cfg_file:
+        configs = sorted(p.stem for p in CONF_DIR.glob("*.yaml"))  # the primary configs (-cn)
+        return f"--config-name={err.missing_cfg_file} is not allowed: expected one of {configs}"
     if isinstance(err, MissingConfigException) and err.missing_cfg_file:
         group, _, name = err.missing_cfg_file.rpartition("/")
         # Hydra lists the options it knows (plugins' included) after "Available options in ..."
@@ -216,6 +221,19 @@ def _explained(err: Exception, args: list[str], config_name: str) -> str:
     """The one line for a failure of Hydra's or OmegaConf's: what the override met (_into_value), the keys there
     are (_not_in_config), else Hydra's own message in one line. The explanations compose the config again: where
     that fails too (another override Hydra cannot parse), Hydra's line stands."""
+    a = Args(args)
+    full_key = getattr(err, "full_key", None)
+    if isinstance(err, OmegaConfBaseException) and full_key and "interpolation" in str(err).lower():
+        from .config import key_of
+        line = next((o for o in a.overrides if key_of(o) == full_key), None)
+        why = str(err).strip().splitlines()[0]
+        return f"{line} is not allowed: expected an interpolation that resolves ({why})" if line else \
+            f"{full_key}: {why}"
+    multiple = re.match(r"Multiple values for (\S+)\. To override", str(err))
+    if multiple:
+        line = next((o for o in a.overrides if o.startswith(f"+{multiple[1]}=")), f"+{multiple[1]}=...")
+        return (f"{line} is not allowed: {multiple[1]} has an option already; expected another option with "
+                f"{line.lstrip('+')}")
     if not isinstance(err, OverrideParseException):
         for explain in (lambda: _into_value(args, config_name), lambda: _not_in_config(err, args, config_name)):
             try:
@@ -286,9 +304,12 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
         refused = _added_refused(a.config_name or config_name, extra + rest, line)
         if refused:  # ++ would be refused too: that line at once (the key the set-up does not read, the plant's)
             return refused
-    hint = f"is it a typo of {'.'.join([*parts[:depth], close[0]])}?" if close else \
-        f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
-        else "is it a typo?"
+    if parts[depth] in keys:  # another option of a swept group has it: ++ adds it where the key is missing
+        hint = f"another option of the sweep has it: ++{key}={value} sets it there and adds it to the others"
+    else:
+        hint = f"is it a typo of {'.'.join([*parts[:depth], close[0]])}?" if close else \
+            f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
+            else "is it a typo?"
     return f"{key}={value} is not allowed: expected a key of {where or 'the config'}: {keys} ({hint})"
 
 
@@ -452,7 +473,8 @@ def _check_output_dir(cfg, multirun: bool) -> None:
     from omegaconf import OmegaConf
     key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
     value = OmegaConf.select(cfg, key, throw_on_missing=False)
-    if not isinstance(value, str) or not value:
+    check(value != "", key, value, "a folder (Hydra writes the job's config and log there; '' is the working folder)")
+    if not isinstance(value, str):
         return
     path = Path(value).absolute()
     existing = next((p for p in (path, *path.parents) if p.exists()), None)
@@ -560,6 +582,14 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
     global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
     try:
         a = Args(args)
+        if a.config_path is not None:  # relative: to the app's module (Hydra's rule), whose configs live in conf/
+            where = Path(a.config_path) if Path(a.config_path).is_absolute() else Path(__file__).parent / a.config_path
+            check(where.is_dir(), "--config-path", a.config_path, "an existing folder (absolute, or relative to the "
+                  "ctrl_exp package); a folder of configs beside conf/ is added with --config-dir")
+        for line in a.overrides:
+            if line.startswith(("=", "+=", "++=", "~=")):
+                raise ConfigError("override", line, "key=value", message=f"{line} is not allowed: expected key=value "
+                                  "(the key is missing)")
         if a.hands_off:
             return
         config_dir = CONF_DIR
@@ -577,6 +607,11 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         f"list write {o.key_or_group}=[a,b], for a string with a comma quote it: "
                         f"{o.key_or_group}='a,b'"),
                         allowed="one value without -m")
+            for o in parsed if not a.multirun else ():  # a single run has no launcher nor sweeper: these did nothing
+                if o.key_or_group.startswith(("hydra.launcher", "hydra/launcher", "hydra.sweeper", "hydra/sweeper")):
+                    raise ConfigError(o.key_or_group, o.input_line.split("=", 1)[-1], "", message=(
+                        f"{o.input_line} is not allowed without -m: a single run has no launcher or sweeper (its "
+                        "sessions' workers are set with jobs=N)"))
             plain = [o.input_line for o in parsed
                      if not o.is_sweep_override() and not o.get_key_element().startswith("hydra.sweeper.params.")]
             # Hydra reads hydra.mode from a composition that leaves sweeps out: with -m, the preflight's composition

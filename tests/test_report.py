@@ -162,6 +162,8 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     (["figures=[curves,bogus]"], "error: figures=['curves', 'bogus'] is not allowed: expected null (every figure)"),
     (["figures=bogus"], "error: figures='bogus' is not allowed: expected null (every figure)"),  # as written
     (["figures=''"], "error: figures='' is not allowed: expected null (every figure)"),
+    (["select=[]"], "error: select=[] is not allowed: expected null (every set-up), a glob pattern or a list of glob "
+                    "patterns on set-up folder names; none selects no set-up, which makes no report"),
 ])
 def test_report_bad_input(synthetic, args, message, tmp_path):
     store = synthetic[0]

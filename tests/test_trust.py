@@ -2,6 +2,7 @@
 anything runs, nothing non-finite is stored, and the store never moves what it did not write."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -250,6 +251,49 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
     err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
     assert needle in err, err
     assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.parametrize("config,args,needle", [
+    # tutor.inner named, not tutor.method
+    ("config", ["tutor=energy", "tutor.inner=foo"], "error: tutor.inner='foo' is not allowed: expected one of "
+                                                    "['gain', 'poles', 'lqr'] (how the energy tutor's -K x"),
+    ("config", ["env=cartpole", "tutor=energy"],
+     "error: tutor.method=energy is not allowed: the energy tutor is the pendulum's; expected a linear tutor -K x "
+     "for the cartpole (tutor.method gain, poles or lqr: tutor=cartpole_lqr or cartpole_pole_only)"),
+    ("config", ["env.name=cartpole"], "error: env.name='cartpole' is not allowed: expected pendulum, the plant whose "
+                                      "keys env has: a plant is chosen with env=cartpole"),  # not env.dt
+    ("config", ["seed=${nope}"], "error: seed=${nope} is not allowed: expected an interpolation that resolves "
+                                 "(Interpolation key 'nope' not found)"),
+    ("config", ["+tutor=energy"], "error: +tutor=energy is not allowed: tutor has an option already; expected another "
+                                  "option with tutor=energy"),
+    ("config", ["=5"], "error: =5 is not allowed: expected key=value (the key is missing)"),
+    ("config", ["-cn", "nope"], "error: --config-name=nope is not allowed: expected one of ['config', 'report']"),
+    ("config", ["-cp", "/nonexistent"], "error: --config-path='/nonexistent' is not allowed: expected an existing"),
+    ("config", ["-m", "agent=ql,ctql", "agent.state_threshold=0.1,0.2"], "(another option of the sweep has it: "
+                                                                         "++agent.state_threshold=0.1,0.2 sets it"),
+    # a single run has no launcher: these did nothing
+    ("config", ["hydra.launcher.n_jobs=2"], "error: hydra.launcher.n_jobs=2 is not allowed without -m: a single run "
+                                            "has no launcher or sweeper (its sessions' workers are set with jobs=N)"),
+    ("config", ["hydra/launcher=slurm"], "error: hydra/launcher=slurm is not allowed without -m"),
+    ("config", ["hydra.run.dir="], "error: hydra.run.dir='' is not allowed: expected a folder"),
+])
+def test_what_the_hostile_pass_found_is_one_line_naming_what_was_written(config, args, needle, capsys, tmp_path):
+    err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
+    assert needle in err, err
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_zeros_sign_makes_no_set_up_of_its_own():
+    """omega=-0.0 was a set-up beside omega=0 (another store key, the same numbers); q_init=-0.0 the same key as
+    q_init=0 with Q-tables of other bytes."""
+    keys = set()
+    for extra in (["omega=0"], ["omega=-0.0"], ["omega=0.0", "learning.q_init=-0.0"],
+                  ["omega=-0.0", "tutor.k=[5.83,1.83]"]):
+        (c,) = _configs(extra)
+        setup = build_setup(c)
+        assert math.copysign(1, setup.omega) == 1 and math.copysign(1, setup.q_init) == 1
+        keys.add(store.key(setup, store.identity(setup, 1, 0, c["robustness"])))
+    assert len(keys) == 1, keys
 
 
 def test_a_glob_sweep_of_a_config_group_lists_its_options():

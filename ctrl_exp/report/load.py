@@ -69,7 +69,9 @@ def matches(name: str, p) -> bool:
 def _check_select(name: str, value) -> None:
     ok = value is None or isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str)
                                                                                     for v in value))
-    check(ok, name, value, "null, a glob pattern or a list of glob patterns on set-up folder names")
+    allowed = "null (every set-up), a glob pattern or a list of glob patterns on set-up folder names"
+    check(ok, name, value, allowed)
+    check(value not in ("", []), name, value, f"{allowed}; none selects no set-up, which makes no report")
 
 
 def _read(d: Path) -> SetupData:
