@@ -217,6 +217,24 @@ def _one_line(err: Exception) -> str:
     return text[0] if len(text) == 1 else f"{text[0]} {text[-1]}"
 
 
+def _as_written(err: ConfigError, args: list[str]) -> str:
+    """The refusal with the value as the command line wrote it (omega=5, not omega=5.0; omega=true, not True):
+    where one plain override of the command line sets that key, and the message begins with the parsed value."""
+    from .config import key_of
+
+    parsed = f"{err.parameter}={err.value!r} "
+    try:  # a sweep's refused value is its own: not the line
+        lines = [o.input_line for o in _parser().parse_overrides(Args(args).overrides)
+                 if not (o.is_add() or o.is_force_add() or o.is_delete())
+                 and not o.is_sweep_override() and key_of(o.input_line) == err.parameter]
+    except Exception:  # noqa: BLE001 - the refusal as it is
+        lines = []
+    text = str(err)
+    if len(lines) == 1 and text.startswith(parsed):
+        return f"{lines[0]} {text[len(parsed):]}"
+    return text
+
+
 def _explained(err: Exception, args: list[str], config_name: str) -> str:
     """The one line for a failure of Hydra's or OmegaConf's: what the override met (_into_value), the keys there
     are (_not_in_config), else Hydra's own message in one line. The explanations compose the config again: where
@@ -662,7 +680,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             if jobs and mode_known:
                 MODE_KNOWN, MODE = True, mode
     except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_as_written(err, args)}", file=sys.stderr)
         raise SystemExit(2) from None
     except (HydraException, OmegaConfBaseException, ValueError, KeyError, TypeError) as err:
         print(f"error: {_explained(err, args, config_name)}", file=sys.stderr)

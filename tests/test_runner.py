@@ -210,20 +210,20 @@ def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
     (["sessions=0"], "error: sessions=0 is not allowed: expected an integer > 0"),
     (["episodes=-5"], "error: episodes=-5 is not allowed"),
     (["steps=0"], "error: steps=0 is not allowed"),
-    (["results_dir=/proc/ctrl-exp"], "error: results_dir='/proc/ctrl-exp' is not allowed: expected a writable"),
+    (["results_dir=/proc/ctrl-exp"], "error: results_dir=/proc/ctrl-exp is not allowed: expected a writable"),
     (["experiment=nope"], "error: experiment=nope is not allowed"),
     (["tutor.eps_c=1.5"], "error: tutor.eps_c=1.5 is not allowed"),
     (["jobs=0"], "error: jobs=0 is not allowed: expected null, -1 or an integer >= 1"),
     (["-m", "hydra/launcher=nope"], "error: hydra/launcher=nope is not allowed: expected one of ['basic', 'cores'"),
     (["robustness.perturbation=1.2"], "error: robustness.perturbation=1.2 is not allowed: expected a fraction"),
-    (["discretization.actions=[0,-1]"], "error: discretization.actions=[0, -1] is not allowed"),  # as written
-    (["discretization.angles=[-1,0,1]"], "error: discretization.angles=[-1, 0, 1] is not allowed: expected a grid "
+    (["discretization.actions=[0,-1]"], "error: discretization.actions=[0,-1] is not allowed"),  # as written
+    (["discretization.angles=[-1,0,1]"], "error: discretization.angles=[-1,0,1] is not allowed: expected a grid "
                                          "from -pi to pi"),
     # an action beyond the plant's bound would be clipped to it: the same torque under another store key
-    (["discretization.actions=[-5,0,5]"], "error: discretization.actions=[-5, 0, 5] is not allowed: expected actions "
+    (["discretization.actions=[-5,0,5]"], "error: discretization.actions=[-5,0,5] is not allowed: expected actions "
                                           "within the pendulum's bound [-2, 2] (the plant clips a larger one to it; "
                                           "env.max_torque sets the bound)"),
-    (["env=cartpole", "discretization.actions=[-50,0,50]"], "error: discretization.actions=[-50, 0, 50] is not "
+    (["env=cartpole", "discretization.actions=[-50,0,50]"], "error: discretization.actions=[-50,0,50] is not "
                                                             "allowed: expected actions within the cartpole's bound "
                                                             "[-10, 10]"),
 ])

@@ -255,12 +255,12 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
 
 @pytest.mark.parametrize("config,args,needle", [
     # tutor.inner named, not tutor.method
-    ("config", ["tutor=energy", "tutor.inner=foo"], "error: tutor.inner='foo' is not allowed: expected one of "
+    ("config", ["tutor=energy", "tutor.inner=foo"], "error: tutor.inner=foo is not allowed: expected one of "
                                                     "['gain', 'poles', 'lqr'] (how the energy tutor's -K x"),
     ("config", ["env=cartpole", "tutor=energy"],
      "error: tutor.method=energy is not allowed: the energy tutor is the pendulum's; expected a linear tutor -K x "
      "for the cartpole (tutor.method gain, poles or lqr: tutor=cartpole_lqr or cartpole_pole_only)"),
-    ("config", ["env.name=cartpole"], "error: env.name='cartpole' is not allowed: expected pendulum, the plant whose "
+    ("config", ["env.name=cartpole"], "error: env.name=cartpole is not allowed: expected pendulum, the plant whose "
                                       "keys env has: a plant is chosen with env=cartpole"),  # not env.dt
     ("config", ["seed=${nope}"], "error: seed=${nope} is not allowed: expected an interpolation that resolves "
                                  "(Interpolation key 'nope' not found)"),
@@ -275,7 +275,7 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
     ("config", ["hydra.launcher.n_jobs=2"], "error: hydra.launcher.n_jobs=2 is not allowed without -m: a single run "
                                             "has no launcher or sweeper (its sessions' workers are set with jobs=N)"),
     ("config", ["hydra/launcher=slurm"], "error: hydra/launcher=slurm is not allowed without -m"),
-    ("config", ["hydra.run.dir="], "error: hydra.run.dir='' is not allowed: expected a folder"),
+    ("config", ["hydra.run.dir="], "error: hydra.run.dir= is not allowed: expected a folder"),
 ])
 def test_what_the_hostile_pass_found_is_one_line_naming_what_was_written(config, args, needle, capsys, tmp_path):
     err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
