@@ -64,6 +64,7 @@ class Args:
         self.config_name = None
         self.config_dir = None
         self.config_path = None
+        self.unknown = None  # the first flag that is not Hydra's
         self.overrides: list[str] = []
         it = iter(args)
         for a in it:
@@ -81,7 +82,7 @@ class Args:
                 else:  # --config-path replaces conf/: a different app, leave it to Hydra
                     self.config_path, self.hands_off = value, True
             elif a.startswith("-"):
-                self.hands_off = True  # a flag we do not know: Hydra will say what it makes of it
+                self.unknown = a  # argparse would print its usage and the error: 8 lines
             else:
                 self.overrides.append(a)
 
@@ -600,6 +601,10 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
     global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
     try:
         a = Args(args)
+        if a.unknown is not None:
+            flags = sorted(_HANDS_OFF | _WITH_VALUE | {"-m", "--multirun"})
+            raise ConfigError("flag", a.unknown, "", message=f"{a.unknown} is not allowed: expected one of Hydra's "
+                              f"flags {flags} (see --help), or key=value overrides")
         if a.config_path is not None:  # relative: to the app's module (Hydra's rule), whose configs live in conf/
             where = Path(a.config_path) if Path(a.config_path).is_absolute() else Path(__file__).parent / a.config_path
             check(where.is_dir(), "--config-path", a.config_path, "an existing folder (absolute, or relative to the "

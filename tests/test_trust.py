@@ -267,6 +267,8 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
     ("config", ["+tutor=energy"], "error: +tutor=energy is not allowed: tutor has an option already; expected another "
                                   "option with tutor=energy"),
     ("config", ["=5"], "error: =5 is not allowed: expected key=value (the key is missing)"),
+    ("config", ["--bogus-flag"], "error: --bogus-flag is not allowed: expected one of Hydra's flags ['--cfg', "),
+    ("report", ["--bogus"], "error: --bogus is not allowed: expected one of Hydra's flags"),
     ("config", ["-cn", "nope"], "error: --config-name=nope is not allowed: expected one of ['config', 'report']"),
     ("config", ["-cp", "/nonexistent"], "error: --config-path='/nonexistent' is not allowed: expected an existing"),
     ("config", ["-m", "agent=ql,ctql", "agent.state_threshold=0.1,0.2"], "(another option of the sweep has it: "
