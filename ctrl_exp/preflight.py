@@ -33,6 +33,11 @@ from .errors import ConfigError, check, integer
 # flags after which Hydra does not run the app: leave those to Hydra
 _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
               "--shell-completion", "--resolve", "--version", "--experimental-rerun"}
+# Hydra's flags that take a value among choices ((choices, whether the value may be left out)), as its argparse has
+_MODES = {"-c", "--cfg", "-i", "--info", "-sc", "--shell-completion"}  # with -m/--multirun and -r/--run
+_CHOICES = {"-c": (("job", "hydra", "all"), False), "--cfg": (("job", "hydra", "all"), False),
+            "-i": (("all", "config", "defaults", "defaults-tree", "plugins", "searchpath"), True),
+            "--info": (("all", "config", "defaults", "defaults-tree", "plugins", "searchpath"), True)}
 _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-dir"}
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
@@ -65,16 +70,33 @@ class Args:
         self.config_dir = None
         self.config_path = None
         self.unknown = None  # the first flag that is not Hydra's
+        self.choices = None  # (flag, value, choices) of a flag given a value it does not take
+        self.modes: list[str] = []  # Hydra takes one of --run, --multirun, --cfg, --info, --shell-completion
         self.overrides: list[str] = []
-        it = iter(args)
-        for a in it:
+        rest = list(args)
+        while rest:
+            a, rest = rest[0], rest[1:]
             flag, eq, value = a.partition("=")
-            if flag in _HANDS_OFF:
+            if flag in _MODES:
+                self.modes.append(flag)
+            if flag in _CHOICES:  # argparse refuses another value with its usage: 8 lines
+                choices, optional = _CHOICES[flag]
+                if not eq:  # argparse takes the next word, also an override; a flag it leaves (optional value)
+                    value = rest[0] if rest and not (optional and rest[0].startswith("-")) else ""
+                    rest = rest[1:] if value else rest
+                if value not in choices and (value or not optional):
+                    self.unknown = f"{flag} {value}"
+                    self.choices = (flag, value, choices)
+                self.hands_off = True
+            elif flag in _HANDS_OFF:
                 self.hands_off = True
             elif flag in ("-m", "--multirun"):
                 self.multirun = True
+                self.modes.append(flag)
+            elif flag in ("-r", "--run"):  # a single run, as without -m
+                self.modes.append(flag)
             elif flag in _WITH_VALUE:
-                value = value if eq else next(it, "")
+                value, rest = (value, rest) if eq else (rest[0] if rest else "", rest[1:])
                 if flag in ("-cn", "--config-name"):
                     self.config_name = value
                 elif flag in ("-cd", "--config-dir"):
@@ -601,8 +623,15 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
     global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
     try:
         a = Args(args)
+        if len(a.modes) > 1:  # Hydra: a ValueError traceback
+            raise ConfigError("flags", a.modes, "", message=f"{' '.join(a.modes)} is not allowed: expected one of "
+                              "--run, --multirun (-m), --cfg, --info and --shell-completion at a time")
+        if a.choices is not None:
+            flag, value, choices = a.choices
+            raise ConfigError(flag, value, "", message=f"{flag} {value} is not allowed: expected {flag} followed by "
+                              f"one of {list(choices)}")
         if a.unknown is not None:
-            flags = sorted(_HANDS_OFF | _WITH_VALUE | {"-m", "--multirun"})
+            flags = sorted(_HANDS_OFF | _WITH_VALUE | {"-m", "--multirun", "-r", "--run"})
             raise ConfigError("flag", a.unknown, "", message=f"{a.unknown} is not allowed: expected one of Hydra's "
                               f"flags {flags} (see --help), or key=value overrides")
         if a.config_path is not None:  # relative: to the app's module (Hydra's rule), whose configs live in conf/

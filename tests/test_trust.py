@@ -269,6 +269,11 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
     ("config", ["=5"], "error: =5 is not allowed: expected key=value (the key is missing)"),
     ("config", ["--bogus-flag"], "error: --bogus-flag is not allowed: expected one of Hydra's flags ['--cfg', "),
     ("report", ["--bogus"], "error: --bogus is not allowed: expected one of Hydra's flags"),
+    ("config", ["--info", "sessions=1"], "error: --info sessions=1 is not allowed: expected --info followed by one of "
+                                         "['all', 'config', 'defaults', 'defaults-tree', 'plugins', 'searchpath']"),
+    ("config", ["--cfg", "bogus"], "error: --cfg bogus is not allowed: expected --cfg followed by one of ['job', "),
+    ("config", ["--info", "-m"], "error: --info -m is not allowed: expected one of --run, --multirun (-m), --cfg, "
+                                 "--info and --shell-completion at a time"),  # Hydra: a ValueError traceback
     ("config", ["-cn", "nope"], "error: --config-name=nope is not allowed: expected one of ['config', 'report']"),
     ("config", ["-cp", "/nonexistent"], "error: --config-path='/nonexistent' is not allowed: expected an existing"),
     ("config", ["-m", "agent=ql,ctql", "agent.state_threshold=0.1,0.2"], "(another option of the sweep has it: "
@@ -283,6 +288,14 @@ def test_what_the_hostile_pass_found_is_one_line_naming_what_was_written(config,
     err = _refused([*args, f"results_dir={tmp_path}/never"], capsys, config=config)
     assert needle in err, err
     assert not (tmp_path / "never").exists()
+
+
+def test_hydras_run_flag_is_a_flag_of_hydras(tmp_path):
+    """--run (-r) is Hydra's: a single run, checked like one without it."""
+    from ctrl_exp.preflight import Args, preflight
+
+    assert Args(["-r", "seed=1"]).overrides == ["seed=1"] and Args(["--run"]).unknown is None
+    preflight(["--run", "sessions=1", f"results_dir={tmp_path}/s"], "config")  # no SystemExit
 
 
 def test_a_zeros_sign_makes_no_set_up_of_its_own():
