@@ -97,11 +97,11 @@ def _plant(env: dict):
     cls = PLANTS[name]
     fields = {f.name for f in dataclasses.fields(cls)}
     extra = sorted(set(env) - fields - {"name"})
-    # env.name=cartpole beside the pendulum's keys: the plant is chosen by the group, which brings its own keys
-    others = [p for p in PLANTS if p != name and not set(env) - {"name"} - {f.name for f in dataclasses.fields(
-        PLANTS[p])}]
-    check(not (extra and others), "env.name", name, f"{others[0] if others else ''}, the plant whose keys env "
-          f"has: a plant is chosen with env={name}, which brings its own keys")
+    if extra:  # env.name=cartpole beside the pendulum's keys: the plant is chosen by the group, with its own keys
+        owner = next((p for p in PLANTS if p != name and not set(env) - {"name"}
+                      - {f.name for f in dataclasses.fields(PLANTS[p])}), None)
+        check(owner is None, "env.name", name, f"{owner}, the plant whose keys env has: a plant is chosen with "
+              f"env={name}, which brings its own keys")
     check(not extra, f"env.{extra[0]}" if extra else "env", env.get(extra[0]) if extra else None,
           f"a key of the {name}: {sorted(fields)}")
     return cls(**{k: v for k, v in env.items() if k != "name"})
@@ -126,7 +126,7 @@ def _grid(plant, d: dict | None) -> Grid:
         # the plant clips a larger action: it would act as the bound under another store key, or as a duplicate
         check(bool(np.all(np.abs(arrays["actions"]) <= bound)), "discretization.actions", d["actions"],
               f"actions within the {plant.name}'s bound [{-bound:g}, {bound:g}] (the plant clips a larger one to "
-              f"it; {'env.max_torque' if plant.name == 'pendulum' else 'env.force_mag'} sets the bound)")
+              f"it; env.{plant.action_bound_key} sets the bound)")
     try:
         return Grid.of(plant, arrays)
     except ConfigError as err:

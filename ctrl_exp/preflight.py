@@ -35,9 +35,8 @@ _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p
               "--shell-completion", "--resolve", "--version", "--experimental-rerun"}
 # Hydra's flags that take a value among choices ((choices, whether the value may be left out)), as its argparse has
 _MODES = {"-c", "--cfg", "-i", "--info", "-sc", "--shell-completion"}  # with -m/--multirun and -r/--run
-_CHOICES = {"-c": (("job", "hydra", "all"), False), "--cfg": (("job", "hydra", "all"), False),
-            "-i": (("all", "config", "defaults", "defaults-tree", "plugins", "searchpath"), True),
-            "--info": (("all", "config", "defaults", "defaults-tree", "plugins", "searchpath"), True)}
+_CFG, _INFO = ("job", "hydra", "all"), ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")
+_CHOICES = {"-c": (_CFG, False), "--cfg": (_CFG, False), "-i": (_INFO, True), "--info": (_INFO, True)}
 _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-dir"}
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
@@ -85,7 +84,6 @@ class Args:
                     value = rest[0] if rest and not (optional and rest[0].startswith("-")) else ""
                     rest = rest[1:] if value else rest
                 if value not in choices and (value or not optional):
-                    self.unknown = f"{flag} {value}"
                     self.choices = (flag, value, choices)
                 self.hands_off = True
             elif flag in _HANDS_OFF:
@@ -243,11 +241,11 @@ def _one_line(err: Exception) -> str:
 def _as_written(err: ConfigError, args: list[str]) -> str:
     """The refusal with the value as the command line wrote it (omega=5, not omega=5.0; omega=true, not True):
     where one plain override of the command line sets that key, and the message begins with the parsed value."""
-    from .config import key_of
+    from .config import key_of, parse_overrides
 
     parsed = f"{err.parameter}={err.value!r} "
     try:  # a sweep's refused value is its own: not the line
-        lines = [o.input_line for o in _parser().parse_overrides(Args(args).overrides)
+        lines = [o.input_line for o in parse_overrides(Args(args).overrides)
                  if not (o.is_add() or o.is_force_add() or o.is_delete())
                  and not o.is_sweep_override() and key_of(o.input_line) == err.parameter]
     except Exception:  # noqa: BLE001 - the refusal as it is
@@ -367,8 +365,9 @@ def _composed(a: Args, config_name: str, overrides: list[str], key: str):
 
 def _others(a: Args, line: str) -> list[str]:
     """The command's overrides but ``line`` and the sweeps (one job of the command, as far as composing goes)."""
-    parser = OverridesParser.create()
-    return [o for o in a.overrides if o != line and not parser.parse_override(o).is_sweep_override()]
+    from .config import parse_overrides
+
+    return [o.input_line for o in parse_overrides(a.overrides) if o.input_line != line and not o.is_sweep_override()]
 
 
 def _into_value(args: list[str], config_name: str) -> str | None:
@@ -382,9 +381,9 @@ def _into_value(args: list[str], config_name: str) -> str | None:
 
     a = Args(args)
     for line in a.overrides:
-        if line.startswith(("+", "~")) or "=" not in line or is_group_override(line) or "." not in key_of(line):
-            continue
         key = key_of(line)
+        if line.startswith(("+", "~")) or "=" not in line or is_group_override(line) or "." not in key:
+            continue
         parts = key.split(".")
         cfg = _composed(a, config_name, _others(a, line), key)
         if cfg is None:

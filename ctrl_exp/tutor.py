@@ -45,18 +45,29 @@ def _t(x) -> list[list]:
     return [list(col) for col in zip(*x)]
 
 
-def _solve(m, rhs) -> list | None:
-    """m z = rhs by Gaussian elimination with the largest pivot; None where m is singular."""
-    n = len(m)
-    rows = [list(row) + [v] for row, v in zip(m, rhs)]
-    for c in range(n):
-        pivot = max(range(c, n), key=lambda i: abs(rows[i][c]))
+def _triangular(rows: list[list]) -> tuple[list[list], int] | None:
+    """Gaussian elimination with the largest pivot, in place: the upper triangular rows and the sign of the row
+    swaps, or None where the leading square part is singular."""
+    sign = 1
+    for c in range(len(rows)):
+        pivot = max(range(c, len(rows)), key=lambda i: abs(rows[i][c]))
         if rows[pivot][c] == 0:
             return None
-        rows[c], rows[pivot] = rows[pivot], rows[c]
-        for i in range(c + 1, n):
+        if pivot != c:
+            rows[c], rows[pivot], sign = rows[pivot], rows[c], -sign
+        for i in range(c + 1, len(rows)):
             f = rows[i][c] / rows[c][c]
             rows[i] = [a - f * b for a, b in zip(rows[i], rows[c])]
+    return rows, sign
+
+
+def _solve(m, rhs) -> list | None:
+    """m z = rhs (exact or decimal); None where m is singular."""
+    n = len(m)
+    done = _triangular([list(row) + [v] for row, v in zip(m, rhs)])
+    if done is None:
+        return None
+    rows, _ = done
     z = [0 * rhs[0]] * n
     for i in reversed(range(n)):
         z[i] = (rows[i][n] - sum((rows[i][j] * z[j] for j in range(i + 1, n)), start=0 * rhs[0])) / rows[i][i]
@@ -64,18 +75,14 @@ def _solve(m, rhs) -> list | None:
 
 
 def _det(m) -> Fraction:
-    """The determinant of an exact (Fraction) matrix by elimination."""
-    rows, det = [list(r) for r in m], Fraction(1)
-    for c in range(len(rows)):
-        pivot = next((i for i in range(c, len(rows)) if rows[i][c] != 0), None)
-        if pivot is None:
-            return Fraction(0)
-        if pivot != c:
-            rows[c], rows[pivot], det = rows[pivot], rows[c], -det
-        det *= rows[c][c]
-        for i in range(c + 1, len(rows)):
-            f = rows[i][c] / rows[c][c]
-            rows[i] = [a - f * b for a, b in zip(rows[i], rows[c])]
+    """The determinant of an exact (Fraction) matrix."""
+    done = _triangular([list(r) for r in m])
+    if done is None:
+        return Fraction(0)
+    rows, sign = done
+    det = Fraction(sign)
+    for i, row in enumerate(rows):
+        det *= row[i]
     return det
 
 
@@ -104,17 +111,18 @@ def place(plant, poles) -> np.ndarray:
     poles = np.asarray(poles, dtype=float)
     check(poles.shape == (n,) and bool(np.all(np.abs(poles) < 1)), "tutor.poles", poles.tolist(), allowed)
     # Ackermann: K = e_n' C^-1 phi(A), C = [B, AB, ..., A^(n-1) B], phi(A) = prod_i (A - p_i I), all exact
-    a, b = (_exact(m) for m in plant.linearised())
-    columns, column = [], [row[0] for row in b]
+    a, column = (_exact(m) for m in plant.linearised())
+    columns = []  # C's columns A^i B, each an n x 1 matrix
     for _ in range(n):
-        columns.append(column)
-        column = [sum((x * y for x, y in zip(row, column)), start=Fraction(0)) for row in a]
+        columns.append([v for (v,) in column])
+        column = _mul(a, column)
     w = _solve(columns, [Fraction(0)] * (n - 1) + [Fraction(1)])  # C' w = e_n, C' rows are the columns
     check(w is not None, "tutor.poles", poles.tolist(), f"{allowed}, for a plant whose linearisation is "
           "controllable (this one's is not: no gain places its poles)")
-    phi = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    eye = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    phi = eye
     for p in poles.tolist():
-        phi = _mul(phi, _sub(a, [[Fraction(p) * int(i == j) for j in range(n)] for i in range(n)]))
+        phi = _mul(phi, _sub(a, [[Fraction(p) * v for v in row] for row in eye]))
     return np.array([float(v) for v in _mul([w], phi)[0]])
 
 
@@ -163,7 +171,7 @@ def _hewer(a, b, q, r: float, k0) -> np.ndarray | None:
         k = [Decimal(float(v)) for v in k0]
         tolerance = Decimal(10) ** (15 - _DIGITS)
         for _ in range(_HEWER_STEPS):
-            ac = _sub(a_, [[b_[i][0] * k[j] for j in range(n)] for i in range(n)])
+            ac = _sub(a_, _mul(b_, [k]))
             rhs = [q_[i][j] + k[i] * r_ * k[j] for i in range(n) for j in range(n)]
             # the Stein equation row by row: P_ij - sum_kl Ac_ki P_kl Ac_lj = rhs_ij
             m = [[int(i * n + j == kk * n + ll) - ac[kk][i] * ac[ll][j] for kk in range(n) for ll in range(n)]

@@ -56,6 +56,7 @@ class CartPole:
     rewards: ClassVar[tuple] = ("distance", "gym")
     gym_reward_weights: ClassVar[tuple] = ()  # its gym reward is +1 per step
     tutors: ClassVar[tuple] = ("linear",)
+    action_bound_key: ClassVar[str] = "force_mag"  # the field that bounds an action (clipped to it)
     perturbed: ClassVar[tuple] = ("masspole", "length")
     design_names: ClassVar[tuple] = ("masspole", "length", "x0", "x_dot0", "theta0", "theta_dot0")
 
@@ -96,7 +97,7 @@ class CartPole:
 
     @property
     def action_bound(self) -> float:
-        return self.force_mag
+        return getattr(self, self.action_bound_key)
 
     @property
     def x_max(self) -> float:

@@ -66,6 +66,7 @@ class Pendulum:
     rewards: ClassVar[tuple] = ("distance", "gym")
     gym_reward_weights: ClassVar[tuple] = ("velocity_weight", "torque_weight")  # the keys its gym reward reads
     tutors: ClassVar[tuple] = ("linear", "energy", "near_top")
+    action_bound_key: ClassVar[str] = "max_torque"  # the field that bounds an action (clipped to it)
     # the robustness design's rows: perturbed constants, then the initial state
     perturbed: ClassVar[tuple] = ("m", "l")
     design_names: ClassVar[tuple] = ("m", "l", "theta0", "theta_dot0")
@@ -106,7 +107,7 @@ class Pendulum:
 
     @property
     def action_bound(self) -> float:
-        return self.max_torque
+        return getattr(self, self.action_bound_key)
 
     @property
     def x_max(self) -> float:
