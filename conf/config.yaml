@@ -13,12 +13,13 @@ defaults:
   - override hydra/job_logging: ctrl_exp  # log file per job; warnings on stderr, results alone on stdout
 
 omega: 0.01          # pCTQL: probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]
-sessions: 10         # S: independent sessions per set-up
+sessions: 10         # S: independent sessions per set-up; stored one by one: sessions=20 after 10 computes 10-19
 episodes: 10000      # E: episodes per session
 steps: 400           # N: steps per episode
 seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
 results_dir: outputs/results
-force: false         # recompute set-ups already complete in the store
+force: false         # recompute set-ups already in the store (the sessions asked for; stored parts beyond are dropped)
+verify: false        # check every stored part's sha256 against its manifest before reusing it (sizes: always)
 jobs: null           # workers for the sessions of this job; null = as many cores as the work pays for (one per
                      # ~1 s of estimated computing), -1 = all cores, N = N (in a multirun: hydra.launcher.n_jobs)
 progress: true

@@ -8,6 +8,7 @@ report_dir: reports
 name: null       # null = the results folder's name
 select: null     # null = every set-up; else glob patterns on set-up folder names, e.g. [ql-*, pctql-gym-*]
 title: null
+sessions: null   # null = every stored session of each set-up; N = the first N of each (a set-up with fewer is refused)
 curves: null     # null = every set-up in the learning-curve figures; else glob patterns, e.g. [ql-*, ctql-*, pctql-*-w0.01-*]
 figures: null    # null = every figure; else a name or a list of names among [tutor_effects, tutor_study,
                  # curves, tutor_used, learning, control, robustness, trajectories]; [] = none: the tables alone,

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import codes
-from .errors import check, integer, number, positive, probability
+from .errors import as_declared, check, integer, number, positive, probability
 from .grid import Grid
 from .plants import PLANTS, Pendulum
 
@@ -52,6 +52,7 @@ class Reward:
     prize_radius: float = 0.05
 
     def __post_init__(self):
+        as_declared(self)  # 1 and 1.0 are one value
         check(self.name in REWARDS, "reward", self.name, f"one of {list(REWARDS)}")
         for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
             number(f"reward.{name}", getattr(self, name))
@@ -93,6 +94,7 @@ class Setup:
     q_init: float = 0.0  # every Q-value at the start of a session
 
     def __post_init__(self):
+        as_declared(self)  # 1 and 1.0 are one value
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
         check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
         check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")

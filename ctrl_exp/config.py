@@ -30,8 +30,9 @@ GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
 TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",
-             "results_dir", "force", "jobs", "progress", "learning", "metrics", "robustness", "discretization", "grid",
-             "cell"}
+             "results_dir", "force", "verify", "jobs", "progress", "learning", "metrics", "robustness",
+             "discretization",
+             "grid", "cell"}
 SECTIONS = {
     "agent": ({"name", "eps_rl", "state_threshold"}, {"name", "eps_rl"}),
     "learner": ({"name"}, {"name"}),
@@ -87,7 +88,7 @@ def check_keys(c: dict) -> None:
     for name in ("results_dir",):
         value = c.get(name)
         check(isinstance(value, str) and value.strip() != "", name, value, "a folder path (not empty)")
-    for name in ("force", "progress"):
+    for name in ("force", "verify", "progress"):
         check(isinstance(c.get(name), bool), name, c.get(name), "true or false")
 
 

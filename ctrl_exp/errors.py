@@ -31,7 +31,42 @@ def check(ok: bool, parameter: str, value, allowed: str) -> None:
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite int or float; an int too large for a float (a 400-digit integer) is not one (math.isfinite would
+    raise OverflowError on it)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def as_declared(obj) -> None:
+    """Every float field of a (frozen) dataclass as a float: ``1`` given for ``m: float`` is ``1.0``, so that one
+    value is one configuration (one store key, the same bytes), whichever way it was written. Tuples of floats
+    likewise; an int too large for a float is left for the checks to refuse."""
+    import dataclasses
+
+    for f in dataclasses.fields(obj):
+        kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        value = getattr(obj, f.name)
+        if kind.startswith("float"):
+            new = _float(value)
+        elif kind.startswith("tuple[float") and isinstance(value, tuple):
+            new = tuple(_float(v) for v in value)
+        else:
+            continue
+        if new is not value:
+            object.__setattr__(obj, f.name, new)
+
+
+def _float(value):
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except OverflowError:
+            return value
+    return 0.0 if isinstance(value, float) and value == 0.0 else value  # -0.0 is 0.0
 
 
 def number(name: str, value) -> float:

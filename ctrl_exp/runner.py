@@ -47,8 +47,8 @@ def warm_up(plans: list[Plan], workers: int, copies: int = 1):
 
 
 def sessions_to_compute(plans: list[Plan]) -> int:
-    """The sessions these plans' set-ups still need (none for a stored set-up, unless forced)."""
-    return sum(p.opts.sessions * len(p.todo()) for p in plans)
+    """The sessions these plans' set-ups still need (none for a stored one, unless forced)."""
+    return sum(len(p.need(k)) for p in plans for k in p.todo())
 
 
 def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
@@ -60,7 +60,8 @@ def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
         rows = 1 + p.opts.robustness_setups
         for k in p.todo():
             s = p.setups[k]
-            steps += p.opts.sessions * s.steps * (s.episodes + rows) + (s.steps * rows if s.agent != "ql" else 0)
+            tutor = s.steps * rows if s.agent != "ql" and p.needs_tutor(k) else 0
+            steps += len(p.need(k)) * s.steps * (s.episodes + rows) + tutor
     return copies * steps * pool.NS_PER_STEP * 1e-9
 
 
@@ -72,51 +73,52 @@ def workers_for(plans: list[Plan], most: int, automatic: bool, copies: int = 1) 
     return pool.worth(most, copies * sessions_to_compute(plans), estimated_seconds(plans, copies))
 
 
-def tables(setup: Setup, outs: list[SessionOutput], design: np.ndarray,
-           tutor: tuple | None = None) -> dict[str, pa.Table]:
-    """The set-up's Parquet tables; tutor: tutor_alone's result if computed elsewhere (a pool worker)."""
-    e, s = setup.episodes, len(outs)
-    session = np.repeat(np.arange(s, dtype=np.int32), e)
-    settle = np.concatenate([o.settling for o in outs])
+def part_tables(setup: Setup, o: SessionOutput, design: np.ndarray) -> dict[str, pa.Table]:
+    """One session's Parquet tables (its part of the store): its episodes, the greedy control evaluation from the
+    nominal start and every design row, its nominal trajectory. Their rows, session after session, are the
+    set-up's tables."""
+    e, s = setup.episodes, o.session
+    settle = o.settling
     episodes = store.table({
-        "agent": store.repeated(setup.agent, e * s), "reward": store.repeated(setup.reward.name, e * s),
-        "omega": np.full(e * s, setup.effective_omega), "beta": np.full(e * s, setup.beta),
-        "session": session, "episode": np.tile(np.arange(1, e + 1, dtype=np.int32), s),
-        "J": np.concatenate([o.j for o in outs]),
-        "tutor_fraction": np.concatenate([o.tutor_fraction for o in outs]),
-        "goal": np.concatenate([o.goal for o in outs]),
+        "agent": store.repeated(setup.agent, e), "reward": store.repeated(setup.reward.name, e),
+        "omega": np.full(e, setup.effective_omega), "beta": np.full(e, setup.beta),
+        "session": np.full(e, s, dtype=np.int32), "episode": np.arange(1, e + 1, dtype=np.int32),
+        "J": o.j, "tutor_fraction": o.tutor_fraction, "goal": o.goal,
         "settling_step": store.column(settle.astype(np.int32), missing=settle < 0),
     })
     rows = np.vstack([nominal_setup(setup), design])
     ids = ["nominal"] + [str(i) for i in range(len(design))]
     n = len(rows)
-    k_g = np.concatenate([o.control[0] for o in outs])
+    k_g = o.control[0]
     names = setup.plant.design_names  # the pendulum's m, l, theta0, theta_dot0
     control = store.table({
-        "session": np.repeat(np.arange(s, dtype=np.int32), n),
-        "setup": ids * s,
-        **{name: np.tile(rows[:, i], s) for i, name in enumerate(names)},
+        "session": np.full(n, s, dtype=np.int32), "setup": ids,
+        **{name: rows[:, i].copy() for i, name in enumerate(names)},
         "k_g": store.column(k_g.astype(np.int32), missing=k_g < 0),
-        "e_g_over_xmax": store.column(np.concatenate([o.control[1] for o in outs]).astype(np.float64),
-                                      missing=k_g < 0),
-        "goal": np.concatenate([o.control[2] for o in outs]),
+        "e_g_over_xmax": store.column(np.asarray(o.control[1]).astype(np.float64), missing=k_g < 0),
+        "goal": np.asarray(o.control[2]),
     })
     t = setup.steps + 1
     trajectories = store.table({
-        "session": np.repeat(np.arange(s, dtype=np.int32), t),
-        "k": np.tile(np.arange(t, dtype=np.int32), s),
-        **{name: np.concatenate([o.trajectory[:, i] for o in outs])
-           for i, name in enumerate((*setup.plant.state, "u"))},  # NaN after a termination
+        "session": np.full(t, s, dtype=np.int32), "k": np.arange(t, dtype=np.int32),
+        **{name: o.trajectory[:, i].copy() for i, name in enumerate((*setup.plant.state, "u"))},  # NaN after an end
     })
-    out = {"episodes": episodes, "control": control, "trajectories": trajectories}
-    if setup.agent != "ql":  # how good the tutor is alone: once per set-up (it has no session)
-        tk, te, tg = tutor if tutor is not None else tutor_alone(setup, design)
-        out["tutor"] = store.table({
-            "setup": ids, **{name: rows[:, i] for i, name in enumerate(names)},
-            "k_g": store.column(tk.astype(np.int32), missing=tk < 0),
-            "e_g_over_xmax": store.column(np.asarray(te, np.float64), missing=tk < 0),
-            "goal": tg})
-    return out
+    return {"episodes": episodes, "control": control, "trajectories": trajectories}
+
+
+def tutor_table(setup: Setup, design: np.ndarray, tutor: tuple | None = None) -> dict[str, pa.Table]:
+    """How good the tutor is alone (a tutored set-up's own table: it has no session); tutor: tutor_alone's result
+    if computed elsewhere (a pool worker). None for QL."""
+    if setup.agent == "ql":
+        return {}
+    rows = np.vstack([nominal_setup(setup), design])
+    ids = ["nominal"] + [str(i) for i in range(len(design))]
+    tk, te, tg = tutor if tutor is not None else tutor_alone(setup, design)
+    return {"tutor": store.table({
+        "setup": ids, **{name: rows[:, i] for i, name in enumerate(setup.plant.design_names)},
+        "k_g": store.column(tk.astype(np.int32), missing=tk < 0),
+        "e_g_over_xmax": store.column(np.asarray(te, np.float64), missing=tk < 0),
+        "goal": tg})}
 
 
 @functools.cache  # per process (two git calls, ~8 ms, per set-up): a process that edits ctrl_exp/ or conf/ while it
@@ -144,13 +146,16 @@ def _versions() -> dict:
     return out
 
 
-def summary_line(setup_dir: Path) -> str:
-    """E_t, J_avg and censored sessions of a stored set-up, read back from the store."""
-    meta = store.read_meta(setup_dir, required=("label", "sessions", "episodes"))
-    ep = store.read_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(), "goal": pa.bool_()})
+def summary_line(setup_dir: Path, sessions: int) -> str:
+    """E_t, J_avg and censored sessions of a stored set-up's first ``sessions`` sessions, read back from the
+    store."""
+    meta = store.read_meta(setup_dir, required=("label", "episodes"))
+    used = list(range(sessions))
+    ep = store.read_session_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(),
+                                                            "goal": pa.bool_()}, used)
     session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)
-    store.check_episodes(setup_dir, session, j_all, meta)
-    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in range(meta["sessions"])]
+    store.check_episodes(setup_dir, session, j_all, used, meta["episodes"])
+    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in used]
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
     label = meta["label"]
@@ -180,10 +185,34 @@ class Plan:
     setups: dict[str, Setup]  # key -> set-up; a grid may name one set-up twice
     force: bool
     progress: bool
+    verify: bool = False  # the stored parts' sha256 too, not only their sizes
     designs: dict[str, np.ndarray] = field(default_factory=dict)  # key -> its robustness design, made once
 
     def todo(self) -> list[str]:
-        return [k for k in self.setups if self.force or not store.is_complete(self.results_dir, k)]
+        """The set-ups with a session (or the tutor alone) to compute."""
+        return [k for k in self.setups if self.need(k)]
+
+    def need(self, k: str) -> list[int]:
+        """The sessions of set-up k to compute: 0 ... S-1, but for those stored (all, when forced)."""
+        if self.needs_tutor(k):
+            return list(range(self.opts.sessions))
+        have = set(store.stored_sessions(self.results_dir / k))
+        return [s for s in range(self.opts.sessions) if s not in have]
+
+    def needs_tutor(self, k: str) -> bool:
+        """Whether set-up k's own files are to be written (new, or forced): with its tutor alone if tutored."""
+        return self.force or not store.is_complete(self.results_dir, k)
+
+    def check_stored(self) -> None:
+        """Every stored part this plan would serve matches its manifest (sizes; sha256 with verify=true): a damaged
+        one is a StoreError in one line, before anything is computed."""
+        if self.force:
+            return
+        for k in self.setups:
+            d = self.results_dir / k
+            if store.is_complete(self.results_dir, k):
+                have = set(store.stored_sessions(d))
+                store.check_stored(d, [s for s in range(self.opts.sessions) if s in have], self.verify)
 
     def design(self, k: str) -> np.ndarray:
         if k not in self.designs:
@@ -198,9 +227,9 @@ class Plan:
         for k in keys:
             if not pool.queued(self.results_dir, k):
                 setup, design = self.setups[k], self.design(k)
-                calls = [(run_session, setup, self.opts.seed, s, design) for s in range(self.opts.sessions)]
+                calls = [(run_session, setup, self.opts.seed, s, design) for s in self.need(k)]
                 pool.submit(self.results_dir, k, calls + ([(tutor_alone, setup, design)]
-                                                          if setup.agent != "ql" else []))
+                                                          if setup.agent != "ql" and self.needs_tutor(k) else []))
 
 
 def draft(cfg, overrides: list[str] | None = None) -> Plan:
@@ -209,10 +238,10 @@ def draft(cfg, overrides: list[str] | None = None) -> Plan:
     configs = setup_configs(cfg, overrides)
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
-    keys = [store.key(s, store.identity(s, opts.sessions, opts.seed, opts.robustness)) for s in setups]
+    keys = [store.key(s, store.identity(s, opts.seed, opts.robustness)) for s in setups]
     c0 = configs[0]
     return Plan(opts, Path(c0["results_dir"]), dict(zip(keys, setups)), bool(c0.get("force", False)),
-                bool(c0.get("progress", True)))
+                bool(c0.get("progress", True)), bool(c0.get("verify", False)))
 
 
 def plan(cfg, overrides: list[str] | None = None) -> Plan:
@@ -220,6 +249,7 @@ def plan(cfg, overrides: list[str] | None = None) -> Plan:
     p.results_dir = store.prepare(p.results_dir)
     for k in p.setups:
         store.check_slot(p.results_dir, k, p.force)
+    p.check_stored()
     return p
 
 
@@ -233,23 +263,30 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     todo = p.todo()
     shared = pool.current()  # a multirun through hydra/launcher=cores: one pool for every job's sessions
     workers = shared.workers if shared else _workers(p, multirun)
-    in_pool = shared is not None or (workers > 1 and opts.sessions * len(todo) > 1)
+    in_pool = shared is not None or (workers > 1 and sessions_to_compute([p]) > 1)
     if todo and not in_pool:  # the compiled kernel (numba) loads before the lock is taken, only if it runs here
         from . import kernel  # noqa: F401
+    computed: dict[str, list[int]] = {}
     with store.locked(results_dir, todo), contextlib.ExitStack() as stack:
         # another job may have completed some of them while this one waited for the lock
+        p.check_stored()
         todo = p.todo()
         sessions = shared
         if sessions is None and in_pool and todo:
-            sessions = stack.enter_context(pool.opened(n := min(workers, opts.sessions * len(todo)), warm_up([p], n)))
+            n = min(workers, sessions_to_compute([p]))
+            sessions = stack.enter_context(pool.opened(n, warm_up([p], n)))
         if sessions is not None:
             p.queue(sessions, todo)
         for k in todo:
+            computed[k] = p.need(k)
             _run_setup(p, k, workers, sessions, job)
     dirs = [results_dir / k for k in p.setups]
     for d in dirs:
-        origin = "computed" if d.name in todo else "stored  "
-        line = f"{origin} {summary_line(d)}"
+        new = computed.get(d.name, [])
+        origin = ("computed" if len(new) == opts.sessions or (d.name in computed and not new) else
+                  "added   " if new else "stored  ")
+        added = f" (sessions {store._ranges(new)} added to the stored ones)" if origin == "added   " else ""
+        line = f"{origin} {summary_line(d, opts.sessions)}{added}"
         log.info(line)
         sys.stdout.write(line + "\n")  # the command's result; one write: lines of parallel jobs stay whole
         sys.stdout.flush()
@@ -275,35 +312,41 @@ def _progress_bar(progress: bool, **kwargs):
 
 
 def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path:
-    """One set-up: its sessions (inline, or from the SessionPool that has them queued), then its store folder."""
+    """One set-up: the sessions it lacks (inline, or from the SessionPool that has them queued), each written as
+    its own part of the store; a new (or forced) set-up's own files with them."""
     opts, setup = p.opts, p.setups[k]
+    need, whole = p.need(k), p.needs_tutor(k)
     start = time.time()
     log.info("computing %s (%s reward): %d session(s) x %d episodes x %d steps, %d robustness set-ups, %d worker(s)",
-             setup.label, setup.reward.name, opts.sessions, setup.episodes, setup.steps, opts.robustness_setups,
-             min(workers, opts.sessions))
+             setup.label, setup.reward.name, len(need), setup.episodes, setup.steps, opts.robustness_setups,
+             min(workers, len(need)))
     design = p.design(k)
     # parallel jobs of a multirun share the terminal: each bar keeps to a line of its own
     position = None if job is None else job % (os.cpu_count() or 1)
-    bar = _progress_bar(p.progress, total=opts.sessions * setup.episodes, unit="ep", unit_scale=True,
+    bar = _progress_bar(p.progress, total=len(need) * setup.episodes, unit="ep", unit_scale=True,
                         mininterval=2, desc=("" if job is None else f"[job {job}] ") + f"{setup.label} "
                         f"{setup.reward.name}", position=position, file=sys.stderr, dynamic_ncols=True)
-    tutor = None
-    if sessions is None:
-        outs = [run_session(setup, opts.seed, s, design, progress=bar.update) for s in range(opts.sessions)]
-    else:
-        outs = []
-        futures = sessions.take(p.results_dir, k)
-        for future in futures[:opts.sessions]:
-            outs.append(future.result())
-            bar.update(setup.episodes)
-        tutor = futures[opts.sessions].result() if len(futures) > opts.sessions else None
+    tutor, outs = None, {}
+    if sessions is not None and sessions.queued(p.results_dir, k):
+        for future in sessions.take(p.results_dir, k):  # the sessions queued, then (if queued) the tutor alone
+            result = future.result()
+            if isinstance(result, SessionOutput):
+                outs[result.session] = result
+                bar.update(setup.episodes)
+            else:
+                tutor = result
+    for s in need:
+        if s not in outs:  # not queued (no pool, or a part that went missing since it was queued)
+            outs[s] = run_session(setup, opts.seed, s, design, progress=bar.update)
     bar.close()
     interrupts.check()  # before the set-up is written
-    meta = meta_for(setup, k, opts, outs, start, workers)
-    q = np.stack([o.q for o in outs])
+    outs = {s: outs[s] for s in need}
+    meta = meta_for(setup, k, opts, list(outs.values()), start, workers)
     # config.yaml holds the set-up's identity: the same bytes whichever job computes it
-    config = store.identity(setup, opts.sessions, opts.seed, opts.robustness)
-    path = store.write_setup(p.results_dir, k, config, tables(setup, outs, design, tutor), q, meta)
+    config = store.identity(setup, opts.seed, opts.robustness)
+    parts = {s: (part_tables(setup, o, design), o.q) for s, o in outs.items()}
+    path = store.write_setup(p.results_dir, k, config, tutor_table(setup, design, tutor) if whole else {}, parts,
+                             meta, replace=p.force)
     log.info("wrote %s in %.2f s", path, time.time() - start)
     return path
 
@@ -316,17 +359,17 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
     return {
         "key": k, "label": setup.label, "agent": setup.agent, "reward": setup.reward.name,
         "omega": None if setup.agent != "pctql" else setup.omega,
-        "beta": None if math.isnan(setup.beta) else setup.beta, "sessions": opts.sessions,
+        "beta": None if math.isnan(setup.beta) else setup.beta,
         "episodes": setup.episodes, "steps": setup.steps, "seed": opts.seed, "tutor_k": list(setup.k),
         "x_max": setup.plant.x_max, "eta": setup.eta, "plant": setup.plant.name,
         "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
-        "identity": store.identity(setup, opts.sessions, opts.seed, opts.robustness),
+        "identity": store.identity(setup, opts.seed, opts.robustness),
         "versions": dict(_versions()),
         "provenance": {
             "git_commit": _git_commit(), "host": platform.node(),
             "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),
             "wall_seconds": round(time.time() - start, 3),
-            "session_seconds": [round(o.seconds, 4) for o in outs], "workers": workers,
+            "session_seconds": {str(o.session): round(o.seconds, 4) for o in outs}, "workers": workers,
         },
     }

@@ -1,8 +1,21 @@
-"""The results store: one folder per set-up under results_dir, named by a hash of what determines it.
+"""The results store: one folder per set-up under results_dir, named by a hash of what determines it, and in it
+one part per session.
 
-A set-up is written into a hidden temporary folder and renamed into place when complete: a folder
-without the ``.`` prefix is complete, whatever moment a process was killed at. Computing a set-up holds
-a lock file, so that two jobs of a multirun with the same identity compute it once.
+```
+<results_dir>/<key>/                 a set-up (its key: store.identity, which has no session count)
+    config.yaml meta.json            what it is (the identity; the label and the versions)
+    tutor.parquet                    the tutor alone (a tutored set-up; it has no session)
+    manifest.json                    the files above: name, size, sha256
+    sessions/00000/ ... 00009/       one part per session: episodes, control and trajectories tables, q.npy
+        manifest.json                its files: name, size, sha256
+```
+
+Session s of a set-up draws the same random stream whatever the session count (``agents.session_rng``), so
+``sessions=20`` after ``sessions=10`` computes sessions 10-19 only and gives the bytes of ``sessions=20`` at once.
+Everything is written into a hidden temporary folder and renamed into place when complete, its manifest written
+before the rename: a folder without the ``.`` prefix is complete, whatever moment a process was killed at. A part is
+served only when its files match its manifest (sizes on every reuse, sha256 when read for a report or with
+``verify=true``). Computing a set-up holds a lock file, so that two jobs with the same identity compute it once.
 """
 
 from __future__ import annotations
@@ -25,7 +38,12 @@ import yaml
 from .agents import Setup
 from .errors import ConfigError
 
-STORE_VERSION = 1
+STORE_VERSION = 2  # 2: one part per session with manifests, no session count in the identity, floats as floats
+SESSIONS = "sessions"  # a set-up's folder of session parts
+MANIFEST = "manifest.json"
+PART_TABLES = ("episodes", "control", "trajectories")
+Q_FILE = "q.npy"
+_DAMAGED = "rerun with force=true to recompute it (or delete the set-up folder)"
 
 
 class StoreError(ConfigError):
@@ -35,27 +53,28 @@ class StoreError(ConfigError):
         super().__init__("results_dir", str(path), problem, message=f"results store: {path}: {problem}")
 
 
-def identity(setup: Setup, sessions: int, seed: int, robustness: dict) -> dict:
+def identity(setup: Setup, seed: int, robustness: dict) -> dict:
     """Everything that changes a set-up's numbers, and nothing else (omega only for pCTQL, the tutor
-    only where it is used)."""
+    only where it is used). Not the session count: session s is the same numbers in every set-up's store."""
     d = {
         "store_version": STORE_VERSION, "agent": setup.agent,
         "reward": setup.reward.identity(setup.plant.gym_reward_weights),
-        "plant": setup.plant.identity(),  # the pendulum's has no name: the paper's set-ups keep their keys
+        "plant": setup.plant.identity(),  # the pendulum's has no name
         "grid": setup.grid.named(),
         "eps_rl": setup.eps_rl, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
         "episodes": setup.episodes, "steps": setup.steps, "eta_fraction": setup.eta_fraction,
-        "n_minus": setup.n_minus, "sessions": sessions, "seed": seed, "robustness": robustness,
+        "n_minus": setup.n_minus, "seed": seed,
+        "robustness": {**robustness, "perturbation": float(robustness["perturbation"])},
     }
     if setup.agent != "ql":
         d["tutor"] = {"k": list(setup.k), "eps_c": setup.eps_c}
-        if setup.tutor != "linear":  # only new components add keys: the paper's set-ups keep their identity
+        if setup.tutor != "linear":  # only the shaped tutors have these
             d["tutor"].update(kind=setup.tutor, switch_angle=setup.switch_angle)
             if setup.tutor == "energy":
                 d["tutor"].update(pump_gain=setup.pump_gain, model=list(setup.believed))
     if setup.learner != "q":
         d["learner"] = setup.learner
-    # the ablation's switches: in the identity only when not the paper's, so the paper's keys stay
+    # the ablation's switches: in the identity only when not the default
     if setup.agent != "ql" and setup.tutor_action != "nearest":
         d["tutor"]["action"] = setup.tutor_action
     if setup.agent == "ctql" and setup.state_threshold != 0.0:
@@ -75,8 +94,9 @@ def key(setup: Setup, ident: dict) -> str:
 
 
 def prepare(results_dir) -> Path:
-    """The store folder, created if needed; a one-line error if it cannot be written."""
+    """The store folder, created if needed; a one-line error if it cannot be written or is not a store's place."""
     path = Path(results_dir)
+    _check_place(path, results_dir)
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / f".probe-{uuid.uuid4().hex}"
@@ -84,15 +104,30 @@ def prepare(results_dir) -> Path:
         probe.unlink()
     except OSError as err:
         raise ConfigError("results_dir", str(results_dir), f"a writable directory ({err.strerror})") from None
-    locks = path / ".locks"
-    if locks.exists() and not locks.is_dir():
-        raise StoreError(locks, "a file where the store keeps its lock folder; move it away (it is not ctrl-exp's)")
+    for name in (".locks", PROVENANCE):
+        if (path / name).exists() and not (path / name).is_dir():
+            raise StoreError(path / name, "a file where the store keeps its own folder; move it away (it is not "
+                                          "ctrl-exp's)")
     _clean_stale(path)
     return path
 
 
+def _check_place(path: Path, written) -> None:
+    """A store is never made inside another store's set-up folder or its hidden folders (.locks, .provenance, a
+    folder being written): the report would take it for damage, a forced rerun would delete it."""
+    absolute = path.resolve()
+    for parent in [absolute, *absolute.parents]:
+        inside_setup = (parent / "config.yaml").is_file() and (parent / "meta.json").is_file() and parent != absolute
+        hidden = parent.name.startswith(".") and (parent.parent / ".locks").is_dir()
+        if inside_setup or hidden or (parent != absolute and parent.name == SESSIONS
+                                      and (parent.parent / "meta.json").is_file()):
+            raise ConfigError("results_dir", str(written), "", message=(
+                f"results_dir={written} is not allowed: expected a folder outside any store's set-up and hidden "
+                f"folders ({parent} is {'a set-up of a store' if inside_setup else 'part of a store'})"))
+
+
 def check_slot(results_dir: Path, k: str, force: bool) -> None:
-    """Refuse to replace what is not a complete set-up of ours: a user's file or folder is never moved."""
+    """Refuse to replace what is not a set-up of ours: a user's file or folder is never moved."""
     final = results_dir / k
     if final.exists() and (not final.is_dir() or not (final / "meta.json").is_file()):
         what = "a file" if not final.is_dir() else "a folder without meta.json (not a complete set-up)"
@@ -124,9 +159,9 @@ def _dead_owner(folder: Path) -> bool:
 
 
 def _clean_stale(path: Path) -> None:
-    """Tidy up after processes killed while writing: drop their unfinished set-ups, and put back a
+    """Tidy up after processes killed while writing: drop their unfinished set-ups and session parts, and put back a
     complete set-up that a forced recomputation had moved aside but not yet replaced."""
-    for tmp in path.glob(".tmp-*"):
+    for tmp in [*path.glob(".tmp-*"), *path.glob(f"*/{SESSIONS}/.tmp-*")]:
         if _dead_owner(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
     for old in path.glob(".old-*"):
@@ -142,7 +177,67 @@ def _clean_stale(path: Path) -> None:
 
 
 def is_complete(results_dir: Path, k: str) -> bool:
+    """Whether the set-up's own files are there (its sessions are parts: ``stored_sessions``)."""
     return (results_dir / k / "meta.json").is_file()
+
+
+# ---- manifests: what a folder of the store holds, checked before it is served ------------------------------------
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder: Path) -> None:
+    """manifest.json: every file of the folder (not its sub-folders) with its size and sha256."""
+    files = {f.name: {"size": f.stat().st_size, "sha256": _sha256(f)}
+             for f in sorted(folder.iterdir()) if f.is_file() and f.name != MANIFEST}
+    (folder / MANIFEST).write_text(json.dumps({"files": files}, indent=1, sort_keys=True))
+
+
+def verify(folder: Path, hashes: bool = False) -> None:
+    """That a folder holds exactly its manifest's files with their sizes (and, with hashes, their sha256); else a
+    StoreError naming the folder, the file and what to do. Never served or skipped silently."""
+    path = folder / MANIFEST
+    try:
+        files = json.loads(path.read_text())["files"]
+        assert isinstance(files, dict) and all(isinstance(v, dict) for v in files.values())
+    except (OSError, ValueError, KeyError, TypeError, AssertionError):
+        raise StoreError(path, f"missing or unreadable, so nothing in {folder.name} can be trusted; "
+                               f"{_DAMAGED}") from None
+    present = {f.name for f in folder.iterdir() if f.is_file() and f.name != MANIFEST}
+    for name in sorted(set(files) | present):
+        f, want = folder / name, files.get(name)
+        if want is None:
+            raise StoreError(f, f"not in its folder's manifest (not written by ctrl-exp); {_DAMAGED}")
+        if not f.is_file():
+            raise StoreError(f, f"missing (its manifest lists it); {_DAMAGED}")
+        size = f.stat().st_size
+        if size != want.get("size"):
+            raise StoreError(f, f"{size} bytes where its manifest says {want.get('size')}; {_DAMAGED}")
+        if hashes and _sha256(f) != want.get("sha256"):
+            raise StoreError(f, f"its sha256 differs from its manifest's (the file was changed); {_DAMAGED}")
+
+
+def part_dir(setup_dir: Path, session: int) -> Path:
+    return Path(setup_dir) / SESSIONS / f"{session:05d}"
+
+
+def stored_sessions(setup_dir: Path) -> list[int]:
+    """The session indices with a part in the set-up folder (not yet verified), sorted."""
+    folder = Path(setup_dir) / SESSIONS
+    if not folder.is_dir():
+        return []
+    return sorted(int(p.name) for p in folder.iterdir() if p.is_dir() and p.name.isdigit())
+
+
+def check_stored(setup_dir: Path, sessions, hashes: bool = False) -> None:
+    """The set-up's own files and the parts of these sessions match their manifests (see verify)."""
+    verify(Path(setup_dir), hashes)
+    for s in sessions:
+        verify(part_dir(setup_dir, s), hashes)
 
 
 @contextlib.contextmanager
@@ -166,29 +261,59 @@ def locked(results_dir: Path, keys: list[str]):
 PROVENANCE = ".provenance"  # <results_dir>/.provenance/<key>.json: when, where and how fast a set-up was computed
 
 
-def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table], q_tables: np.ndarray,
-                meta: dict) -> Path:
-    """Write a complete set-up atomically; an existing one is replaced only after the new one is whole.
+def _write_part(folder: Path, tables: dict[str, pa.Table], q: np.ndarray) -> None:
+    folder.mkdir(parents=True)
+    for name, t in tables.items():
+        pq.write_table(t, folder / f"{name}.parquet", compression="zstd")
+    np.save(folder / Q_FILE, q)
+    write_manifest(folder)
 
-    ``meta["provenance"]`` (what changes from run to run: timings, host, workers, git commit) is not part of
-    the set-up folder, whose bytes are then a function of the configuration and the code: it goes to
-    ``<results_dir>/.provenance/<key>.json`` (hidden, like the store's locks; the DVC pipeline ignores it)."""
+
+def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
+                parts: dict[int, tuple[dict[str, pa.Table], np.ndarray]], meta: dict, replace: bool) -> Path:
+    """Write a set-up's sessions (``parts``: session -> its tables and Q-table), atomically each.
+
+    A set-up not yet stored (or replaced: ``replace``, a forced recomputation) is written whole, its own files
+    (config, meta, ``tables``: the tutor alone) and its parts, into a hidden folder renamed into place; an existing
+    one is replaced only after the new one is whole. Otherwise each part goes into ``sessions/`` by a rename of its
+    own, and the set-up's files stay as they are (the same identity: the same bytes).
+
+    ``meta["provenance"]`` (timings, host, workers, git commit: what changes from run to run) goes to
+    ``<results_dir>/.provenance/<key>.json``, one entry per write, outside the set-up folder, whose bytes are then a
+    function of the configuration and the code (the DVC pipeline hashes them)."""
     meta = dict(meta)
     provenance = meta.pop("provenance", None)
+    final = results_dir / k
+    if provenance is not None:  # before the set-up or its parts appear: what is there has its provenance
+        folder = results_dir / PROVENANCE
+        folder.mkdir(exist_ok=True)
+        old = folder / f"{k}.json"
+        try:
+            writes = [] if replace or not final.exists() else json.loads(old.read_text()).get("writes", [])
+        except (OSError, ValueError, AttributeError):
+            writes = []
+        part = folder / f"{_private_name('tmp', k)}.json"
+        part.write_text(json.dumps({"key": k, "writes": [*writes, {"sessions": sorted(parts), **provenance}]},
+                                   indent=2, sort_keys=True))
+        os.replace(part, old)
+    if final.exists() and not replace:
+        for s, (t, q) in sorted(parts.items()):
+            tmp = final / SESSIONS / _private_name("tmp", k)
+            _write_part(tmp, t, q)
+            target = part_dir(final, s)
+            if target.exists():  # a damaged part that force did not replace cannot be here: check_stored refused it
+                shutil.rmtree(target)
+            os.rename(tmp, target)
+        return final
     tmp = results_dir / _private_name("tmp", k)
     tmp.mkdir()
     (tmp / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=True))
-    for name, table in tables.items():
-        pq.write_table(table, tmp / f"{name}.parquet", compression="zstd")
-    np.save(tmp / "q_tables.npy", q_tables)
+    for name, t in tables.items():
+        pq.write_table(t, tmp / f"{name}.parquet", compression="zstd")
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
-    if provenance is not None:  # before the set-up appears: a complete set-up has its provenance
-        folder = results_dir / PROVENANCE
-        folder.mkdir(exist_ok=True)
-        part = folder / f"{_private_name('tmp', k)}.json"
-        part.write_text(json.dumps({"key": k, **provenance}, indent=2, sort_keys=True))
-        os.replace(part, folder / f"{k}.json")
-    final = results_dir / k
+    write_manifest(tmp)
+    for s, (t, q) in sorted(parts.items()):
+        _write_part(part_dir(tmp, s), t, q)
     if final.exists():
         trash = results_dir / _private_name("old", k)
         os.rename(final, trash)
@@ -244,13 +369,12 @@ def table(columns: dict) -> pa.Table:
 
 
 _NUMPY = {pa.int32(): np.int32, pa.int64(): np.int64, pa.float64(): np.float64}
-_DAMAGED = "delete the set-up folder or rerun with force=true"
 
 
-def read_columns(setup_dir: Path, name: str, columns: dict[str, pa.DataType]) -> dict[str, np.ndarray]:
-    """Columns of a stored table as numpy arrays (see column()), each of the type the store writes and without
-    nulls; anything else is a damaged store, named in one line."""
-    path = Path(setup_dir) / f"{name}.parquet"
+def read_columns(folder: Path, name: str, columns: dict[str, pa.DataType]) -> dict[str, np.ndarray]:
+    """Columns of a stored table (a set-up's or a part's) as numpy arrays (see column()), each of the type the store
+    writes and without nulls; anything else is a damaged store, named in one line."""
+    path = Path(folder) / f"{name}.parquet"
     if not path.is_file():
         raise StoreError(path, ("a folder, not a file" if path.is_dir() else "missing") + f"; {_DAMAGED}")
     try:
@@ -277,27 +401,76 @@ def read_columns(setup_dir: Path, name: str, columns: dict[str, pa.DataType]) ->
     return out
 
 
-def check_episodes(setup_dir: Path, session: np.ndarray, j: np.ndarray, meta: dict) -> None:
-    """That a stored episodes table is as the runner writes it: every session's episodes in order (meta.json's
-    sessions x episodes rows) and finite returns (a NaN is never stored)."""
-    s, e = meta.get("sessions"), meta.get("episodes")
-    path = Path(setup_dir) / "episodes.parquet"
-    if not (isinstance(s, int) and isinstance(e, int) and s > 0 and e > 0 and len(session) == s * e
-            and np.array_equal(session, np.repeat(np.arange(s), e))):
-        raise StoreError(path, f"its rows are not the {s} x {e} (sessions x episodes) of meta.json; {_DAMAGED}")
+def read_session_columns(setup_dir: Path, name: str, columns: dict[str, pa.DataType],
+                         sessions: list[int]) -> dict[str, np.ndarray]:
+    """read_columns of a part table (episodes, control, trajectories) over these sessions, in their order."""
+    reads = [read_columns(part_dir(setup_dir, s), name, columns) for s in sessions]
+    return {c: np.concatenate([r[c] for r in reads]) for c in columns}
+
+
+def check_episodes(setup_dir: Path, session: np.ndarray, j: np.ndarray, sessions: list[int], episodes) -> None:
+    """That stored episodes are as the runner writes them: each session's episodes in order (``episodes`` rows a
+    part, meta.json's) and finite returns (a NaN is never stored)."""
+    e = episodes
+    path = Path(setup_dir) / SESSIONS
+    if not (isinstance(e, int) and e > 0 and len(session) == len(sessions) * e
+            and np.array_equal(session, np.repeat(np.asarray(sessions, dtype=session.dtype), e))):
+        raise StoreError(path, f"the episodes of sessions {_ranges(sessions)} are not {e} rows each, in order (meta."
+                               f"json's episodes); {_DAMAGED}")
     if not np.isfinite(j).all():
         raise StoreError(path, f"J holds NaN or inf; {_DAMAGED}")
 
 
-def read_table(setup_dir: Path, name: str, columns=None) -> pa.Table:
-    path = Path(setup_dir) / f"{name}.parquet"
+def _ranges(sessions: list[int]) -> str:
+    """0-9, 12 (a list of indices, for a message)."""
+    out, run = [], []
+    for s in sessions:
+        if run and s != run[-1] + 1:
+            out.append(run)
+            run = []
+        run.append(s)
+    out += [run] if run else []
+    return ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 1 else str(r[0]) for r in out) or "none"
+
+
+def read_table(folder: Path, name: str, columns=None) -> pa.Table:
+    path = Path(folder) / f"{name}.parquet"
     if not path.is_file():
-        raise StoreError(path, "missing; delete the set-up folder or rerun with force=true")
+        raise StoreError(path, f"missing; {_DAMAGED}")
     try:
         return pq.read_table(path, columns=columns)
     except (pa.ArrowException, OSError) as err:
-        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); "
-                               "delete the set-up folder or rerun with force=true") from None
+        raise StoreError(path, f"not a readable Parquet file ({str(err).splitlines()[0]}); {_DAMAGED}") from None
+
+
+def read_sessions(setup_dir: Path, name: str, sessions: list[int], columns=None) -> pa.Table:
+    """A part table over these sessions, in their order (one table, as the runner's rows would be)."""
+    parts = [read_table(part_dir(setup_dir, s), name, columns) for s in sessions]
+    schemas = [t.schema for t in parts]
+    usual = max(schemas, key=lambda x: (schemas.count(x), len(x.names)))  # the other sessions' columns
+    for s, t in zip(sessions, parts):
+        path = part_dir(setup_dir, s) / f"{name}.parquet"
+        if t.num_rows == 0:
+            raise StoreError(path, f"has no rows; {_DAMAGED}")
+        lacking = [c for c in usual.names if c not in t.schema.names]
+        if lacking:
+            raise StoreError(path, f"lacks the columns {lacking}; {_DAMAGED}")
+        if not t.schema.equals(usual):
+            raise StoreError(path, f"its columns are {t.schema.types}, where the other sessions' are "
+                                   f"{usual.types}; {_DAMAGED}")
+    return pa.concat_tables(parts)
+
+
+def read_q(setup_dir: Path, sessions: list[int]) -> np.ndarray:
+    """The final Q-tables of these sessions, stacked (session x grid x action)."""
+    out = []
+    for s in sessions:
+        path = part_dir(setup_dir, s) / Q_FILE
+        try:
+            out.append(np.load(path, allow_pickle=False))
+        except (OSError, ValueError) as err:
+            raise StoreError(path, f"not a readable .npy file ({err}); {_DAMAGED}") from None
+    return np.stack(out)
 
 
 def read_meta(setup_dir: Path, required=("label",)) -> dict:
@@ -308,8 +481,26 @@ def read_meta(setup_dir: Path, required=("label",)) -> dict:
         raise StoreError(path, f"unreadable metadata ({err})") from None
     missing = [k for k in required if not isinstance(meta, dict) or k not in meta]
     if missing:
-        raise StoreError(path, f"lacks the keys {missing}; delete the set-up folder or rerun it with force=true")
+        raise StoreError(path, f"lacks the keys {missing}; {_DAMAGED}")
     return meta
+
+
+def setup_sessions(setup_dir: Path, wanted: int | None = None, hashes: bool = True) -> list[int]:
+    """The sessions a reader uses: the first ``wanted`` (None: every stored one), which must be 0 ... n-1 without a
+    gap; the set-up's files and those parts verified against their manifests. A StoreError otherwise, in one line
+    saying what to run."""
+    d = Path(setup_dir)
+    stored = stored_sessions(d)
+    n = len(stored) if wanted is None else wanted
+    if not stored:
+        raise StoreError(d, "holds no session (an older store, or its parts were deleted); rerun its command to "
+                            "compute them, or delete the set-up folder")
+    if stored[:n] != list(range(n)):
+        have = _ranges(stored)
+        raise StoreError(d, f"has the sessions {have}, not 0-{n - 1}; run its command with sessions={n} to compute "
+                            "the missing ones")
+    check_stored(d, range(n), hashes)
+    return list(range(n))
 
 
 def list_setups(results_dir) -> list[Path]:

@@ -15,14 +15,23 @@ def cli(args, cwd, module="ctrl_exp", timeout=240, **kw):
 
 
 def store_digest(results_dir) -> dict:
-    """Every file's hash, per set-up folder, meta.json included: what changes from run to run (timings, host,
-    workers, git commit) is in the store's hidden .provenance/ folder, left out like the other hidden entries."""
+    """Every file's hash by its path in its set-up folder (session parts included), meta.json included: what changes
+    from run to run (timings, host, workers, git commit) is in the store's hidden .provenance/ folder, left out like
+    the other hidden entries."""
     out = {}
     for d in sorted(Path(results_dir).iterdir()):
         if d.name.startswith("."):
             continue
-        out[d.name] = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(d.iterdir())}
+        out[d.name] = {str(f.relative_to(d)): hashlib.sha256(f.read_bytes()).hexdigest()
+                       for f in sorted(d.rglob("*")) if f.is_file()} if d.is_dir() else "a file"
     return out
+
+
+def part_table(setup_dir, name: str):
+    """A part table of every stored session of a set-up, as one pandas frame (the rows the runner writes)."""
+    from ctrl_exp import store
+
+    return store.read_sessions(setup_dir, name, store.stored_sessions(setup_dir)).to_pandas()
 
 
 def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
@@ -36,7 +45,7 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
     from ctrl_exp import store
     from ctrl_exp.agents import Reward, Setup
     from ctrl_exp.config import Options
-    from ctrl_exp.runner import meta_for, tables
+    from ctrl_exp.runner import meta_for, part_tables, tutor_table
     from ctrl_exp.session import SessionOutput
 
     results_dir = store.prepare(results_dir)
@@ -53,9 +62,11 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
                                       np.zeros(setup.grid.shape),
                                       (np.array([10 + s]), np.array([0.01 * (s + 1)]), np.array([True])),
                                       traj, 0.0))
-        k = store.key(setup, store.identity(setup, s_count, 0, opts.robustness))
-        store.write_setup(results_dir, k, {"agent": agent}, tables(setup, outs, np.empty((0, 4))),
-                          np.stack([o.q for o in outs]), meta_for(setup, k, opts, outs, _time.time(), 1))
+        k = store.key(setup, store.identity(setup, 0, opts.robustness))
+        design = np.empty((0, 4))
+        store.write_setup(results_dir, k, {"agent": agent}, tutor_table(setup, design),
+                          {o.session: (part_tables(setup, o, design), o.q) for o in outs},
+                          meta_for(setup, k, opts, outs, _time.time(), 1), replace=False)
     return results_dir
 
 

@@ -181,9 +181,9 @@ def test_runner_store_and_report_speak_the_cartpoles_state(tmp_path):
     (d,) = _run(["env=cartpole", "agent=pctql", "omega=0.05", "reward=gym", "sessions=2", "episodes=40", "steps=100",
                  "metrics.n_minus=50",
                  "robustness.setups=5", f"results_dir={tmp_path}/s", "progress=false"])
-    traj = pq.read_table(d / "trajectories.parquet")
+    traj = pq.read_table(d / "sessions" / "00000" / "trajectories.parquet")
     assert traj.schema.names == ["session", "k", "x", "x_dot", "theta", "theta_dot", "u"]
-    control = pq.read_table(d / "control.parquet")
+    control = pq.read_table(d / "sessions" / "00001" / "control.parquet")
     assert control.schema.names[2:8] == ["masspole", "length", "x0", "x_dot0", "theta0", "theta_dot0"]
     assert pq.read_table(d / "tutor.parquet").num_rows == 6
     page = build(tmp_path / "s", tmp_path / "r").read_text()

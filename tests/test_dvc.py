@@ -99,8 +99,10 @@ def test_two_runs_give_byte_identical_setup_folders_provenance_apart(tmp_path):
     meta = json.loads((tmp_path / "j1" / key / "meta.json").read_text())
     assert not {"git_commit", "host", "started_utc", "wall_seconds", "session_seconds", "workers"} & set(meta)
     assert meta["versions"]["numpy"] and meta["label"] == "CTQL"
-    prov = [json.loads((tmp_path / j / ".provenance" / f"{key}.json").read_text()) for j in ("j1", "j2")]
-    assert [p["workers"] for p in prov] == [1, 2] and all(p["key"] == key for p in prov)
+    files = [json.loads((tmp_path / j / ".provenance" / f"{key}.json").read_text()) for j in ("j1", "j2")]
+    assert all(f["key"] == key and len(f["writes"]) == 1 for f in files)
+    prov = [f["writes"][0] for f in files]
+    assert [p["workers"] for p in prov] == [1, 2] and all(p["sessions"] == [0, 1] for p in prov)
     assert all({"git_commit", "host", "started_utc", "wall_seconds", "session_seconds"} <= set(p) for p in prov)
     assert len(prov[0]["session_seconds"]) == 2
     ignored = (ROOT / ".dvcignore").read_text().split()
@@ -270,7 +272,7 @@ def test_dvc_repro_small_variant_twice_and_dvc_reads_what_it_built(pipeline_repo
     # DVC honours .dvcignore inside an output: the store's hash covers the set-up folders only
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     (out,) = [o for o in lock["stages"]["sweep@smoke"]["outs"] if o["path"] == "outputs/store/smoke"]
-    assert out["nfiles"] == sum(len(list(d.iterdir())) for d in setups)
+    assert out["nfiles"] == sum(1 for d in setups for f in d.rglob("*") if f.is_file())  # every part's files
     committed = _ok(["git", "ls-files", "reports"], repo).stdout.split()
     # what git holds of reports/: DVC's metrics and plots files of the pipeline's grids, nothing else
     allowed = {f"reports/{item}{s}" for item in ("paper", "paper_euler", "smoke") for s in exports.SUFFIXES}

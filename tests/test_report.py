@@ -12,7 +12,7 @@ import scipy.stats
 
 from ctrl_exp import report, stats
 
-from .helpers import TINY, cli, synthetic_store
+from .helpers import TINY, cli, part_table, synthetic_store
 
 rng = np.random.default_rng(42)
 S, E = 6, 40
@@ -122,7 +122,7 @@ def test_report_from_smoke_store_matches_scipy(tmp_path):
     for d in (tmp_path / "store").iterdir():
         if d.name.startswith("."):
             continue
-        ep = pd.read_parquet(d / "episodes.parquet")
+        ep = part_table(d, "episodes")
         per[d.name] = ep.groupby("session").J.mean().to_numpy()
     base = next(k for k in per if k.startswith("ql-distance"))
     other = next(k for k in per if k.startswith("pctql-distance"))
@@ -220,7 +220,7 @@ def test_baseline_must_share_the_configuration(tmp_path):
 def test_report_on_a_corrupt_store_is_one_line(synthetic, tmp_path):
     store = tmp_path / "store"
     shutil.copytree(synthetic[0], store)
-    victim = next(d for d in store.iterdir() if d.name.startswith("ql-")) / "control.parquet"
+    victim = next(d for d in store.iterdir() if d.name.startswith("ql-")) / "sessions" / "00000" / "control.parquet"
     victim.write_bytes(b"not parquet at all")
     res = cli([f"results_dir={store}", f"report_dir={tmp_path}/r"], cwd=tmp_path, module="ctrl_exp.report")
     assert res.returncode == 2 and "Traceback" not in res.stderr

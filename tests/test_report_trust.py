@@ -80,27 +80,45 @@ def test_skipped_entries_are_listed(mixed, tmp_path, caplog):
 
 def _episodes(d, column, change):
     import pyarrow as pa
-    t = pq.read_table(d / "episodes.parquet")
+    path = d / "sessions" / "00000" / "episodes.parquet"
+    t = pq.read_table(path)
     i = t.schema.get_field_index(column)
-    pq.write_table(t.set_column(i, column, pa.array(change(t.column(column).to_numpy()))), d / "episodes.parquet")
+    pq.write_table(t.set_column(i, column, pa.array(change(t.column(column).to_numpy()))), path)
 
 
-@pytest.mark.parametrize("damage,needle", [
+def _table(d, name, change):
+    path = d / "sessions" / "00000" / f"{name}.parquet"
+    pq.write_table(change(pq.read_table(path)), path)
+
+
+DAMAGES = [
     (lambda d: (d / "meta.json").write_text("{}"), "meta.json: lacks the keys"),
-    (lambda d: pq.write_table(pq.read_table(d / "control.parquet").slice(0, 0), d / "control.parquet"), "has no rows"),
-    (lambda d: pq.write_table(pq.read_table(d / "episodes.parquet").drop(["J"]), d / "episodes.parquet"),
-     "lacks the columns ['J']"),
-    (lambda d: _episodes(d, "session", lambda v: v[::-1].copy()), "its rows are not the 4 x 40"),
-    (lambda d: _episodes(d, "session", lambda v: v.astype(float) / 10), "its session and J columns are float64"),
+    (lambda d: _table(d, "control", lambda t: t.slice(0, 0)), "has no rows"),
+    (lambda d: _table(d, "episodes", lambda t: t.drop(["J"])), "lacks the columns ['J']"),
+    (lambda d: _episodes(d, "session", lambda v: v + 1), "the episodes of sessions 0-3 are not 40 rows each"),
+    (lambda d: _episodes(d, "session", lambda v: v.astype(float) / 10), "its columns are"),
     (lambda d: _episodes(d, "J", lambda v: np.where(np.arange(len(v)) == 3, np.nan, v)), "J holds NaN or inf"),
-])
+]
+
+
+@pytest.mark.parametrize("damage,needle", DAMAGES)
 def test_damaged_set_up_is_one_line_and_nothing_written(mixed, tmp_path, damage, needle):
-    store = tmp_path / "store"
-    shutil.copytree(mixed, store)
-    damage(next(d for d in store.iterdir() if d.name.startswith("ql-")))
-    with pytest.raises(ConfigError, match=f"results store: .*{needle.replace('[', '.').replace(']', '.')}"):
-        report.build(store, tmp_path / "out", name="x")
-    assert not (tmp_path / "out").exists()
+    """Damage is caught by the manifest; a malformed file that its manifest lists (a writer's bug) by the checks of
+    what is read."""
+    from ctrl_exp import store as st
+
+    for manifest_too in (False, True):
+        store = tmp_path / f"store-{manifest_too}"
+        shutil.copytree(mixed, store)
+        d = next(d for d in store.iterdir() if d.name.startswith("ql-"))
+        damage(d)
+        if manifest_too:
+            st.write_manifest(d)
+            st.write_manifest(d / "sessions" / "00000")
+        expected = needle if manifest_too else "manifest"
+        with pytest.raises(ConfigError, match=f"results store: .*{expected.replace('[', '.').replace(']', '.')}"):
+            report.build(store, tmp_path / "out", name="x")
+        assert not (tmp_path / "out").exists()
 
 
 def test_bad_report_arguments(mixed, tmp_path):

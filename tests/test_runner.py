@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from ctrl_exp.agents import Reward, Setup, train
 from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
 
-from .helpers import TINY, cli, store_digest
+from .helpers import TINY, cli, part_table, store_digest
 
 
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml")))
@@ -96,7 +96,7 @@ def test_smoke_multirun_through_cores(smoke_store):
     dirs = sorted(d for d in store.iterdir() if not d.name.startswith("."))
     assert len(dirs) == 5 and res.stdout.count("computed") == 5
     d = next(d for d in dirs if d.name.startswith("pctql-distance"))
-    ep = pq.read_table(d / "episodes.parquet").to_pandas()
+    ep = part_table(d, "episodes")
     assert list(ep.columns) == ["agent", "reward", "omega", "beta", "session", "episode", "J",
                                 "tutor_fraction", "goal", "settling_step"]
     assert len(ep) == 2 * 30 and ep.episode.min() == 1 and ep.episode.max() == 30
@@ -105,21 +105,23 @@ def test_smoke_multirun_through_cores(smoke_store):
     setup = Setup(agent="pctql", omega=0.01, reward=Reward("distance"), episodes=30, steps=50, n_minus=30)
     again = train(setup, seed=0, session=1)
     assert np.array_equal(ep[ep.session == 1].J.to_numpy(), again.j)
-    q = np.load(d / "q_tables.npy")
-    assert q.shape == (2, 38, 37, 25) and np.array_equal(q[1], again.q)
-    ctl = pq.read_table(d / "control.parquet").to_pandas()
+    q = np.load(d / "sessions" / "00001" / "q.npy")
+    assert q.shape == (38, 37, 25) and np.array_equal(q, again.q)
+    ctl = part_table(d, "control")
     assert len(ctl) == 2 * 6 and (ctl.setup == "nominal").sum() == 2
     assert list(ctl.columns) == ["session", "setup", "m", "l", "theta0", "theta_dot0", "k_g", "e_g_over_xmax",
                                  "goal"]
     assert ctl.loc[~ctl.goal, "k_g"].isna().all()
-    tr = pq.read_table(d / "trajectories.parquet").to_pandas()
+    tr = part_table(d, "trajectories")
     assert len(tr) == 2 * 51 and tr.theta.iloc[0] == -np.pi and np.isnan(tr.u.iloc[50])
     meta = json.loads((d / "meta.json").read_text())
     assert meta["versions"]["numba"] and not {"git_commit", "wall_seconds", "host", "started_utc"} & set(meta)
     provenance = json.loads((store / ".provenance" / f"{d.name}.json").read_text())  # run to run: not hashed
-    assert {"git_commit", "host", "started_utc", "wall_seconds", "session_seconds", "workers"} <= set(provenance)
+    (write,) = provenance["writes"]  # one write: sessions 0 and 1
+    assert {"git_commit", "host", "started_utc", "wall_seconds", "session_seconds", "workers"} <= set(write)
+    assert write["sessions"] == [0, 1] and set(write["session_seconds"]) == {"0", "1"}
     ql = next(d for d in dirs if d.name.startswith("ql-distance"))
-    assert pq.read_table(ql / "episodes.parquet").to_pandas().omega.isna().all()
+    assert part_table(ql, "episodes").omega.isna().all()
 
 
 def test_job_logs_have_the_notices_and_stdout_the_results(smoke_store):
@@ -183,8 +185,10 @@ def test_sigkill_midway_then_rerun_equals_uninterrupted(tmp_path):
     visible = [p for p in killed.iterdir() if not p.name.startswith(".")]
     assert 1 <= len(visible) < 5
     for d in visible:  # what looks complete is complete
-        assert {f.name for f in d.iterdir()} == {"config.yaml", "episodes.parquet", "control.parquet",
-                                                 "trajectories.parquet", "q_tables.npy", "meta.json"}
+        assert {f.name for f in d.iterdir()} == {"config.yaml", "meta.json", "manifest.json", "sessions"}
+        for part in (d / "sessions").iterdir():
+            assert {f.name for f in part.iterdir()} == {"episodes.parquet", "control.parquet", "trajectories.parquet",
+                                                        "q.npy", "manifest.json"}
     res = cli([*args, f"results_dir={killed}"], cwd=tmp_path)
     assert res.returncode == 0 and res.stdout.count("computed") == 5 - len(visible)
     assert not list(killed.glob(".tmp-*"))  # the killed run's temporary folder was cleaned up
@@ -240,7 +244,7 @@ def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):
     import shutil
     store = tmp_path / "store"
     shutil.copytree(smoke_store[0], store)
-    victim = next(d for d in store.iterdir() if d.name.startswith("ql-distance")) / "episodes.parquet"
+    victim = next(d for d in store.iterdir() if d.name.startswith("ql-distance")) / "sessions/00000/episodes.parquet"
     victim.write_bytes(b"PAR1 this is not parquet")
     before = store_digest(store)
     res = cli(["experiment=smoke", *TINY, f"results_dir={store}"], cwd=tmp_path)
@@ -345,14 +349,13 @@ def _set(table, name, values):
 
 @pytest.mark.parametrize("damage,needle", [
     (lambda t: t.drop(["goal"]), r"lacks the columns \['goal'\]"),
-    (lambda t: t.slice(0, 0), "its rows are not the 2 x 30"),
-    (lambda t: t.slice(0, 30), "its rows are not the 2 x 30"),
-    (lambda t: t.slice(0, 50), "its rows are not the 2 x 30"),
-    (lambda t: _set(t, "session", t.column("session").to_numpy()[::-1].copy()), "its rows are not the 2 x 30"),
+    (lambda t: t.slice(0, 0), "the episodes of sessions 0-1 are not 30 rows each"),
+    (lambda t: t.slice(0, 20), "the episodes of sessions 0-1 are not 30 rows each"),
+    (lambda t: _set(t, "session", np.ones(30, dtype=np.int32)), "the episodes of sessions 0-1 are not 30 rows each"),
     (lambda t: _set(t, "session", t.column("session").to_numpy().astype(float)), "column session is double"),
     (lambda t: _set(t, "goal", t.column("goal").to_numpy().astype(np.int64)), "column goal is int64"),
-    (lambda t: _set(t, "J", np.where(np.arange(60) == 7, np.nan, t.column("J").to_numpy())), "J holds NaN or inf"),
-    (lambda t: _set(t, "J", np.full(60, np.inf)), "J holds NaN or inf"),
+    (lambda t: _set(t, "J", np.where(np.arange(30) == 7, np.nan, t.column("J").to_numpy())), "J holds NaN or inf"),
+    (lambda t: _set(t, "J", np.full(30, np.inf)), "J holds NaN or inf"),
 ])
 def test_a_damaged_stored_set_up_is_never_summarised(smoke_store, tmp_path, damage, needle):
     """The result line of a stored set-up reads its episodes back: damage there is named, never summed."""
@@ -362,10 +365,12 @@ def test_a_damaged_stored_set_up_is_never_summarised(smoke_store, tmp_path, dama
     src = next(d for d in smoke_store[0].iterdir() if d.name.startswith("ctql-"))  # TINY: 2 x 30
     victim = tmp_path / src.name
     shutil.copytree(src, victim)
-    assert "CTQL" in summary_line(victim)  # whole, it is summarised
-    _rewrite(victim / "episodes.parquet", damage)
-    with pytest.raises(store.StoreError, match=f"results store: .*episodes.parquet: .*{needle}"):
-        summary_line(victim)
+    assert "CTQL" in summary_line(victim, 2)  # whole, it is summarised
+    _rewrite(victim / "sessions" / "00000" / "episodes.parquet", damage)
+    with pytest.raises(store.StoreError, match=f"results store: {victim}.*: .*{needle}"):
+        summary_line(victim, 2)
+    with pytest.raises(store.StoreError, match="sessions/00000/episodes.parquet: .*manifest"):
+        store.check_stored(victim, [0, 1], hashes=True)  # and its manifest says so before anything reads it
 
 
 

@@ -42,8 +42,8 @@ def test_preset_cells_equal_the_single_set_up_commands():
     alone = _configs(["agent=ql", "reward=gym", "agent.eps_rl=0.2", "sessions=3", "episodes=1500",
                       "robustness.setups=100"])[0]
     cell = next(c for c in grid if c["agent"]["name"] == "ql" and c["reward"]["name"] == "gym")
-    assert store.identity(build_setup(cell), 3, 0, cell["robustness"]) == \
-        store.identity(build_setup(alone), 3, 0, alone["robustness"])
+    assert store.identity(build_setup(cell), 0, cell["robustness"]) == \
+        store.identity(build_setup(alone), 0, alone["robustness"])
 
 
 def _refused(args, capsys, config="config"):
@@ -165,7 +165,7 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
             base = _configs([f"agent={agent}", f"tutor={tutor}"])[0]
 
             def ident(c):
-                return store.identity(build_setup(c), 1, 0, c["robustness"])
+                return store.identity(build_setup(c), 0, c["robustness"])
 
             before = ident(base)
             changes = [(f"tutor.{k}", ("tutor", k, v)) for k, v in foreign.items()] + [
@@ -217,7 +217,7 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
                                        "section: set it as hydra.job.name=1"),
     ("report", ["figures.x=1"], "figures.x=1 is not allowed: figures is a single value (null), not a section"),
     ("report", ["nme=x"], "nme=x is not allowed: expected a key of the config: ['curves', 'figures', 'name', "
-                          "'report_dir', 'results_dir', 'select', 'title'] (is it a typo of name?)"),
+                          "'report_dir', 'results_dir', 'select', 'sessions', 'title'] (is it a typo of name?)"),
 ])
 def test_a_key_the_config_lacks_names_the_keys_there_are(config, args, needle, capsys, tmp_path):
     """Hydra's "Could not override 'x'. To append to your config use +x=..." offered a plus that the checks then
@@ -307,7 +307,7 @@ def test_a_zeros_sign_makes_no_set_up_of_its_own():
         (c,) = _configs(extra)
         setup = build_setup(c)
         assert math.copysign(1, setup.omega) == 1 and math.copysign(1, setup.q_init) == 1
-        keys.add(store.key(setup, store.identity(setup, 1, 0, c["robustness"])))
+        keys.add(store.key(setup, store.identity(setup, 0, c["robustness"])))
     assert len(keys) == 1, keys
 
 
@@ -336,13 +336,13 @@ def test_unread_reward_weights_are_the_keys_the_store_identity_ignores():
         for reward in ("distance", "gym"):
             extra = ["tutor=cartpole_lqr", "metrics=cartpole"] if env == "cartpole" else []
             base = _configs([f"env={env}", f"reward={reward}", *extra])[0]
-            before = store.identity(build_setup(base), 1, 0, base["robustness"])
+            before = store.identity(build_setup(base), 0, base["robustness"])
             for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
                 c = copy.deepcopy(base)
                 c["reward"][name] = 0.5
                 used = f"reward.{name}" not in unused_keys(c)
                 try:
-                    changed = store.identity(build_setup(c), 1, 0, c["robustness"]) != before
+                    changed = store.identity(build_setup(c), 0, c["robustness"]) != before
                 except ConfigError:
                     assert not used, (env, reward, name)  # refused where it is not read: never silent
                     checked += 1
@@ -520,6 +520,9 @@ def test_empty_meta_json_is_one_line_in_the_runner(tmp_path):
     args = ["agent=ql", *TINY, f"results_dir={tmp_path}/s"]
     (d,) = _run(args)
     (d / "meta.json").write_text("{}")
+    with pytest.raises(store.StoreError, match="meta.json: 2 bytes where its manifest says"):
+        _run(args)
+    store.write_manifest(d)  # a meta.json its manifest lists (a writer's bug): its keys are checked when read
     with pytest.raises(store.StoreError, match="meta.json: lacks the keys"):
         _run(args)
 

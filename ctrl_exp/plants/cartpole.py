@@ -28,7 +28,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import check, number
+from ..errors import as_declared, check, number
 
 RANGES = {"gravity": (1e-3, 1e3), "masscart": (1e-3, 1e3), "masspole": (1e-4, 1e3), "length": (1e-3, 1e2),
           "force_mag": (1e-3, 1e4), "tau": (1e-4, 1.0), "x_threshold": (1e-2, 1e3),
@@ -76,6 +76,7 @@ class CartPole:
     theta_dot0: float = 0.0
 
     def __post_init__(self):
+        as_declared(self)  # 1 and 1.0 are one value
         for name, (lo, hi) in RANGES.items():
             value = number(f"env.{name}", getattr(self, name))
             check(lo <= value <= hi, f"env.{name}", getattr(self, name), f"a number in [{lo:g}, {hi:g}]")

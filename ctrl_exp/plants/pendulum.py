@@ -21,7 +21,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import check, number
+from ..errors import as_declared, check, number
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
@@ -82,6 +82,7 @@ class Pendulum:
     integrator: str = "semi_implicit"
 
     def __post_init__(self):
+        as_declared(self)  # 1 and 1.0 are one value
         for name, (lo, hi) in RANGES.items():
             value = number(f"env.{name}", getattr(self, name))  # one message for 0 and for 1e-9: the range
             check(lo <= value <= hi, f"env.{name}", getattr(self, name), f"a number in [{lo:g}, {hi:g}]")

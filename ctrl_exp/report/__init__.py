@@ -142,11 +142,12 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
 
 
 def build(results_dir, report_dir, name: str | None = None, select=None, title: str | None = None,
-          curves=None, figures=None) -> Path:
+          curves=None, figures=None, sessions=None) -> Path:
     """curves: glob patterns on set-up folder names for the learning-curve figures (None: every set-up;
     the paper shows QL, CTQL and pCTQL with omega = 0.01 only, for readability). figures: the names of the
     figures to draw (FIGURE_NAMES; None: every one): drawing is most of a build's time, and the page says
-    which were left out."""
+    which were left out. sessions: how many of each set-up's stored sessions to use (None: all; the page says how
+    many it used)."""
     import matplotlib
     matplotlib.use("Agg")  # files only: no display needed, none looked for
     results_dir, report_dir = Path(results_dir), Path(report_dir)
@@ -170,7 +171,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
           f"null (every figure), a name or a list of names among {FIGURE_NAMES}")
     drawn = FIGURE_NAMES if figures is None else [n for n in FIGURE_NAMES if n in figures]
     check_dir(report_dir, name, results_dir)
-    setups, skipped = load(results_dir, select)
+    setups, skipped = load(results_dir, select, sessions)
     for entry, why in skipped:
         logging.getLogger(__name__).warning("skipped %s: %s", results_dir / entry, why)
     per_session = pd.concat([session_metrics(sd) for sd in setups], ignore_index=True)
@@ -242,7 +243,8 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     return page
 
 
-OPTIONS = ("results_dir", "report_dir", "name", "select", "title", "curves", "figures")  # conf/report.yaml's keys
+# conf/report.yaml's keys
+OPTIONS = ("results_dir", "report_dir", "name", "select", "title", "curves", "figures", "sessions")
 
 
 def main():
@@ -270,7 +272,7 @@ def main():
             check(isinstance(c.get("report_dir"), str) and c["report_dir"] != "", "report_dir",
                   c.get("report_dir"), "a folder for the reports")
             page = build(c["results_dir"], c["report_dir"], c.get("name"), c.get("select"), c.get("title"),
-                         c.get("curves"), c.get("figures"))
+                         c.get("curves"), c.get("figures"), c.get("sessions"))
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(2) from None
