@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import hydra
@@ -177,8 +178,18 @@ def _quick_help() -> None:
     ConfigLoaderImpl.get_group_options = get_group_options
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler's or a user's kill): ends the command as Ctrl-C does, nothing half-written."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated
+
+
 def cli() -> None:
     import ctrl_exp.preflight as checked
+
+    signal.signal(signal.SIGTERM, _terminate)
 
     if any(a in ("-h", "--help", "--hydra-help") for a in sys.argv[1:]):
         _quick_help()
@@ -195,10 +206,10 @@ def cli() -> None:
             with interrupts.kept():
                 main()
                 interrupts.check()  # dropped in the last kernel call: the user asked to stop, and is told what stands
-    except KeyboardInterrupt:
-        # complete set-ups are in the store; the one being written is not visible, and a rerun resumes
-        print("interrupted: complete set-ups are stored; rerun the same command to compute the rest",
-              file=sys.stderr)
+    except KeyboardInterrupt as err:
+        # complete set-ups and sessions are in the store; the one being written is not visible, and a rerun resumes
+        why = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted"
+        print(f"{why}: complete set-ups are stored; rerun the same command to compute the rest", file=sys.stderr)
         # exit now with 130: SystemExit(130) here was seen to end as a death by SIGINT (status -2) in about one run
         # of three when the signal had landed in compiled code; the store's locks are released by now
         import logging
@@ -206,7 +217,7 @@ def cli() -> None:
         logging.shutdown()
         sys.stdout.flush()
         sys.stderr.flush()
-        os._exit(130)
+        os._exit(143 if isinstance(err, Terminated) else 130)
 
 
 if __name__ == "__main__":

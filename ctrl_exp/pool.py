@@ -34,7 +34,7 @@ class SessionPool:
         note = "ignore:resource_tracker:UserWarning"
         if note not in os.environ.get("PYTHONWARNINGS", ""):
             os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), note]))
-        self._executor = get_reusable_executor(max_workers=workers)
+        self._executor = get_reusable_executor(max_workers=workers, initializer=watch_parent, initargs=(os.getpid(),))
         self._queued: dict[tuple[str, str], list[Future]] = {}
         if warm_up is not None:
             # a call per worker, first in the queue: the workers start and load what the calls need (the compiled
@@ -67,6 +67,24 @@ class SessionPool:
                 for f in futures:
                     f.cancel()
         self._queued.clear()
+
+
+PARENT_POLL_SECONDS = 0.5
+
+
+def watch_parent(parent: int) -> None:
+    """A worker's first call: end this worker when the process that started it is gone. Whatever ends the command
+    (kill -9 included, which no handler sees), its workers end within PARENT_POLL_SECONDS, never to go on computing
+    sessions nobody will store (loky's workers waited for their next call for many minutes, ~180 MB each)."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="ctrl-exp-parent-watch", daemon=True).start()
 
 
 # a worker's start: Python, loky and the compiled kernel loaded, ~1.2 s of CPU on the reference machine (README,
