@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from . import CONF_DIR
 from .agents import REWARDS, Reward, Setup
-from .errors import ConfigError, check, integer, number
+from .errors import ConfigError, check, integer, number, seed
 from .evaluation import check_perturbation
 from .grid import Grid
 from .plants import PLANTS
@@ -30,8 +30,8 @@ GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 
 # every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
 TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",
-             "results_dir", "force", "verify", "jobs", "progress", "learning", "metrics", "robustness",
-             "discretization",
+             "results_dir", "force", "verify", "memory_fraction", "jobs", "progress", "learning", "metrics",
+             "robustness", "discretization",
              "grid", "cell"}
 SECTIONS = {
     "agent": ({"name", "eps_rl", "state_threshold"}, {"name", "eps_rl"}),
@@ -558,7 +558,7 @@ def options(c: dict) -> Options:
     jobs = c.get("jobs")
     check(jobs is None or jobs == -1 or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1),
           "jobs", jobs, "null, -1 or an integer >= 1")
-    return Options(sessions=integer("sessions", c["sessions"]), seed=integer("seed", c["seed"], 0),
+    return Options(sessions=integer("sessions", c["sessions"]), seed=seed("seed", c["seed"]),
                    robustness_setups=integer("robustness.setups", rob["setups"], 0),
-                   robustness_seed=integer("robustness.seed", rob["seed"], 0), perturbation=perturbation,
+                   robustness_seed=seed("robustness.seed", rob["seed"]), perturbation=perturbation,
                    jobs=jobs)

@@ -91,3 +91,15 @@ def integer(name: str, value, minimum: int = 1) -> int:
     allowed = "an integer > 0" if minimum == 1 else f"an integer >= {minimum}"
     check(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value, allowed)
     return value
+
+
+SEED_BITS = {"seed": 63, "robustness.seed": 32}  # numpy's SeedSequence takes any; pyDOE's RandomState 32 bits
+
+
+def seed(name: str, value) -> int:
+    """A seed: an integer in [0, 2^bits - 1], bounded before any arithmetic (a 400-digit seed is a typo, and the
+    robustness design's library refuses one of 2^32 or more with a traceback)."""
+    top = 2 ** SEED_BITS[name] - 1
+    check(isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= top, name, value,
+          f"an integer in [0, 2^{SEED_BITS[name]} - 1]")
+    return value

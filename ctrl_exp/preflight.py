@@ -28,7 +28,7 @@ from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from . import CONF_DIR, pool
-from .errors import ConfigError, check, integer
+from .errors import ConfigError, check, seed
 
 # flags after which Hydra does not run the app: leave those to Hydra
 _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
@@ -51,7 +51,7 @@ def _bool(name, value):
 
 
 # keys whose values are valid or not on their own: checked per value, not per job of the product
-INDEPENDENT = {"seed": lambda v: integer("seed", v, 0), "robustness.seed": lambda v: integer("robustness.seed", v, 0),
+INDEPENDENT = {"seed": lambda v: seed("seed", v), "robustness.seed": lambda v: seed("robustness.seed", v),
                "force": lambda v: _bool("force", v), "progress": lambda v: _bool("progress", v),
                "verify": lambda v: _bool("verify", v)}
 
@@ -462,6 +462,7 @@ class Validator:
         self.reached: set[str] = set()
         self.unread: dict[str, str] = {}  # key -> why its first set-up does not read it
         self.grid = False
+        self.setups: list[tuple] = []  # (set-up, its config): every distinct one, for the resources' estimate
 
     def __call__(self, cfg, overrides: list[str]) -> None:
         from .config import build_setup, key_of, options, reaches, setup_configs  # the engine, with a job to check
@@ -483,13 +484,30 @@ class Validator:
             if text in self.seen:
                 continue
             self.seen.add(text)
-            build_setup(c)
+            self.setups.append((build_setup(c), c))
         note = check_sizes(configs[0], len(configs))
         if note:
             self.notes.append(note)
         self.results_dirs.add(configs[0]["results_dir"])
 
+    def resources(self) -> None:
+        """The command's memory, estimated before anything is allocated: refused above memory_fraction of the
+        machine's (one line with the estimate), a note above a gigabyte. Every distinct set-up's sessions count as
+        held at once (a cores multirun queues all of them in one pool)."""
+        from .config import options
+        from .resources import check_memory, estimate
+
+        if not self.setups:
+            return
+        total = sum((estimate([s], options(c).sessions, options(c).robustness_setups, workers=0)
+                     for s, c in self.setups), start=estimate([], 0, 0, workers=0))
+        note = check_memory(total.with_workers(min(os.cpu_count() or 1, total.sessions)),
+                            self.setups[0][1].get("memory_fraction", 0.5))
+        if note:
+            self.notes.append(note)
+
     def finish(self) -> None:
+        self.resources()
         # an override that no set-up of the command reads (in a grid or a sweep, one set-up that reads it is enough:
         # it reaches every set-up it applies to)
         for key, why in self.unread.items():
@@ -659,6 +677,14 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         f"list write {o.key_or_group}=[a,b], for a string with a comma quote it: "
                         f"{o.key_or_group}='a,b'"),
                         allowed="one value without -m")
+            from .config import is_group_override
+            for o in parsed:  # Hydra merges a list of a group's options (tutor=[lqr,energy]): a set-up takes one
+                value = None if o.is_sweep_override() else o.value()
+                if isinstance(value, list) and is_group_override(o.input_line) and not o.is_delete():
+                    group = o.key_or_group
+                    raise ConfigError(group, o.input_line.split("=", 1)[1], "", message=(
+                        f"{o.input_line} is not allowed: expected one option of the {group} group (a list merges "
+                        f"several into one set-up); to run each, -m {group}={','.join(map(str, value))}"))
             for o in parsed if not a.multirun else ():  # a single run has no launcher nor sweeper: these did nothing
                 if o.key_or_group.startswith(("hydra.launcher", "hydra/launcher", "hydra.sweeper", "hydra/sweeper")):
                     raise ConfigError(o.key_or_group, o.input_line.split("=", 1)[-1], "", message=(

@@ -167,3 +167,28 @@ def test_a_results_dir_inside_a_store_or_a_file_where_its_folders_go_is_refused(
             else f"results_dir={target} is not allowed: expected a folder outside any store's") in line, line
     assert not target.exists() or where == "provenance_file"
     assert store_digest(results) == before
+
+
+BIG = "1" * 400
+
+
+@pytest.mark.parametrize("args,message", [
+    ([f"learning.gamma={BIG}"], f"learning.gamma={BIG} is not allowed: expected a finite number"),
+    ([f"env.m={BIG}"], f"env.m={BIG} is not allowed: expected a finite number"),
+    ([f"seed={BIG}"], f"seed={BIG} is not allowed: expected an integer in [0, 2^63 - 1]"),
+    (["robustness.seed=4294967296"], "robustness.seed=4294967296 is not allowed: expected an integer in [0, 2^32 - 1]"),
+    (["agent=[ql,ctql]"], "agent=[ql,ctql] is not allowed: expected one option of the agent group (a list merges "
+                          "several into one set-up); to run each, -m agent=ql,ctql"),
+    (["-m", "tutor=[lqr,energy]"], "tutor=[lqr,energy] is not allowed: expected one option of the tutor group"),
+    (["experiment=[smoke,paper]"], "experiment=[smoke,paper] is not allowed: expected one option of the experiment"),
+])
+def test_numbers_python_cannot_hold_and_lists_of_options_are_one_line(args, message, tmp_path, capsys):
+    """Before anything runs or is created: exit 2 and one line naming the parameter, the value and what is
+    allowed (a 400-digit number was an OverflowError traceback; a list of a group's options ran one of them)."""
+    from ctrl_exp.preflight import preflight
+
+    with pytest.raises(SystemExit) as exc:
+        preflight([*args, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/w"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith(f"error: {message}") and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists()
