@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from . import CONF_DIR
+from . import CONF_DIR, spec
 from .agents import REWARDS, Reward, Setup
 from .errors import ConfigError, check, integer, number, seed
 from .evaluation import check_perturbation
@@ -28,23 +28,11 @@ GRID_KEYS = ("agent", "learner", "reward", "tutor", "omega", "set")  # set: furt
 # config groups: overrides that pick a file
 GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 
-# every key a set-up's config may hold; anything else is a typo (e.g. +learning.gama=0.5) and is refused
-TOP_LEVEL = {"agent", "learner", "reward", "env", "tutor", "omega", "sessions", "episodes", "steps", "seed",
-             "results_dir", "force", "verify", "memory_fraction", "jobs", "progress", "learning", "metrics",
-             "robustness", "discretization",
-             "grid", "cell"}
-SECTIONS = {
-    "agent": ({"name", "eps_rl", "state_threshold"}, {"name", "eps_rl"}),
-    "learner": ({"name"}, {"name"}),
-    "learning": ({"gamma", "alpha_scale", "q_init"}, {"gamma", "alpha_scale"}),
-    "metrics": ({"eta_fraction", "n_minus"}, {"eta_fraction", "n_minus"}),
-    "robustness": ({"setups", "seed", "perturbation"}, {"setups", "seed", "perturbation"}),
-    "discretization": ({n for p in PLANTS.values() for n in p.grid_names} | {"actions"}, set()),
-    "tutor": ({"method", "k", "poles", "q", "r", "eps_c", "inner", "switch_angle", "pump_gain", "model",
-               "action"}, {"eps_c"}),
-    "env": ({f.name for p in PLANTS.values() for f in dataclasses.fields(p)} | {"name"}, set()),
-    "reward": ({f.name for f in dataclasses.fields(Reward)}, {"name"}),
-}
+# every key a set-up's config may hold, as declared (spec.py); anything else is a typo (+learning.gama=0.5), refused
+TOP_LEVEL = spec.top_level()
+SECTIONS = {name: (spec.section_keys(name), spec.required(name))
+            for name in ("agent", "learner", "learning", "metrics", "robustness", "discretization", "tutor", "env",
+                         "reward")}
 
 
 @dataclass(frozen=True)
@@ -79,7 +67,7 @@ def check_keys(c: dict) -> None:
     extra = sorted(set(c) - TOP_LEVEL)
     check(not extra, extra[0] if extra else "", c.get(extra[0]) if extra else None,
           f"a known key: {sorted(TOP_LEVEL)} (is it a typo?)")
-    for name in ("omega", "sessions", "episodes", "steps", "seed"):  # deleted with ~key: one line, not a KeyError
+    for name in sorted(spec.required()):  # deleted with ~key: one line, not a KeyError
         check(name in c, name, None, "a value (the key is required)")
     for name in SECTIONS:
         if name == "discretization" and c.get(name) is None:

@@ -34,7 +34,8 @@ def test_a_note_above_a_gigabyte_and_a_refusal_above_the_fraction():
     small = resources.Estimate(1e6, 1e6, 0.0, 0.0, 2e6, 1)
     assert resources.check_memory(small, 0.5) is None
     big = resources.Estimate(2e9, 1e8, 0.0, 0.0, 2.1e9, 10_000)
-    assert resources.check_memory(big, 0.5).startswith("note: about 2.0 GiB of memory for 10000 session(s) (Q-tables 1.9 GiB")
+    note = resources.check_memory(big, 0.5)
+    assert note.startswith("note: about 2.0 GiB of memory for 10000 session(s) (Q-tables 1.9 GiB"), note
     with pytest.raises(resources.ConfigError, match="above memory_fraction=1e-06 of this machine's"):
         resources.check_memory(big, 1e-6)
     for bad in (0, 1.5, -1, "half"):

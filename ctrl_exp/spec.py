@@ -1,0 +1,288 @@
+"""Every setting of a set-up, declared once: its type, allowed values, unit, one line of doc, and whether it changes
+the numbers (its store-identity decision).
+
+A setting's default lives where the engine takes it from: the plants' and the reward's dataclass fields
+(``plants/``, ``agents.Reward``), the config groups' YAML files for the rest (``conf/``); the configuration reference
+(docs/configuration.md, ``python -m ctrl_exp.spec``) shows them composed as a run gets them. From these declarations
+derive the keys a config section may hold (``config.SECTIONS``), the reference, and the tests that hold the engine to
+them: every declared range is refused just outside and accepted inside, every field of the engine's dataclasses has
+a declaration, and every setting that changes the numbers changes the store identity where it is read, and no
+other does (tests/test_spec.py).
+
+Identity decisions:
+- ``key``: in the set-up's store identity as itself, where the set-up reads it;
+- ``via <entry>``: in the identity through what it determines (the tutor's poles through the gain K they give);
+- ``run``: how a command runs (folders, workers, checks): never in the identity, never changes a number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from .codes import AGENTS, LEARNERS, REWARDS
+
+KEY, RUN = "key", "run"
+
+
+@dataclass(frozen=True)
+class Setting:
+    key: str  # the dotted config key
+    type: str  # int, float, bool, str, list, matrix, mapping, path
+    doc: str
+    unit: str = ""
+    lo: float | None = None  # the allowed range [lo, hi], open where lo_open / hi_open
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple = ()
+    nullable: bool = False
+    identity: str = KEY  # key, via <entry>, run
+    read_by: str = ""  # which set-ups read it ("" = every one)
+    where: tuple = ()  # the group choices of a set-up that reads it (its default is theirs)
+    required: bool = False  # every config has it (deleting it with ~key is refused)
+
+    @property
+    def allowed(self) -> str:
+        """What the reference says is allowed."""
+        if self.choices:
+            text = "one of " + ", ".join(f"`{c}`" for c in self.choices)
+        elif self.lo is not None or self.hi is not None:
+            lo = "-inf" if self.lo is None else _number(self.lo)
+            hi = "inf" if self.hi is None else _number(self.hi)
+            left = "(" if self.lo_open or self.lo is None else "["
+            right = ")" if self.hi_open or self.hi is None else "]"
+            text = f"{left}{lo}, {hi}{right}"
+        else:
+            text = {"bool": "true, false", "path": "a folder", "list": "a list of numbers",
+                    "matrix": "a list of lists of numbers", "mapping": "a mapping"}.get(self.type, "any " + self.type)
+        return text + (" or null" if self.nullable else "")
+
+    @property
+    def changes_numbers(self) -> bool:
+        return self.identity != RUN
+
+    @property
+    def section(self) -> str:
+        return self.key.split(".", 1)[0] if "." in self.key else ""
+
+    @property
+    def name(self) -> str:
+        return self.key.rsplit(".", 1)[-1]
+
+
+def _number(x: float) -> str:
+    if x == math.pi:
+        return "pi"
+    if float(x).is_integer() and abs(x) >= 2**31:
+        return f"2^{round(math.log2(x + 1))} - 1"
+    return f"{int(x):,}" if float(x).is_integer() else f"{x:g}"
+
+
+def _s(key, type_, doc, **kw) -> Setting:
+    return Setting(key, type_, doc, **kw)
+
+
+def _plant_settings() -> list[Setting]:
+    """Each plant's fields, from its dataclass and its range table (plants/)."""
+    from .plants import PLANTS, cartpole, pendulum
+
+    ranges = {"pendulum": pendulum.RANGES, "cartpole": cartpole.RANGES}
+    docs = {
+        "m": ("mass", "kg"), "l": ("rod length", "m"), "g": ("gravity", "m/s^2"), "dt": ("sampling time T", "s"),
+        "max_speed": ("velocity bound: theta_dot is clipped to it", "rad/s"),
+        "max_torque": ("torque bound: u is clipped to it", "N m"),
+        "theta0": ("initial angle of every learning episode (0 = upright)", "rad"),
+        "theta_dot0": ("initial angular velocity of every learning episode", "rad/s"),
+        "integrator": ("semi_implicit (Gym's: the angle steps with the new velocity) or euler (the paper's wording)",
+                       ""),
+        "gravity": ("gravity", "m/s^2"), "masscart": ("cart mass", "kg"), "masspole": ("pole mass", "kg"),
+        "length": ("half the pole's length", "m"), "force_mag": ("|u| <= force_mag", "N"),
+        "tau": ("sampling time", "s"), "x_threshold": ("an episode ends at |x| > this", "m"),
+        "theta_threshold": ("an episode ends at |theta| > this (12 degrees)", "rad"),
+        "x_dot_scale": ("distances scale x_dot by this", "m/s"),
+        "theta_dot_scale": ("distances scale theta_dot by this", "rad/s"),
+        "x0": ("initial cart position of every learning episode", "m"),
+        "x_dot0": ("initial cart velocity", "m/s"),
+    }
+    out = []
+    for name, cls in PLANTS.items():
+        for f in dataclasses.fields(cls):
+            doc, unit = docs[f.name]
+            lo, hi = ranges[name].get(f.name, (None, None))
+            kw = {"choices": tuple(pendulum.INTEGRATORS)} if f.name == "integrator" else {"lo": lo, "hi": hi}
+            out.append(Setting(f"env.{f.name}", "str" if f.name == "integrator" else "float", doc, unit=unit,
+                               read_by=f"the {name}", where=(f"env={name}",), **kw))
+    return out
+
+
+def settings() -> list[Setting]:
+    """Every declared setting, in the reference's order."""
+    pctql, ctql, tutored = "pCTQL", "CTQL", "CTQL and pCTQL"
+    return [
+        _s("agent.name", "str", "the tutoring scheme: never the tutor (ql), where max_u Q(x, u) <= the threshold "
+           "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True),
+        _s("agent.eps_rl", "float", "the RL policy's exploration: a random action with this probability", lo=0,
+           hi=1, hi_open=True, required=True),
+        _s("agent.state_threshold", "float", "CTQL's state rule: the RL policy where max_u Q(x, u) > this (the "
+           "paper: 0)", read_by=ctql, where=("agent=ctql",)),
+        _s("omega", "float", "pCTQL's probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]", lo=0,
+           hi=1, read_by=pctql, required=True),
+        _s("learner.name", "str", "the update: q (max_u Q), sarsa (the action taken), expected_sarsa (E under the "
+           "epsilon-greedy policy)", choices=tuple(LEARNERS), required=True),
+        _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True),
+        _s("learning.alpha_scale", "float", "the learning rate alpha_e = (1 + e / alpha_scale)^(-1/2)", lo=0,
+           lo_open=True, required=True),
+        _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)"),
+        _s("reward.name", "str", "distance (r^a: the decrease of theta^2 + w theta_dot^2, a prize near the top) or "
+           "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True),
+        _s("reward.velocity_weight", "float", "w: the velocity's weight in the distance or cost",
+           read_by="both rewards of the pendulum, the distance reward of the cart-pole"),
+        _s("reward.torque_weight", "float", "the torque's weight in Gym's cost", read_by="the pendulum's gym reward",
+           where=("reward=gym",)),
+        _s("reward.prize", "float", "the distance reward's prize within prize_radius of the top",
+           read_by="the distance reward"),
+        _s("reward.prize_radius", "float", "||x|| below which the prize is paid", read_by="the distance reward"),
+        _s("tutor.method", "str", "how the tutor acts: -K x with K given (gain), placed (poles) or LQR (lqr); energy "
+           "pumping far from the top (energy); -K x near the top only (near_top)",
+           choices=("gain", "poles", "lqr", "energy", "near_top"), identity="via tutor.k and tutor.kind",
+           read_by=tutored),
+        _s("tutor.k", "list", "the gain K of v(x) = -K x, one entry per state variable", read_by=tutored + " (gain)"),
+        _s("tutor.poles", "list", "closed-loop poles of the linearised plant (pole placement)",
+           identity="via tutor.k", read_by=tutored + " (poles)", where=("tutor=poles",)),
+        _s("tutor.q", "matrix", "LQR state weight Q (positive semi-definite)", identity="via tutor.k",
+           read_by=tutored + " (lqr)", where=("tutor=lqr",)),
+        _s("tutor.r", "float", "LQR input weight r", lo=0, lo_open=True, identity="via tutor.k",
+           read_by=tutored + " (lqr)", where=("tutor=lqr",)),
+        _s("tutor.eps_c", "float", "the tutor's exploration: a random action with this probability", lo=0, hi=1,
+           hi_open=True, read_by=tutored, required=True),
+        _s("tutor.inner", "str", "how the energy and near_top tutors' K near the top is obtained",
+           choices=("gain", "poles", "lqr"), identity="via tutor.k", read_by="the energy and near_top tutors",
+           where=("tutor=energy",)),
+        _s("tutor.switch_angle", "float", "|theta| within which -K x acts", unit="rad", lo=0, hi=math.pi,
+           lo_open=True, read_by="the energy and near_top tutors", where=("tutor=energy",)),
+        _s("tutor.pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
+           lo=0, lo_open=True, nullable=True, read_by="the energy tutor", where=("tutor=energy",)),
+        _s("tutor.model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
+           nullable=True, read_by="the energy tutor", where=("tutor=energy",)),
+        _s("tutor.action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
+           "its nearest index credited", choices=("nearest", "continuous"), read_by=tutored),
+        _s("metrics.eta_fraction", "float", "the goal set ||x|| <= eta, eta = eta_fraction x_max", lo=0,
+           lo_open=True, required=True),
+        _s("metrics.n_minus", "int", "the goal is reached when the state stays within eta from some k <= n_minus on",
+           lo=0, hi=None, required=True),
+        _s("robustness.setups", "int", "Latin-hypercube starts and constants for the control evaluation (0: none)",
+           lo=0, required=True),
+        _s("robustness.seed", "int", "the design's seed", lo=0, hi=2**32 - 1, required=True),
+        _s("robustness.perturbation", "float", "m and l (the cart-pole's masspole and length) within +- this "
+           "fraction of nominal", lo=0, hi=1, hi_open=True, required=True),
+        _s("discretization.<state>", "list", "the grid of a state variable (null: the plant's default); increasing",
+           nullable=True, identity="via grid"),
+        _s("discretization.actions", "list", "the actions (null: the plant's default), within the plant's bound",
+           nullable=True, identity="via grid"),
+        _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True),
+        _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True),
+        _s("seed", "int", "base seed: session s draws from SeedSequence([seed, s]) in every set-up", lo=0,
+           hi=2**63 - 1, required=True),
+        _s("sessions", "int", "S: sessions per set-up, stored one by one (sessions=20 after 10 computes 10-19)",
+           lo=1, hi=10_000, identity=RUN, required=True),
+        _s("results_dir", "path", "the results store", identity=RUN),
+        _s("force", "bool", "recompute the set-ups' sessions asked for (stored parts beyond them are dropped)",
+           identity=RUN),
+        _s("verify", "bool", "check every stored part's sha256 against its manifest before reusing it (sizes: "
+           "always)", identity=RUN),
+        _s("memory_fraction", "float", "refuse a command whose estimated memory exceeds this fraction of the "
+           "machine's", lo=0, hi=1, lo_open=True, identity=RUN),
+        _s("jobs", "int", "workers for the sessions of one job: null = as the work pays for, -1 = every core",
+           nullable=True, identity=RUN),
+        _s("progress", "bool", "progress bars (on a terminal)", identity=RUN),
+        _s("grid", "list", "a preset's set-ups ({agent, learner, reward, tutor, omega, set}): each a set-up of its "
+           "own", nullable=True, identity=RUN),
+        _s("cell", "int", "run only grid[cell] (presets sweep it)", nullable=True, identity=RUN),
+        *_plant_settings(),
+    ]
+
+
+def by_key() -> dict[str, Setting]:
+    return {s.key: s for s in settings()}
+
+
+def top_level() -> set[str]:
+    """The keys a set-up's config may hold at its top: the top-level settings and the sections."""
+    return {s.key for s in settings() if not s.section} | {s.section for s in settings() if s.section}
+
+
+def required(section: str = "") -> set[str]:
+    """The keys of a section (or of the top level) every config must have."""
+    return {s.name if section else s.key for s in settings() if s.section == section and s.required}
+
+
+def section_keys(section: str) -> set[str]:
+    """The keys a config section may hold, as declared (config.SECTIONS)."""
+    from .plants import PLANTS
+
+    keys = {s.name for s in settings() if s.section == section}
+    if section == "discretization":
+        keys = (keys - {"<state>"}) | {n for p in PLANTS.values() for n in p.grid_names}
+    if section == "env":
+        keys |= {"name"}
+    return keys
+
+
+def reference() -> str:
+    """docs/configuration.md: every setting with its default as a run composes it (the paper's pendulum, and the
+    cart-pole's for its keys), type, allowed values, unit, what reads it and its identity decision."""
+    import json
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from . import CONF_DIR
+
+    composed = {}
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for s in settings():
+            if s.where not in composed:
+                cfg = compose("config", list(s.where))
+                composed[s.where] = OmegaConf.to_container(cfg, resolve=False)
+
+    def default(s: Setting):
+        node = composed[s.where]
+        for part in s.key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return "(the plant's)"
+            node = node[part]
+        return json.dumps(node) if not isinstance(node, str) else node
+
+    lines = [
+        "# Configuration reference",
+        "",
+        "Generated from `ctrl_exp/spec.py` by `python -m ctrl_exp.spec > docs/configuration.md` (a test fails when",
+        "it is stale). Defaults are those a run composes (`conf/config.yaml` with its default groups: the paper's",
+        "pCTQL set-up on the pendulum; the cart-pole's with `env=cartpole`). Every key is a command-line override",
+        "(`key=value`); a config group (`agent=`, `learner=`, `reward=`, `tutor=`, `env=`, `metrics=`,",
+        "`experiment=`) takes exactly one option.",
+        "",
+        "**Identity**: `key` = part of the set-up's store identity where the set-up reads it (another value is",
+        "another set-up); `via x` = in the identity through what it determines; `run` = how the command runs,",
+        "never in the identity. Numbers are one value however written (`1`, `1.0`, `1e0`; `-0.0` is `0.0`).",
+        "",
+    ]
+    sections = {"top level": []}
+    for s in settings():
+        sections.setdefault(s.section or "top level", []).append(s)
+    for section, group in sections.items():
+        lines += [f"## {section}", "", "| key | default | type | allowed | unit | read by | identity | what |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for s in group:
+            read = s.read_by or "every set-up"
+            read += f" (default with {' '.join(s.where)})" if s.where else ""
+            lines.append(f"| `{s.key}` | `{default(s)}` | {s.type} | {s.allowed} | {s.unit} | {read} | "
+                         f"{s.identity} | {s.doc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(reference())

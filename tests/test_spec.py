@@ -1,0 +1,161 @@
+"""The declared settings (ctrl_exp/spec.py) hold the engine to them: every key of a config is declared, every
+declared range is the engine's, and every setting's identity decision is what the store does."""
+
+import dataclasses
+import math
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from ctrl_exp import spec, store
+from ctrl_exp.agents import Reward
+from ctrl_exp.config import CONF_DIR, SECTIONS, build_setup, options
+from ctrl_exp.errors import ConfigError
+from ctrl_exp.preflight import check_sizes
+
+from .helpers import ROOT
+
+SETTINGS = spec.settings()
+
+
+def _config(*overrides) -> dict:
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        c = OmegaConf.to_container(compose(config_name="config", overrides=list(overrides)), resolve=True)
+    c.pop("hydra", None)
+    return c
+
+
+def _identity(c: dict) -> dict:
+    o = options(c)
+    check_sizes(c, 1)
+    return store.identity(build_setup(c), o.seed, o.robustness)
+
+
+def _leaves(d: dict, prefix="") -> set[str]:
+    out = set()
+    for k, v in d.items():
+        if isinstance(v, dict) and k not in ("model",):
+            out |= _leaves(v, f"{prefix}{k}.")
+        else:
+            out.add(f"{prefix}{k}")
+    return out
+
+
+def test_the_configuration_reference_is_generated_from_the_spec():
+    assert (ROOT / "docs" / "configuration.md").read_text() == spec.reference() + "\n", \
+        "stale: python -m ctrl_exp.spec > docs/configuration.md"
+
+
+def test_every_key_of_every_config_option_is_declared():
+    """A key added to a YAML file, or a field to a plant or the reward, without a declaration fails here: it would
+    have no identity decision."""
+    declared = {s.key for s in SETTINGS} | {"env.name"}
+    options_ = [f"{g}={p.stem}" for g in ("agent", "learner", "reward", "tutor", "env", "metrics")
+                for p in sorted((CONF_DIR / g).glob("*.yaml"))]
+    for o in ["", *options_]:
+        c = _config(*([o] if o else []))
+        keys = {k for k in _leaves(c) if not k.startswith("discretization.")}
+        assert keys <= declared, (o, sorted(keys - declared))
+    assert {f"reward.{f.name}" for f in dataclasses.fields(Reward)} <= declared
+    for section, (allowed, _) in SECTIONS.items():  # what a config section may hold is what is declared
+        assert allowed == spec.section_keys(section), section
+
+
+def test_every_setting_has_an_identity_decision():
+    for s in SETTINGS:
+        assert s.identity in (spec.KEY, spec.RUN) or s.identity.startswith("via "), s.key
+        assert s.doc and s.type, s.key
+
+
+# another valid value of each setting that a test can set alone (the others by their kind)
+OTHER = {"tutor.k": "[6.0,2.0]", "tutor.poles": "[0.97,0.7]", "tutor.q": "[[2.0,0.0],[0.0,1.0]]",
+         "tutor.model": "{l: 1.2}", "tutor.method": "energy", "tutor.inner": ("poles", "+tutor.poles=[0.975,0.75]"),
+         "discretization.actions": "[-2.0,0.0,2.0]", "agent.name": "ctql", "reward.name": "gym",
+         "learner.name": "sarsa", "tutor.action": "continuous", "env.integrator": "euler",
+         "tutor.pump_gain": "2.0", "results_dir": "elsewhere", "jobs": "1", "omega": "0.02", "steps": "500",
+         "metrics.n_minus": "301", "robustness.setups": "7", "seed": "1",
+         "robustness.seed": "3", "episodes": "7", "sessions": "3", "cell": None, "grid": None,
+         "discretization.<state>": None}
+
+
+def _other(s: spec.Setting, default):
+    if s.key in OTHER:
+        return OTHER[s.key]
+    if s.type == "bool":
+        return str(not default).lower()
+    if s.type in ("float", "int"):
+        value = float(default) * 0.9 if default else 0.5
+        if s.hi is not None and value >= s.hi:
+            value = (s.lo + s.hi) / 2 if s.lo is not None else s.hi / 2
+        return str(int(value) if s.type == "int" else value)
+    raise AssertionError(f"no other value for {s.key}")
+
+
+@pytest.mark.parametrize("s", SETTINGS, ids=lambda s: f"{s.key}@{','.join(s.where)}")
+def test_an_identity_decision_is_what_the_store_does(s):
+    """A setting that changes the numbers changes the identity of a set-up that reads it; a run setting never."""
+    where = list(s.where) + (["agent=ctql"] if s.read_by == "CTQL" else [])
+    c = _config(*where)
+    node = c
+    for part in s.key.split(".")[:-1]:
+        node = node.get(part, {})
+    default = node.get(s.name) if isinstance(node, dict) else None
+    other = _other(s, default)
+    if other is None:
+        pytest.skip(f"{s.key}: a preset's structure or a plant's grid name (tested by the presets and the grids)")
+    prefix = "++" if s.key in ("tutor.model",) else ""
+    other, *more = (other,) if isinstance(other, str) else other
+    changed = _config(*where, f"{prefix}{s.key}={other}", *more)
+    assert (_identity(changed) != _identity(c)) == s.changes_numbers, (s.key, other)
+
+
+def _just_outside(s: spec.Setting):
+    """Values just beyond each declared bound (the bound itself where it is open)."""
+    out = []
+    for bound, is_open, sign in ((s.lo, s.lo_open, -1), (s.hi, s.hi_open, 1)):
+        if bound is None:
+            continue
+        if is_open:
+            out.append(bound)
+        elif s.type == "int":
+            out.append(int(bound) + sign)
+        else:
+            out.append(bound + sign * max(abs(bound) * 1e-9, 1e-12))
+    return out
+
+
+BOUNDED = [s for s in SETTINGS if s.type in ("float", "int") and (s.lo is not None or s.hi is not None)
+           and s.key not in ("omega", "memory_fraction")]  # omega's bound is 1 - eps_c; memory_fraction: resources
+
+
+@pytest.mark.parametrize("s", BOUNDED, ids=lambda s: s.key)
+def test_a_declared_range_is_the_engines(s):
+    """Just outside a declared bound: refused, naming the key; the bounds themselves (where closed): accepted."""
+    where = list(s.where) + (["env.theta0=0.0"] if s.key == "env.theta_threshold" else [])
+    extra = ["steps=400", "metrics.n_minus=300"] if s.key != "steps" else ["metrics.n_minus=0"]
+    if s.key == "metrics.n_minus":
+        extra = []
+    for value in _just_outside(s):
+        text = repr(value) if isinstance(value, float) else str(value)
+        with pytest.raises(ConfigError) as err:
+            _identity(_config(*where, *extra, f"{s.key}={text}"))
+        assert err.value.parameter == s.key, (s.key, value, str(err.value))
+    for bound, is_open in ((s.lo, s.lo_open), (s.hi, s.hi_open)):
+        if bound is not None and not is_open and not (s.key == "steps" and bound == 1):
+            if s.key in ("episodes", "steps") and bound > 1000:
+                continue  # accepted by the checks, but a session of that size is not run here
+            value = int(bound) if s.type == "int" else float(bound)
+            _identity(_config(*where, *extra, f"{s.key}={value!r}"))
+
+
+def test_every_plant_field_is_declared_with_its_range():
+    from ctrl_exp.plants import PLANTS
+
+    for name, cls in PLANTS.items():
+        declared = {s.key: s for s in SETTINGS if s.where == (f"env={name}",)}
+        for f in dataclasses.fields(cls):
+            s = declared[f"env.{f.name}"]
+            assert s.read_by == f"the {name}" and s.unit is not None
+            assert s.type == ("str" if f.name == "integrator" else "float")
+            assert math.isfinite(s.lo) if s.lo is not None else True
