@@ -269,8 +269,41 @@ def _write_part(folder: Path, tables: dict[str, pa.Table], q: np.ndarray) -> Non
     write_manifest(folder)
 
 
+@contextlib.contextmanager
+def _writing(results_dir: Path, k: str, tmp: list[Path]):
+    """A write that fails (a full disk, a folder made unwritable, a quota) is one line naming the set-up, with its
+    temporary folders removed: nothing of it is visible, what was complete before stays."""
+    try:
+        yield
+    except OSError as err:
+        for path in tmp:
+            if path.is_dir():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                path.unlink(missing_ok=True)
+        why = err.strerror or str(err)
+        raise StoreError(results_dir / k, f"could not be written ({why}{': ' + err.filename if err.filename else ''}"
+                                          "); nothing of this write is visible and what was stored before is as it "
+                                          "was: free space or fix the folder's permissions, then rerun") from None
+
+
 def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
                 parts: dict[int, tuple[dict[str, pa.Table], np.ndarray]], meta: dict, replace: bool) -> Path:
+    tmp: list[Path] = []
+    provenance = results_dir / PROVENANCE / f"{k}.json"
+    before = provenance.read_bytes() if provenance.is_file() else None
+    with _writing(results_dir, k, tmp):
+        try:
+            return _write_setup(results_dir, k, config, tables, parts, meta, replace, tmp)
+        except OSError:  # the provenance names only writes that landed
+            with contextlib.suppress(OSError):
+                provenance.unlink(missing_ok=True) if before is None else provenance.write_bytes(before)
+            raise
+
+
+def _write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
+                 parts: dict[int, tuple[dict[str, pa.Table], np.ndarray]], meta: dict, replace: bool,
+                 tmp_folders: list[Path]) -> Path:
     """Write a set-up's sessions (``parts``: session -> its tables and Q-table), atomically each.
 
     A set-up not yet stored (or replaced: ``replace``, a forced recomputation) is written whole, its own files
@@ -293,12 +326,14 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
         except (OSError, ValueError, AttributeError):
             writes = []
         part = folder / f"{_private_name('tmp', k)}.json"
+        tmp_folders.append(part)
         part.write_text(json.dumps({"key": k, "writes": [*writes, {"sessions": sorted(parts), **provenance}]},
                                    indent=2, sort_keys=True))
         os.replace(part, old)
     if final.exists() and not replace:
         for s, (t, q) in sorted(parts.items()):
             tmp = final / SESSIONS / _private_name("tmp", k)
+            tmp_folders.append(tmp)
             _write_part(tmp, t, q)
             target = part_dir(final, s)
             if target.exists():  # a damaged part that force did not replace cannot be here: check_stored refused it
@@ -306,6 +341,7 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
             os.rename(tmp, target)
         return final
     tmp = results_dir / _private_name("tmp", k)
+    tmp_folders.append(tmp)
     tmp.mkdir()
     (tmp / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=True))
     for name, t in tables.items():
@@ -317,8 +353,12 @@ def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Ta
     if final.exists():
         trash = results_dir / _private_name("old", k)
         os.rename(final, trash)
-        os.rename(tmp, final)
-        shutil.rmtree(trash)
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            os.rename(trash, final)  # the complete set-up it replaced stays
+            raise
+        shutil.rmtree(trash, ignore_errors=True)
     else:
         os.rename(tmp, final)
     return final

@@ -192,3 +192,49 @@ def test_numbers_python_cannot_hold_and_lists_of_options_are_one_line(args, mess
     err = capsys.readouterr().err
     assert exc.value.code == 2 and err.startswith(f"error: {message}") and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("when", ["new", "added", "forced"])
+def test_a_full_disk_while_writing_is_one_line_and_leaves_nothing_half_visible(two_then_four, tmp_path, when,
+                                                                               monkeypatch):
+    """ENOSPC in the middle of a write (the third file): a StoreError naming the set-up, no temporary folder left,
+    and what was stored before byte for byte as it was."""
+    import errno
+
+    import pyarrow.parquet as pq
+
+    from ctrl_exp import runner
+    from ctrl_exp.agents import Setup
+
+    tmp = two_then_four[0]
+    results, d = _damaged_copy(tmp_path, tmp / "whole", "s")
+    if when == "new":
+        shutil.rmtree(d)
+    elif when == "added":
+        shutil.rmtree(d / "sessions" / "00003")
+    before = store_digest(results)
+    setup = Setup(agent="pctql", episodes=30, steps=50, n_minus=30)
+    design = np.zeros((5, 4))
+    out = runner.SessionOutput(3, np.zeros(30), np.zeros(30), np.zeros(30, bool), -np.ones(30, np.int64),
+                               np.zeros(setup.grid.shape), (np.array([-1] * 6), np.zeros(6), np.zeros(6, bool)),
+                               np.zeros((51, 3)), 0.0)
+    calls = []
+    real = pq.write_table
+
+    def full(*args, **kw):
+        calls.append(1)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(args[1]))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(pq, "write_table", full)
+    with pytest.raises(store.StoreError) as err:
+        store.write_setup(results, d.name, {"agent": "pctql"}, runner.tutor_table(setup, design, (
+            np.array([-1] * 6), np.zeros(6), np.zeros(6, bool))),
+            {3: (runner.part_tables(setup, out, design), out.q)}, {"label": "x"}, replace=when == "forced")
+    line = str(err.value)
+    assert line.startswith(f"results store: {d}: could not be written (No space left on device: ") and "\n" not in line
+    assert store_digest(results) == before
+    assert not [p for p in results.rglob(".tmp-*")]
+    provenance = results / ".provenance" / f"{d.name}.json"
+    assert [w["sessions"] for w in json.loads(provenance.read_text())["writes"]] == [[0, 1, 2, 3]]  # as before
