@@ -18,6 +18,7 @@ Identity decisions:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -117,10 +118,11 @@ def _plant_settings() -> list[Setting]:
     return out
 
 
-def settings() -> list[Setting]:
+@functools.cache
+def settings() -> tuple[Setting, ...]:
     """Every declared setting, in the reference's order."""
     pctql, ctql, tutored = "pCTQL", "CTQL", "CTQL and pCTQL"
-    return [
+    return (
         _s("agent.name", "str", "the tutoring scheme: never the tutor (ql), where max_u Q(x, u) <= the threshold "
            "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True),
         _s("agent.eps_rl", "float", "the RL policy's exploration: a random action with this probability", lo=0,
@@ -201,7 +203,7 @@ def settings() -> list[Setting]:
            "own", nullable=True, identity=RUN),
         _s("cell", "int", "run only grid[cell] (presets sweep it)", nullable=True, identity=RUN),
         *_plant_settings(),
-    ]
+    )
 
 
 def by_key() -> dict[str, Setting]:
