@@ -1,0 +1,154 @@
+"""Properties that are the truth, over generated inputs (Hypothesis): the statistics against their plain definitions,
+the grid's vectorised lookup against the scalar one, the metrics against a plain reading of their definitions, and
+a set-up's identity unchanged by rewrites that keep its values.
+
+The number of examples is Hypothesis's profile: ``ci`` (the default here, small) or ``thorough``
+(``HYPOTHESIS_PROFILE=thorough``, for the mutation script)."""
+
+import math
+import os
+import statistics
+
+import numpy as np
+import pytest
+import scipy.stats
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from ctrl_exp import metrics, stats, store
+from ctrl_exp.agents import Reward, Setup
+from ctrl_exp.grid import Grid, nearest_index, nearest_indices
+from ctrl_exp.plants import CartPole, Pendulum
+
+settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("thorough", max_examples=1000, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+with_nan = st.one_of(finite, st.just(math.nan))  # NaN: a censored session
+samples = st.lists(with_nan, min_size=0, max_size=12)
+small_ints = st.integers(-50, 50).map(float)  # ties and constant groups are likely
+
+
+def _values(x):
+    return [v for v in x if not math.isnan(v)]
+
+
+@given(st.one_of(samples, st.lists(small_ints, max_size=8)), st.one_of(samples, st.lists(small_ints, max_size=8)))
+def test_welch_is_the_textbook_test_or_says_why_not(a, b):
+    p, why = stats.welch(a, b)
+    va, vb = _values(a), _values(b)
+    if len(va) < 2 or len(vb) < 2:
+        assert math.isnan(p) and why == "fewer than 2 sessions with a value"
+        return
+    sa, sb = statistics.variance(va) / len(va), statistics.variance(vb) / len(vb)
+    if sa + sb == 0:
+        assert math.isnan(p) and why is not None
+        return
+    t = (statistics.fmean(va) - statistics.fmean(vb)) / math.sqrt(sa + sb)
+    df = (sa + sb) ** 2 / ((sa**2 / (len(va) - 1) if sa else 0.0) + (sb**2 / (len(vb) - 1) if sb else 0.0))
+    expected = 2 * scipy.stats.t.sf(abs(t), df)
+    assert why is None and p == pytest.approx(expected, rel=1e-6, abs=1e-12)
+
+
+@given(st.lists(st.one_of(st.floats(0, 1), st.just(math.nan)), max_size=10))
+def test_holm_is_the_step_down_rule(p):
+    adjusted = stats.holm(p)
+    idx = [i for i, v in enumerate(p) if not math.isnan(v)]
+    m = len(idx)
+    order = sorted(idx, key=lambda i: (p[i], i))
+    expected, running = {}, 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        expected[i] = running
+    for i, v in enumerate(p):
+        if math.isnan(v):
+            assert math.isnan(adjusted[i])
+        else:
+            assert adjusted[i] == pytest.approx(expected[i], rel=1e-12, abs=1e-15)
+            assert p[i] <= adjusted[i] <= 1.0
+
+
+@given(samples, samples)
+def test_hedges_g_is_the_corrected_pooled_difference(a, b):
+    g = stats.hedges_g(a, b)
+    va, vb = _values(a), _values(b)
+    if len(va) < 2 or len(vb) < 2:
+        assert math.isnan(g)
+        return
+    n1, n2 = len(va), len(vb)
+    pooled = math.sqrt(((n1 - 1) * statistics.variance(va) + (n2 - 1) * statistics.variance(vb)) / (n1 + n2 - 2))
+    if pooled == 0:
+        assert math.isnan(g)
+        return
+    assume(pooled > 1e-9 * max(map(abs, va + vb), default=1.0))  # not a cancellation of two huge equal values
+    expected = (statistics.fmean(va) - statistics.fmean(vb)) / pooled * (1 - 3 / (4 * (n1 + n2) - 9))
+    assert g == pytest.approx(expected, rel=1e-6, abs=1e-9)
+
+
+@given(st.lists(st.one_of(st.sampled_from([0.0, 1.0]), finite, st.just(math.nan)), max_size=12))
+@settings(max_examples=25)
+def test_the_bootstrap_interval_holds_the_mean_and_is_a_point_for_constants(x):
+    lo, hi = stats.bootstrap_ci(x, n_resamples=999)
+    v = _values(x)
+    if len(v) < 2:
+        assert math.isnan(lo) and math.isnan(hi)
+    elif max(v) == min(v):
+        assert lo == hi == v[0]
+    else:
+        mean = statistics.fmean(v)
+        assert min(v) <= lo <= hi <= max(v)
+        assert lo <= mean + 1e-9 * max(1.0, abs(mean)) and mean - 1e-9 * max(1.0, abs(mean)) <= hi
+
+
+@given(st.lists(st.floats(-100, 100), min_size=1, max_size=20, unique=True),
+       st.lists(st.floats(-200, 200), min_size=1, max_size=30), st.booleans())
+def test_the_vectorised_nearest_lookup_is_the_scalar_one(grid, xs, midpoints):
+    values = np.sort(np.asarray(grid))
+    x = np.asarray(xs)
+    if midpoints and len(values) > 1:  # exact midpoints: ties go to the lower index
+        x = np.concatenate([x, (values[:-1] + values[1:]) / 2, values])
+    assert nearest_indices(values, x).tolist() == [nearest_index(values, float(v)) for v in x]
+    for v, i in zip(x, nearest_indices(values, x)):  # and it is the nearest
+        assert abs(values[i] - v) == min(abs(values - v))
+
+
+@given(st.lists(st.booleans(), max_size=120), st.lists(finite, min_size=120, max_size=120))
+def test_learning_metrics_are_their_definitions(goal, j):
+    j = np.asarray(j[:max(1, len(goal))])
+    goal = np.asarray((goal + [False])[:len(j)])
+    m = metrics.learning_metrics(j, goal)
+    e_t = next((e for e in range(metrics.GOAL_WINDOW, len(goal) + 1)
+                if all(goal[e - metrics.GOAL_WINDOW:e])), None)  # the first episode closing 31 goal episodes
+    assert m["censored"] == (e_t is None)
+    assert m["J_avg"] == pytest.approx(sum(j.tolist()) / len(j), rel=1e-9, abs=1e-6)  # the mean, not the median
+    if e_t is None:
+        assert math.isnan(m["E_t"]) and math.isnan(m["J_avg_t"])
+    else:
+        tail = j.tolist()[e_t - 1:]
+        assert m["E_t"] == e_t and m["J_avg_t"] == pytest.approx(sum(tail) / len(tail), rel=1e-9, abs=1e-6)
+
+
+@given(st.integers(1, 1000), st.integers(1, 20), st.sampled_from(["distance", "gym"]),
+       st.sampled_from(["ql", "ctql", "pctql"]))
+def test_an_identity_is_unchanged_by_rewrites_that_keep_its_values(prize, mass, reward, agent):
+    """1 and 1.0 (and -0.0 and 0.0) are one value: one store key."""
+    def ident(as_float):
+        cast = float if as_float else int
+        setup = Setup(agent=agent, reward=Reward(reward, prize=cast(prize)), plant=Pendulum(m=cast(mass)),
+                      q_init=-0.0 if as_float else 0, state_threshold=cast(0), k=(cast(6), cast(2)))
+        return store.identity(setup, 0, {"setups": 10, "seed": 2022, "perturbation": 0.05})
+
+    a, b = ident(True), ident(False)
+    assert a == b and store.key(Setup(agent=agent), a) == store.key(Setup(agent=agent), b)
+    cart = store.identity(Setup(agent="ql", plant=CartPole(x0=0), reward=Reward(reward), k=(0.0,) * 4,
+                                grid=Grid.of(CartPole())),
+                          0, {"setups": 1, "seed": 0, "perturbation": 0})
+    assert cart["plant"]["x0"] == 0.0 and isinstance(cart["plant"]["x0"], float)
+    assert isinstance(cart["robustness"]["perturbation"], float)
+
+
+@given(st.floats(0.01, 100).filter(lambda v: v != 1.0))
+def test_every_number_changing_value_changes_the_identity(m):
+    base = store.identity(Setup(), 0, {"setups": 10, "seed": 0, "perturbation": 0.05})
+    assert store.identity(Setup(plant=Pendulum(m=m)), 0, {"setups": 10, "seed": 0, "perturbation": 0.05}) != base
