@@ -3,7 +3,7 @@
 # dvc repro report@smoke    only the small variant: well under a minute (plus the kernel's first compilation)
 # dvc exp run -S sessions=2 report@smoke
 #                           an experiment: params.yaml's keys are Hydra overrides of the runs (see params.yaml)
-# dvc params diff, dvc metrics show|diff, dvc plots show|diff, dvc exp show: see README.md, "The DVC pipeline"
+# dvc params diff, dvc metrics show|diff, dvc plots show|diff, dvc exp show: see docs/dvc.md
 stages:
   sweep:
     foreach: [paper, paper_euler, smoke]

@@ -16,8 +16,8 @@ AVX512_TARGETS = {True: "X86_V4 AVX512_ICL AVX512_SPR",
 
 
 def _numpy_loops_of_every_x86_64() -> None:
-    """Ask numpy, before it is first imported, not to use its AVX-512 loops (README.md, "Reproducing the numbers
-    bit for bit").
+    """Ask numpy, before it is first imported, not to use its AVX-512 loops
+    (docs/reproducibility.md#reproducing-the-numbers-bit-for-bit).
 
     On a CPU with AVX-512, numpy computes pow, exp, log and the like with other code (Intel's SVML) than on one
     without, and the last bit can differ. scipy's BCa bootstrap cubes arrays, and one confidence bound of the

@@ -87,10 +87,11 @@ def watch_parent(parent: int) -> None:
     threading.Thread(target=watch, name="ctrl-exp-parent-watch", daemon=True).start()
 
 
-# a worker's start: Python, loky and the compiled kernel loaded, ~1.2 s of CPU on the reference machine (README,
-# Benchmarks); a worker is started for each such span of estimated computing, so one never costs more than it computes
+# a worker's start: Python, loky and the compiled kernel loaded, ~1.2 s of CPU on the reference machine
+# (docs/performance.md); a worker is started for each such span of estimated computing, so one never costs more than it
+# computes
 WORKER_START_SECONDS = 1.0
-NS_PER_STEP = 70  # a session's learning or greedy evaluation step on the reference 2-core machine (README, Benchmarks)
+NS_PER_STEP = 70  # a session's learning or greedy evaluation step on the reference 2-core machine (docs/performance.md)
 
 
 def workers_for(n_jobs) -> int | None:

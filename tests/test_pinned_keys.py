@@ -1,5 +1,5 @@
 """The store keys of the paper's set-ups, pinned: a change of identity is a deliberate, visible change (bump
-store.STORE_VERSION and say so in the README), never an accident. Each key is the hash of everything that changes
+store.STORE_VERSION and say so in docs/store.md), never an accident. Each key is the hash of everything that changes
 the set-up's numbers (store.identity), so a wrong key either recomputes what is stored or, worse, serves a stored
 result for another set-up."""
 

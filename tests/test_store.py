@@ -147,7 +147,7 @@ def test_an_older_store_version_is_skipped_by_the_report_with_a_line(two_then_fo
     setups, skipped = load(results)
     assert [s.key for s in setups] == [d.name]
     assert skipped == [(old.name, "written by store version 1, not 2: its set-up is computed anew under a new key "
-                                  "by the command that made it (README, The results store)")]
+                                  "by the command that made it (docs/store.md)")]
 
 
 @pytest.mark.parametrize("where", ["inside_setup", "inside_part", "inside_locks", "provenance_file"])

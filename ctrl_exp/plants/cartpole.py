@@ -111,7 +111,7 @@ class CartPole:
         """Non-uniform, finest near the upright centre: 4 x 4 x 8 x 5 = 640 cells (nearest-value cells with
         edges at x = 0, +-1.05 m; x_dot = 0, +-0.625 m/s; theta = 0, +-0.9, +-3, +-6.75 degrees; theta_dot =
         +-0.25, +-1.125 rad/s); actions: gymnasium's two forces. Measured: Q-learning with gymnasium's reward
-        keeps the pole up for most of the 500 steps after 20000 episodes (README)."""
+        keeps the pole up for most of the 500 steps after 20000 episodes (docs/findings.md)."""
         deg = math.pi / 180
         return {"x": np.array([-1.6, -0.5, 0.5, 1.6]), "x_dot": np.array([-1.0, -0.25, 0.25, 1.0]),
                 "theta": np.array([-9.0, -4.5, -1.5, -0.3, 0.3, 1.5, 4.5, 9.0]) * deg,

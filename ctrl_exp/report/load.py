@@ -128,8 +128,7 @@ def load(results_dir, select=None, sessions=None) -> tuple[list[SetupData], list
             skipped.append((p.name, "no meta.json: not a complete set-up (unfinished, or not written by ctrl-exp)"))
         elif (v := _version(p)) is not None and v != store.STORE_VERSION:
             skipped.append((p.name, f"written by store version {v}, not {store.STORE_VERSION}: its set-up is "
-                                    "computed anew under a new key by the command that made it (README, The results "
-                                    "store)"))
+                                    "computed anew under a new key by the command that made it (docs/store.md)"))
         else:
             dirs.append(p)
     if select:
