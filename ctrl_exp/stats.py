@@ -107,7 +107,9 @@ def welch_power(n: int, mean_diff: float, var_a: float, var_b: float, alpha: flo
     df = (n - 1) * (var_a + var_b) ** 2 / (var_a**2 + var_b**2)
     nc = abs(mean_diff) / se
     crit = scipy.stats.t.ppf(1 - alpha / 2, df)
-    return float(scipy.stats.nct.sf(crit, df, nc) + scipy.stats.nct.cdf(-crit, df, nc))
+    # the lower tail P(T < -crit) as P(T' > crit), T' of noncentrality -nc (T' = -T): scipy's nct.cdf(-crit, df, nc)
+    # is NaN for a large noncentrality (n = 6, a difference of 5 sd: nc = 8.7), which made the power NaN
+    return float(scipy.stats.nct.sf(crit, df, nc) + scipy.stats.nct.sf(crit, df, -nc))
 
 
 def welch_power_n(a, b, power: float = 0.8, alpha: float = ALPHA) -> tuple[float, str | None]:

@@ -11,6 +11,7 @@ import statistics
 
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.stats
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -24,7 +25,8 @@ settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_
 settings.register_profile("thorough", max_examples=1000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
-finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+# six decimals: no subnormal variances, whose underflow makes "constant" a matter of rounding
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False).map(lambda v: round(v, 6))
 with_nan = st.one_of(finite, st.just(math.nan))  # NaN: a censored session
 samples = st.lists(with_nan, min_size=0, max_size=12)
 small_ints = st.integers(-50, 50).map(float)  # ties and constant groups are likely
@@ -152,3 +154,83 @@ def test_an_identity_is_unchanged_by_rewrites_that_keep_its_values(prize, mass, 
 def test_every_number_changing_value_changes_the_identity(m):
     base = store.identity(Setup(), 0, {"setups": 10, "seed": 0, "perturbation": 0.05})
     assert store.identity(Setup(plant=Pendulum(m=m)), 0, {"setups": 10, "seed": 0, "perturbation": 0.05}) != base
+
+
+def test_boundaries_a_property_run_may_miss():
+    """Hand-computed cases at the edges: integer p-values, constant groups, a pooled sd of exactly 1, one value."""
+    assert stats.holm([0, 1]).tolist() == [0.0, 1.0] and stats.holm([1, 0, 0]).tolist() == [1.0, 0.0, 0.0]
+    assert math.isnan(stats.hedges_g([1.0, 1.0], [2.0, 2.0]))  # constant groups: no pooled sd
+    assert stats.hedges_g([0.0, 1.0, 2.0], [5.0, 6.0, 7.0]) == pytest.approx(-5 * (1 - 3 / 15))  # pooled sd 1
+    assert math.isnan(stats.hedges_g([1.0], [2.0, 3.0])) and math.isnan(stats.hedges_g([1.0, 2.0], [3.0]))
+    assert stats.mean_sd([3.0])[0] == 3.0 and math.isnan(stats.mean_sd([3.0])[1])
+    assert stats.bootstrap_ci([0.0, 1.0, 1.0, 1.0], n_resamples=999)[1] <= 1.0
+
+
+@given(st.lists(st.one_of(finite, st.just(math.nan)), max_size=16))
+def test_iqm_is_the_mean_between_the_quartile_cuts(x):
+    v = sorted(_values(x))
+    got = stats.iqm(x)
+    if not v:
+        assert math.isnan(got)
+        return
+    cut = len(v) // 4  # int(n / 4) from each end
+    middle = v[cut:len(v) - cut]
+    assert got == pytest.approx(sum(middle) / len(middle), rel=1e-9, abs=1e-6)
+    arr = np.asarray([v, v[::-1]])
+    assert stats.iqm(arr, axis=-1) == pytest.approx([got, got], rel=1e-9, abs=1e-6)  # the vectorised form
+
+
+@given(st.lists(st.one_of(small_ints, st.just(math.nan)), max_size=10),
+       st.lists(st.one_of(small_ints, st.just(math.nan)), max_size=10))
+def test_probability_of_improvement_counts_the_pairs(a, b):
+    va, vb = _values(a), _values(b)
+    got = stats.probability_of_improvement(a, b)
+    if not va or not vb:
+        assert math.isnan(got)
+        return
+    wins = sum(1.0 if x > y else 0.5 if x == y else 0.0 for x in va for y in vb)
+    assert got == pytest.approx(wins / (len(va) * len(vb)), abs=1e-12)
+    both = stats.probability_of_improvement(np.asarray([va, va]), np.asarray([vb, vb]), axis=-1)
+    assert both.tolist() == pytest.approx([got, got], abs=1e-12)
+    assert stats.probability_of_improvement(b, a) == pytest.approx(1 - got, abs=1e-12) if va and vb else True
+
+
+@given(st.lists(st.one_of(small_ints, st.just(math.nan)), max_size=9),
+       st.lists(st.one_of(small_ints, st.just(math.nan)), max_size=9),
+       st.sampled_from(["percentile", "basic"]))
+@settings(max_examples=25)
+def test_the_stratified_bootstrap_is_scipys_on_each_sample_alone(a, b, method):
+    """Against scipy.stats.bootstrap called on the NaN-free samples with the same seed; its reasons otherwise."""
+    def diff(x, y, axis=-1):
+        return np.mean(x, axis=axis) - np.mean(y, axis=axis)
+
+    lo, hi, why = stats.bootstrap_interval(diff, a, b, n_resamples=199, seed=3, method=method, vectorized=True)
+    va, vb = _values(a), _values(b)
+    if len(va) < 2 or len(vb) < 2:
+        assert math.isnan(lo) and math.isnan(hi) and why.startswith("fewer than 2 values in sample")
+        assert why.endswith("1" if len(va) < 2 else "2")
+        return
+    if max(va) == min(va) and max(vb) == min(vb):
+        assert lo == hi == va[0] - vb[0] and why is None
+        return
+    res = scipy.stats.bootstrap((np.asarray(va), np.asarray(vb)), diff, n_resamples=199, method=method,
+                                vectorized=True, paired=False, rng=np.random.default_rng(3))
+    assert why is None and (lo, hi) == pytest.approx(tuple(res.confidence_interval), abs=1e-9)
+    assert stats.bootstrap_interval(diff, a, b, n_resamples=199, seed=3, method=method, vectorized=True,
+                                    confidence=0.5)[1] <= hi + 1e-9  # a narrower interval for less confidence
+
+
+@given(st.integers(2, 60), st.floats(0.1, 5), st.floats(0.1, 4), st.floats(0.1, 4))
+@settings(max_examples=30)
+def test_welch_power_is_the_noncentral_t_tail_and_grows_with_n(n, diff, var_a, var_b):
+    se = math.sqrt((var_a + var_b) / n)
+    df = (n - 1) * (var_a + var_b) ** 2 / (var_a**2 + var_b**2)
+    crit = scipy.stats.t.ppf(0.975, df)
+    # both tails by their definition: P(T > crit) + P(T < -crit), the lower one integrated where scipy's cdf is NaN
+    lower = scipy.stats.nct.cdf(-crit, df, diff / se)
+    if math.isnan(lower):
+        lower = scipy.integrate.quad(lambda t: scipy.stats.nct.pdf(t, df, diff / se), -np.inf, -crit)[0]
+    expected = scipy.stats.nct.sf(crit, df, diff / se) + lower
+    assert stats.welch_power(n, diff, var_a, var_b) == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert stats.welch_power(n, -diff, var_a, var_b) == pytest.approx(expected, rel=1e-9)  # two-sided
+    assert stats.welch_power(n + 5, diff, var_a, var_b) >= stats.welch_power(n, diff, var_a, var_b) - 1e-12
