@@ -19,6 +19,7 @@ steps: 400           # N: steps per episode
 seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
 results_dir: outputs/results
 force: false         # recompute set-ups already in the store (the sessions asked for; stored parts beyond are dropped)
+baseline: true       # also compute each tutored set-up's untutored baseline (QL for CTQL), stored once
 memory_fraction: 0.5 # a command that would need more of the machine's memory is refused before it starts
 verify: false        # check every stored part's sha256 against its manifest before reusing it (sizes: always)
 jobs: null           # workers for the sessions of this job; null = as many cores as the work pays for (one per

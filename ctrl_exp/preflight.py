@@ -53,7 +53,7 @@ def _bool(name, value):
 # keys whose values are valid or not on their own: checked per value, not per job of the product
 INDEPENDENT = {"seed": lambda v: seed("seed", v), "robustness.seed": lambda v: seed("robustness.seed", v),
                "force": lambda v: _bool("force", v), "progress": lambda v: _bool("progress", v),
-               "verify": lambda v: _bool("verify", v)}
+               "verify": lambda v: _bool("verify", v), "baseline": lambda v: _bool("baseline", v)}
 
 # upper bounds that catch a typo in seconds (10,000x the paper's sizes would run for days)
 SIZE_LIMITS = {"sessions": 10_000, "episodes": 10_000_000, "steps": 1_000_000}

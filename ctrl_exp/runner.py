@@ -8,6 +8,7 @@ the process, the number of workers or the launcher that runs it.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import logging
 import math
@@ -186,11 +187,16 @@ class Plan:
     force: bool
     progress: bool
     verify: bool = False  # the stored parts' sha256 too, not only their sizes
+    baselines: set[str] = field(default_factory=set)  # keys added as the untutored baselines (baseline=true)
     designs: dict[str, np.ndarray] = field(default_factory=dict)  # key -> its robustness design, made once
 
     def todo(self) -> list[str]:
         """The set-ups with a session (or the tutor alone) to compute."""
         return [k for k in self.setups if self.need(k)]
+
+    def forced(self, k: str) -> bool:
+        """force=true recomputes the job's own set-ups; a baseline it adds is computed only where missing."""
+        return self.force and k not in self.baselines
 
     def need(self, k: str) -> list[int]:
         """The sessions of set-up k to compute: 0 ... S-1, but for those stored (all, when forced)."""
@@ -201,16 +207,14 @@ class Plan:
 
     def needs_tutor(self, k: str) -> bool:
         """Whether set-up k's own files are to be written (new, or forced): with its tutor alone if tutored."""
-        return self.force or not store.is_complete(self.results_dir, k)
+        return self.forced(k) or not store.is_complete(self.results_dir, k)
 
     def check_stored(self) -> None:
         """Every stored part this plan would serve matches its manifest (sizes; sha256 with verify=true): a damaged
         one is a StoreError in one line, before anything is computed."""
-        if self.force:
-            return
         for k in self.setups:
             d = self.results_dir / k
-            if store.is_complete(self.results_dir, k):
+            if not self.forced(k) and store.is_complete(self.results_dir, k):
                 have = set(store.stored_sessions(d))
                 store.check_stored(d, [s for s in range(self.opts.sessions) if s in have], self.verify)
 
@@ -240,8 +244,17 @@ def draft(cfg, overrides: list[str] | None = None) -> Plan:
     setups = [build_setup(c) for c in configs]
     keys = [store.key(s, store.identity(s, opts.seed, opts.robustness)) for s in setups]
     c0 = configs[0]
-    return Plan(opts, Path(c0["results_dir"]), dict(zip(keys, setups)), bool(c0.get("force", False)),
-                bool(c0.get("progress", True)), bool(c0.get("verify", False)))
+    p = Plan(opts, Path(c0["results_dir"]), dict(zip(keys, setups)), bool(c0.get("force", False)),
+             bool(c0.get("progress", True)), bool(c0.get("verify", False)))
+    if c0.get("baseline", True):
+        for s in setups:  # the same learner untutored: what the report tests a tutored set-up against
+            if s.agent != "ql":
+                b = dataclasses.replace(s, agent="ql")
+                k = store.key(b, store.identity(b, opts.seed, opts.robustness))
+                if k not in p.setups:
+                    p.setups[k] = b
+                    p.baselines.add(k)
+    return p
 
 
 def plan(cfg, overrides: list[str] | None = None) -> Plan:
@@ -280,17 +293,19 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         for k in todo:
             computed[k] = p.need(k)
             _run_setup(p, k, workers, sessions, job)
-    dirs = [results_dir / k for k in p.setups]
-    for d in dirs:
-        new = computed.get(d.name, [])
-        origin = ("computed" if len(new) == opts.sessions or (d.name in computed and not new) else
-                  "added   " if new else "stored  ")
+    for k in p.setups:
+        new = computed.get(k, [])
+        if k in p.baselines and not new:
+            continue  # a baseline is the job's news only where this job computed it
+        origin = "computed" if len(new) == opts.sessions else "added   " if new else "stored  "
         added = f" (sessions {store._ranges(new)} added to the stored ones)" if origin == "added   " else ""
-        line = f"{origin} {summary_line(d, opts.sessions)}{added}"
+        if k in p.baselines:
+            added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
+        line = f"{origin} {summary_line(results_dir / k, opts.sessions)}{added}"
         log.info(line)
         sys.stdout.write(line + "\n")  # the command's result; one write: lines of parallel jobs stay whole
         sys.stdout.flush()
-    return dirs
+    return [results_dir / k for k in p.setups if k not in p.baselines]
 
 
 class _NoBar:
@@ -346,7 +361,7 @@ def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path
     config = store.identity(setup, opts.seed, opts.robustness)
     parts = {s: (part_tables(setup, o, design), o.q) for s, o in outs.items()}
     path = store.write_setup(p.results_dir, k, config, tutor_table(setup, design, tutor) if whole else {}, parts,
-                             meta, replace=p.force)
+                             meta, replace=p.forced(k))
     log.info("wrote %s in %.2f s", path, time.time() - start)
     return path
 

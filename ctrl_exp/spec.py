@@ -190,6 +190,9 @@ def settings() -> tuple[Setting, ...]:
         _s("sessions", "int", "S: sessions per set-up, stored one by one (sessions=20 after 10 computes 10-19)",
            lo=1, hi=10_000, identity=RUN, required=True),
         _s("results_dir", "path", "the results store", identity=RUN),
+        _s("baseline", "bool", "also compute each tutored set-up's untutored baseline (the same learner, QL for "
+           "CTQL), which the report tests it against; stored once, shared by every set-up that needs it",
+           identity=RUN),
         _s("force", "bool", "recompute the set-ups' sessions asked for (stored parts beyond them are dropped)",
            identity=RUN),
         _s("verify", "bool", "check every stored part's sha256 against its manifest before reusing it (sizes: "

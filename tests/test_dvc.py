@@ -89,7 +89,7 @@ def test_a_key_added_with_a_plus_reaches_the_grid_cells_that_read_it(tmp_path):
 def test_two_runs_give_byte_identical_setup_folders_provenance_apart(tmp_path):
     """meta.json included: timings, host, workers and the git commit are in <store>/.provenance/<key>.json."""
     for jobs in (1, 2):
-        res = cli(["agent=ctql", *TINY, f"jobs={jobs}", f"results_dir={tmp_path}/j{jobs}",
+        res = cli(["agent=ctql", *TINY, "baseline=false", f"jobs={jobs}", f"results_dir={tmp_path}/j{jobs}",
                    f"hydra.run.dir={tmp_path}/h{jobs}"], cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-2000:]
     one, two = store_digest(tmp_path / "j1"), store_digest(tmp_path / "j2")

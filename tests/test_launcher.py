@@ -183,7 +183,8 @@ def test_workers_are_started_as_the_work_pays_for(tmp_path):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         sizes = ["sessions=3", "episodes=20", "steps=50", "metrics.n_minus=30", "robustness.setups=4",
                  f"results_dir={tmp_path}/r"]
-        tutored = draft(compose("config", ["agent=ctql", *sizes]))
+        tutored = draft(compose("config", ["agent=ctql", "baseline=false", *sizes]))
+        with_baseline = draft(compose("config", ["agent=ctql", *sizes]))
         alone = draft(compose("config", ["agent=ql", *sizes]))
         paper = draft(compose("config", ["agent=ql", f"results_dir={tmp_path}/r"]))  # 10 x 10000 x 400: ~2.8 s
     # sessions x steps x (episodes + nominal + design rows), and the tutor alone once per tutored set-up
@@ -191,6 +192,7 @@ def test_workers_are_started_as_the_work_pays_for(tmp_path):
     assert estimated_seconds([alone]) == pytest.approx(3 * 50 * (20 + 5) * 70e-9)
     both = estimated_seconds([tutored]) + estimated_seconds([alone])
     assert estimated_seconds([tutored, alone]) == pytest.approx(both)
+    assert estimated_seconds([with_baseline]) == pytest.approx(both)  # CTQL and its QL baseline
     assert workers_for([paper], 2, automatic=True) == 2 and workers_for([alone], 2, automatic=True) == 1
     assert workers_for([alone], 5, automatic=False) == 5  # an integer n_jobs / jobs is kept
 
@@ -237,7 +239,8 @@ def test_a_tiny_single_run_computes_in_the_process_unless_told(tmp_path):
 
 
 @pytest.mark.parametrize("args, setups", [([], 5), (["hydra.launcher.n_jobs=1"], 5), (["seed=1,2"], 10),
-                                          (["results_dir=r${now:%H%M%S%f}"], 5)])
+                                          (["results_dir=r${now:%H%M%S%f}"], 8)])  # a store per job: the
+# three tutored jobs' QL baseline in each of their stores
 def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp_path, args, setups):
     """A cores multirun's sessions are queued by the preflight into the pool the launcher then takes: one pool,
     each set-up queued and taken once (a set-up queued twice, or a second pool, would compute sessions twice)."""

@@ -155,7 +155,8 @@ def test_omega_does_not_split_ctql(tmp_path):
                f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     names = sorted(p.name for p in (tmp_path / "s").iterdir() if not p.name.startswith("."))
-    assert [n.rsplit("-", 1)[0] for n in names] == ["ctql-distance", "pctql-distance-w0.001", "pctql-distance-w0.01"]
+    assert [n.rsplit("-", 1)[0] for n in names] == ["ctql-distance", "pctql-distance-w0.001", "pctql-distance-w0.01",
+                                                    "ql-distance"]  # and their baseline, once
     ctql_lines = [line for line in res.stdout.splitlines() if "CTQL" in line and "pCTQL" not in line]
     assert len(ctql_lines) == 2 and sum(line.startswith("computed") for line in ctql_lines) == 1
 

@@ -13,7 +13,7 @@ from ctrl_exp.config import CONF_DIR, build_setup, options
 
 from .helpers import TINY, cli, part_table, store_digest
 
-SMALL = [a for a in TINY if not a.startswith("sessions=")]
+SMALL = [a for a in TINY if not a.startswith("sessions=")] + ["baseline=false"]  # the set-up alone
 
 
 def _run(tmp_path, *args):
@@ -238,3 +238,34 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_nothing_half_visible(t
     assert not [p for p in results.rglob(".tmp-*")]
     provenance = results / ".provenance" / f"{d.name}.json"
     assert [w["sessions"] for w in json.loads(provenance.read_text())["writes"]] == [[0, 1, 2, 3]]  # as before
+
+
+def test_a_tutored_grid_gets_its_untutored_baseline_once_and_its_report_tests_against_it(tmp_path):
+    """The used-by grid (CTQL and pCTQL at two omegas, no QL): QL is computed once, said in one line, and the
+    report's Welch tests compare every tutored set-up with it; baseline=false leaves it out."""
+    import pandas as pd
+    import scipy.stats
+
+    res = cli(["-m", "agent=ctql,pctql", "omega=0.001,0.01", *TINY, f"results_dir={tmp_path}/s",
+               f"hydra.sweep.dir={tmp_path}/w"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    lines = [line for line in res.stdout.splitlines() if line.startswith(("computed", "stored"))]
+    baseline = [line for line in lines if "untutored baseline" in line]
+    assert len(baseline) == 1 and baseline[0].startswith("computed QL ")
+    keys = sorted(p.name for p in (tmp_path / "s").iterdir() if not p.name.startswith("."))
+    assert [k.split("-")[0] for k in keys] == ["ctql", "pctql", "pctql", "ql"]
+    rep = cli([f"results_dir={tmp_path}/s", f"report_dir={tmp_path}/r", "figures=[]"], cwd=tmp_path,
+              module="ctrl_exp.report")
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    summary = pd.read_csv(tmp_path / "r" / "s" / "summary.csv")
+    j = summary[summary.metric == "J_avg"].set_index("key")
+    ql = next(k for k in keys if k.startswith("ql-"))
+    per = {k: part_table(tmp_path / "s" / k, "episodes").groupby("session").J.mean().to_numpy() for k in keys}
+    for k in keys:
+        if k != ql:
+            expected = scipy.stats.ttest_ind(per[k], per[ql], equal_var=False).pvalue
+            assert j.loc[k, "p_welch"] == pytest.approx(expected, rel=1e-9)
+    res = cli(["agent=ctql", *TINY, "baseline=false", f"results_dir={tmp_path}/alone",
+               f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path)
+    assert res.returncode == 0 and [p.name[:4] for p in (tmp_path / "alone").iterdir()
+                                    if not p.name.startswith(".")] == ["ctql"]

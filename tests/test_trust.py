@@ -182,7 +182,7 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
 
 
 @pytest.mark.parametrize("config,args,needle", [
-    ("config", ["sesions=2"], "sesions=2 is not allowed: expected a key of the config: ['agent', 'cell', "),
+    ("config", ["sesions=2"], "sesions=2 is not allowed: expected a key of the config: ['agent', 'baseline', "),
     ("config", ["sesions=2"], "(is it a typo of sessions?)"),
     ("config", ["-m", "sesions=1,2"], "sesions=1,2 is not allowed: expected a key of the config: "),
     ("config", ["learning.gama=0.9"], "learning.gama=0.9 is not allowed: expected a key of learning: "
