@@ -85,36 +85,28 @@ def _s(key, type_, doc, **kw) -> Setting:
     return Setting(key, type_, doc, **kw)
 
 
-def _plant_settings() -> list[Setting]:
-    """Each plant's fields, from its dataclass and its range table (plants/)."""
-    from .plants import PLANTS, cartpole, pendulum
+def declared(default, doc: str, unit: str = "", choices: tuple = ()):
+    """A plant's field, declared where it lives: its default, one line of doc, its unit and choices (its range is
+    the plant module's RANGES, which its checks read)."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "unit": unit, "choices": choices})
 
-    ranges = {"pendulum": pendulum.RANGES, "cartpole": cartpole.RANGES}
-    docs = {
-        "m": ("mass", "kg"), "l": ("rod length", "m"), "g": ("gravity", "m/s^2"), "dt": ("sampling time T", "s"),
-        "max_speed": ("velocity bound: theta_dot is clipped to it", "rad/s"),
-        "max_torque": ("torque bound: u is clipped to it", "N m"),
-        "theta0": ("initial angle of every learning episode (0 = upright)", "rad"),
-        "theta_dot0": ("initial angular velocity of every learning episode", "rad/s"),
-        "integrator": ("semi_implicit (Gym's: the angle steps with the new velocity) or euler (the paper's wording)",
-                       ""),
-        "gravity": ("gravity", "m/s^2"), "masscart": ("cart mass", "kg"), "masspole": ("pole mass", "kg"),
-        "length": ("half the pole's length", "m"), "force_mag": ("|u| <= force_mag", "N"),
-        "tau": ("sampling time", "s"), "x_threshold": ("an episode ends at |x| > this", "m"),
-        "theta_threshold": ("an episode ends at |theta| > this (12 degrees)", "rad"),
-        "x_dot_scale": ("distances scale x_dot by this", "m/s"),
-        "theta_dot_scale": ("distances scale theta_dot by this", "rad/s"),
-        "x0": ("initial cart position of every learning episode", "m"),
-        "x_dot0": ("initial cart velocity", "m/s"),
-    }
+
+def _plant_settings() -> list[Setting]:
+    """Each plant's fields, from its dataclass (``declared``) and its module's range table (plants/)."""
+    import importlib
+
+    from .plants import PLANTS
+
     out = []
     for name, cls in PLANTS.items():
+        ranges = getattr(importlib.import_module(cls.__module__), "RANGES", {})
         for f in dataclasses.fields(cls):
-            doc, unit = docs[f.name]
-            lo, hi = ranges[name].get(f.name, (None, None))
-            kw = {"choices": tuple(pendulum.INTEGRATORS)} if f.name == "integrator" else {"lo": lo, "hi": hi}
-            out.append(Setting(f"env.{f.name}", "str" if f.name == "integrator" else "float", doc, unit=unit,
-                               read_by=f"the {name}", where=(f"env={name}",), **kw))
+            meta = f.metadata
+            lo, hi = ranges.get(f.name, (None, None))
+            kind = "str" if meta["choices"] else "float"
+            kw = {"choices": meta["choices"]} if meta["choices"] else {"lo": lo, "hi": hi}
+            out.append(Setting(f"env.{f.name}", kind, meta["doc"], unit=meta["unit"], read_by=f"the {name}",
+                               where=(f"env={name}",), **kw))
     return out
 
 

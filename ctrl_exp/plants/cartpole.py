@@ -29,6 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import as_declared, check, number
+from ..spec import declared
 
 RANGES = {"gravity": (1e-3, 1e3), "masscart": (1e-3, 1e3), "masspole": (1e-4, 1e3), "length": (1e-3, 1e2),
           "force_mag": (1e-3, 1e4), "tau": (1e-4, 1.0), "x_threshold": (1e-2, 1e3),
@@ -60,20 +61,20 @@ class CartPole:
     perturbed: ClassVar[tuple] = ("masspole", "length")
     design_names: ClassVar[tuple] = ("masspole", "length", "x0", "x_dot0", "theta0", "theta_dot0")
 
-    gravity: float = 9.8
-    masscart: float = 1.0
-    masspole: float = 0.1
-    length: float = 0.5
-    force_mag: float = 10.0
-    tau: float = 0.02
-    x_threshold: float = 2.4
-    theta_threshold: float = 12 * 2 * math.pi / 360
-    x_dot_scale: float = 2.0
-    theta_dot_scale: float = 3.0
-    x0: float = 0.0
-    x_dot0: float = 0.0
-    theta0: float = 0.05
-    theta_dot0: float = 0.0
+    gravity: float = declared(9.8, "gravity", "m/s^2")
+    masscart: float = declared(1.0, "cart mass", "kg")
+    masspole: float = declared(0.1, "pole mass", "kg")
+    length: float = declared(0.5, "half the pole's length", "m")
+    force_mag: float = declared(10.0, "|u| <= force_mag", "N")
+    tau: float = declared(0.02, "sampling time", "s")
+    x_threshold: float = declared(2.4, "an episode ends at |x| > this", "m")
+    theta_threshold: float = declared(12 * 2 * math.pi / 360, "an episode ends at |theta| > this (12 degrees)", "rad")
+    x_dot_scale: float = declared(2.0, "distances scale x_dot by this", "m/s")
+    theta_dot_scale: float = declared(3.0, "distances scale theta_dot by this", "rad/s")
+    x0: float = declared(0.0, "initial cart position of every learning episode", "m")
+    x_dot0: float = declared(0.0, "initial cart velocity", "m/s")
+    theta0: float = declared(0.05, "initial pole angle", "rad")
+    theta_dot0: float = declared(0.0, "initial pole angular velocity", "rad/s")
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value

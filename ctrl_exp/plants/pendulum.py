@@ -22,6 +22,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import as_declared, check, number
+from ..spec import declared
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
@@ -71,15 +72,16 @@ class Pendulum:
     perturbed: ClassVar[tuple] = ("m", "l")
     design_names: ClassVar[tuple] = ("m", "l", "theta0", "theta_dot0")
 
-    m: float = 1.0
-    l: float = 1.0
-    g: float = 10.0
-    dt: float = 0.05
-    max_speed: float = 8.0
-    max_torque: float = 2.0
-    theta0: float = math.pi
-    theta_dot0: float = 0.0
-    integrator: str = "semi_implicit"
+    m: float = declared(1.0, "mass", "kg")
+    l: float = declared(1.0, "rod length", "m")
+    g: float = declared(10.0, "gravity", "m/s^2")
+    dt: float = declared(0.05, "sampling time T", "s")
+    max_speed: float = declared(8.0, "velocity bound: theta_dot is clipped to it", "rad/s")
+    max_torque: float = declared(2.0, "torque bound: u is clipped to it", "N m")
+    theta0: float = declared(math.pi, "initial angle of every learning episode (0 = upright)", "rad")
+    theta_dot0: float = declared(0.0, "initial angular velocity of every learning episode", "rad/s")
+    integrator: str = declared("semi_implicit", "semi_implicit (Gym's: the angle steps with the new velocity) or "
+                               "euler (the paper's wording)", choices=tuple(INTEGRATORS))
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
