@@ -230,12 +230,13 @@ def _num(x: float) -> str:
 
 
 def _p(p: float) -> str:
-    if p is None or not math.isfinite(p):
-        return "n/a"
-    return "< 1e-4" if p < 1e-4 else f"{p:.4f}"
+    return stats.p_text(p)
 
 
 def _ms(x: np.ndarray) -> str:
+    x = np.asarray(x, dtype=float)
+    if len(x) and np.isnan(x).all():  # no session has a value (E_t or k_g never reached): censored, not "n/a ± n/a"
+        return f"censored ({len(x)}/{len(x)})"
     mean, sd = stats.mean_sd(x)
     return f"{_num(mean)} ± {_num(sd)}"
 

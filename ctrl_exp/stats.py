@@ -15,6 +15,21 @@ import scipy.stats
 ALPHA = 0.05
 
 
+def p_text(p, alpha: float = ALPHA) -> str:
+    """A p-value as the rule reads it: four decimals, and as many more as it takes for the printed number to fall on
+    the same side of alpha as p itself (0.049964 is "0.04996", never "0.0500" printed bold); "< 1e-4" below that,
+    "n/a" where there is none."""
+    if p is None or not math.isfinite(p):
+        return "n/a"
+    if p < 1e-4:
+        return "< 1e-4"
+    for digits in range(4, 18):
+        text = f"{p:.{digits}f}"
+        if (float(text) < alpha) == (p < alpha):
+            return text
+    return repr(p)
+
+
 def clean(x) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     return x[~np.isnan(x)]

@@ -234,3 +234,12 @@ def test_welch_power_is_the_noncentral_t_tail_and_grows_with_n(n, diff, var_a, v
     assert stats.welch_power(n, diff, var_a, var_b) == pytest.approx(expected, rel=1e-9, abs=1e-12)
     assert stats.welch_power(n, -diff, var_a, var_b) == pytest.approx(expected, rel=1e-9)  # two-sided
     assert stats.welch_power(n + 5, diff, var_a, var_b) >= stats.welch_power(n, diff, var_a, var_b) - 1e-12
+
+
+@given(st.floats(1e-4, 1.0))
+def test_a_printed_p_falls_on_the_side_of_005_that_p_does(p):
+    text = stats.p_text(p)
+    assert (float(text) < 0.05) == (p < 0.05) and len(text) >= 6  # four decimals at least
+    assert stats.p_text(0.049964) == "0.04996" and stats.p_text(0.05) == "0.0500"
+    assert stats.p_text(0.04999999) == "0.04999999" and stats.p_text(3e-5) == "< 1e-4"
+    assert stats.p_text(math.nan) == "n/a" and stats.p_text(None) == "n/a"

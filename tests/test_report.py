@@ -60,7 +60,7 @@ def test_bold_exactly_where_p_below_005(synthetic):
     _, page, summary, _ = synthetic
     html = page.read_text()
     headline = html.split('<h2 id="tables">')[1].split('<h2 id="figures">')[0]
-    bold_cells = re.findall(r'<td class="sig">([^<]*)', headline)
+    bold_cells = re.findall(r'<td class="sig">(?:<span class="nowrap">)?([^<]*)', headline)
     significant = summary[summary.significant & summary.reward.eq("distance")]
     assert len(bold_cells) == len(significant) > 0
     assert _row(summary, "pCTQL ω=0.05", "J_avg").significant

@@ -354,3 +354,15 @@ def test_a_figure_asked_for_that_does_not_apply_is_said(mixed, tmp_path):
     notices = html.split('<h2 id="figures">')[1].split("<figure>")[0]
     assert "Asked for, but not drawn: they do not apply to these set-ups: robustness." in notices
     assert "curves= has no effect here" in notices and html.count("<img ") == 1
+
+
+def test_a_fully_censored_metric_says_censored_and_a_mean_sd_cell_does_not_wrap(tmp_path):
+    """E_t of sessions that never hold the goal 31 episodes in a row: "censored (4/4)", never "n/a ± n/a"."""
+    never = np.zeros((4, E), dtype=bool)
+    j = 100 + np.arange(4)[:, None] + np.zeros((4, E))
+    store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, j, never),
+                                                  ("ctql", "distance", 0.01, j + 1, never)])
+    _, html = _build(store, tmp_path / "r", figures=[])
+    i = html.find("n/a &plusmn; n/a")
+    assert "censored (4/4)" in html and i < 0 and "n/a ± n/a" not in html, html[i - 400:i + 40]
+    assert "<span class=\"nowrap\">102 &plusmn; 1.29</span>" in html  # CTQL's J_avg (101 ... 104): one line

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 import jinja2
+from markupsafe import Markup
 
 from ..errors import ConfigError
 
@@ -27,9 +28,18 @@ def fmt(x, digits=3) -> str:
 
 
 def p_text(p) -> str:
-    if p is None or math.isnan(p):
-        return "n/a"
-    return "< 1e-4" if p < 1e-4 else f"{p:.4f}"
+    from ..stats import p_text as text
+
+    return text(p)
+
+
+def mean_sd(row) -> Markup:
+    """A table cell's "mean ± sd" on one line; a metric no session has a value of (E_t, all censored) says so."""
+    get = row.get if isinstance(row, dict) else lambda k: getattr(row, k)
+    n, n_value = get("n"), get("n_value")
+    if n_value == 0 and n:
+        return Markup(f"censored ({n}/{n})")
+    return Markup('<span class="nowrap">{} &plusmn; {}</span>').format(fmt(get("mean")), fmt(get("sd")))
 
 
 def env() -> jinja2.Environment:
@@ -37,6 +47,7 @@ def env() -> jinja2.Environment:
                            autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
     e.filters["fmt"] = fmt
     e.filters["p"] = p_text
+    e.filters["mean_sd"] = mean_sd
     e.filters["peq"] = lambda p: p_text(p) if p_text(p).startswith(("<", "n/a")) else "= " + p_text(p)
     return e
 
