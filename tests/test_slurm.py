@@ -29,7 +29,9 @@ SLURM_DIR = Path(__file__).resolve().parent / "slurm"
 ROOT = SLURM_DIR.parent.parent  # the clone under test: commands and Slurm tasks import its ctrl_exp
 PARTITION = "ctrlexp"
 DAEMONS = ("munged", "mariadbd", "slurmdbd", "slurmctld", "slurmd")
-SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false"]
+# baseline=false: these tests count set-ups and tasks (the smoke grid holds its QL baselines anyway)
+SMALL = ["sessions=2", "episodes=200", "steps=100", "metrics.n_minus=60", "robustness.setups=5", "progress=false",
+         "baseline=false"]
 PATH = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])  # the daemons live in sbin
 MISSING = [c for c in (*DAEMONS, "mungekey", "sbatch", "sacct", "scancel", "sinfo") if not shutil.which(c, path=PATH)]
 
@@ -102,19 +104,21 @@ def _bits(table: pa.Table) -> bytes:
 
 
 def contents(results: Path, names=None) -> dict:
-    """Each set-up's results, decoded: Parquet tables as bits, .npy arrays as dtype, shape and bytes, other
-    files as text; meta.json (timings, host) left out."""
+    """Each set-up's results by path in its folder (its session parts included), decoded: Parquet tables as bits,
+    .npy arrays as dtype, shape and bytes, other files as text; meta.json and the manifests (the files' bytes)
+    left out."""
     out = {}
     for name in names or visible(results):
         out[name] = {}
-        for f in sorted((results / name).iterdir()):
+        for f in sorted(p for p in (results / name).rglob("*") if p.is_file()):
+            key = str(f.relative_to(results / name))
             if f.suffix == ".parquet":
-                out[name][f.name] = _bits(pq.read_table(f))
+                out[name][key] = _bits(pq.read_table(f))
             elif f.suffix == ".npy":
                 a = np.load(f)
-                out[name][f.name] = (a.dtype.str, a.shape, a.tobytes())
-            elif f.name != "meta.json":
-                out[name][f.name] = f.read_text()
+                out[name][key] = (a.dtype.str, a.shape, a.tobytes())
+            elif f.name not in ("meta.json", "manifest.json"):
+                out[name][key] = f.read_text()
     return out
 
 
