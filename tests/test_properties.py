@@ -243,3 +243,60 @@ def test_a_printed_p_falls_on_the_side_of_005_that_p_does(p):
     assert stats.p_text(0.049964) == "0.04996" and stats.p_text(0.05) == "0.0500"
     assert stats.p_text(0.04999999) == "0.04999999" and stats.p_text(3e-5) == "< 1e-4"
     assert stats.p_text(math.nan) == "n/a" and stats.p_text(None) == "n/a"
+
+
+pairs = st.lists(st.tuples(st.one_of(small_ints, st.just(math.nan)), st.one_of(small_ints, st.just(math.nan))),
+                 max_size=10)
+
+
+@given(pairs, st.sampled_from(["t", "wilcoxon"]))
+def test_a_paired_test_drops_pairs_with_a_nan_and_is_the_textbook_one(rows, test):
+    a, b = [r[0] for r in rows], [r[1] for r in rows]
+    r = stats.paired(a, b, test)
+    d = [x - y for x, y in rows if not (math.isnan(x) or math.isnan(y))]
+    assert r.n == len(d)
+    if not d:
+        assert math.isnan(r.mean_diff) and math.isnan(r.median_diff) and math.isnan(r.p)
+    else:
+        assert r.mean_diff == pytest.approx(statistics.fmean(d)) and r.median_diff == statistics.median(d)
+    if len(d) < 2:
+        assert math.isnan(r.p) and r.reason == "fewer than 2 pairs with a value on both sides"
+    elif all(v == 0 for v in d):
+        assert math.isnan(r.p) and r.reason == "no difference in any pair"
+    elif test == "t" and max(d) == min(d):
+        assert math.isnan(r.p) and r.reason.startswith("every pair differs by the same amount")
+    elif test == "t":
+        t = statistics.fmean(d) / (statistics.stdev(d) / math.sqrt(len(d)))
+        assert r.reason is None and r.p == pytest.approx(2 * scipy.stats.t.sf(abs(t), len(d) - 1), rel=1e-9)
+    else:
+        assert r.reason is None and r.p == pytest.approx(scipy.stats.wilcoxon(d).pvalue, rel=1e-12)
+    assert 0 <= r.p <= 1 if r.reason is None else True
+
+
+def test_a_paired_test_says_why_not_for_unequal_lengths_and_refuses_an_unknown_test():
+    r = stats.paired([1.0, 2.0, 3.0], [1.0, 2.0])
+    assert math.isnan(r.p) and math.isnan(r.mean_diff) and r.n == 0
+    assert r.reason == "a and b differ in length (3 vs 2)"
+    with pytest.raises(ValueError, match="test must be 't' or 'wilcoxon', not 'z'"):
+        stats.paired([1.0, 2.0, 4.0], [0.0, 0.5, 1.0], "z")
+
+
+@given(st.lists(st.floats(-5, 5).map(lambda v: round(v, 3)), min_size=2, max_size=8),
+       st.lists(st.floats(-5, 5).map(lambda v: round(v, 3)), min_size=2, max_size=8), st.floats(0.5, 0.95))
+@settings(max_examples=30)
+def test_the_sessions_for_a_power_are_the_smallest_n_that_reach_it(a, b, power):
+    n, why = stats.welch_power_n(a, b, power)
+    va, vb = statistics.variance(a), statistics.variance(b)
+    diff = statistics.fmean(a) - statistics.fmean(b)
+    if va == 0 and vb == 0:
+        assert math.isnan(n) and why == "no variance in either group"
+        return
+    if abs(diff) <= 1e-12 * max(abs(statistics.fmean(a)), abs(statistics.fmean(b)), 1e-300):
+        assert math.isnan(n) and why.startswith("no observed difference")
+        return
+    if why is not None:  # beyond MAX_POWER_N: the brute force below would not end
+        assert why.startswith("more than") and math.isnan(n)
+        return
+    assert n >= 2 and stats.welch_power(n, diff, va, vb) >= power
+    assert n == 2 or stats.welch_power(n - 1, diff, va, vb) < power  # the smallest
+    assert stats.welch_power_n([1.0], b)[1] == "fewer than 2 sessions with a value"
