@@ -80,6 +80,8 @@ def hedges_g(a, b) -> float:
     n1, n2 = len(a), len(b)
     if n1 < 2 or n2 < 2:
         return math.nan
+    if np.ptp(a) == 0 and np.ptp(b) == 0:  # no spread: numpy's variance of 3 equal values can be 1e-32, not 0,
+        return math.nan  # and g of two equal constants came out 0.73
     pooled = math.sqrt(((n1 - 1) * a.var(ddof=1) + (n2 - 1) * b.var(ddof=1)) / (n1 + n2 - 2))
     if pooled == 0:
         return math.nan

@@ -21,7 +21,9 @@ from ctrl_exp.agents import Reward, Setup
 from ctrl_exp.grid import Grid, nearest_index, nearest_indices
 from ctrl_exp.plants import CartPole, Pendulum
 
-settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# ci: the same examples on every run (derandomized), so that the suite passes or fails the same way twice
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("thorough", max_examples=1000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
@@ -99,7 +101,8 @@ def test_the_bootstrap_interval_holds_the_mean_and_is_a_point_for_constants(x):
         assert lo == hi == v[0]
     else:
         mean = statistics.fmean(v)
-        assert min(v) <= lo <= hi <= max(v)
+        ulp = 1e-12 * max(map(abs, v))  # the interval's ends are computed, not picked: a last-bit slack
+        assert min(v) - ulp <= lo <= hi <= max(v) + ulp
         assert lo <= mean + 1e-9 * max(1.0, abs(mean)) and mean - 1e-9 * max(1.0, abs(mean)) <= hi
 
 
@@ -160,6 +163,7 @@ def test_boundaries_a_property_run_may_miss():
     """Hand-computed cases at the edges: integer p-values, constant groups, a pooled sd of exactly 1, one value."""
     assert stats.holm([0, 1]).tolist() == [0.0, 1.0] and stats.holm([1, 0, 0]).tolist() == [1.0, 0.0, 0.0]
     assert math.isnan(stats.hedges_g([1.0, 1.0], [2.0, 2.0]))  # constant groups: no pooled sd
+    assert math.isnan(stats.hedges_g([1.710938] * 2, [1.710938] * 3))  # numpy's variance of these is 1e-32, not 0
     assert stats.hedges_g([0.0, 1.0, 2.0], [5.0, 6.0, 7.0]) == pytest.approx(-5 * (1 - 3 / 15))  # pooled sd 1
     assert math.isnan(stats.hedges_g([1.0], [2.0, 3.0])) and math.isnan(stats.hedges_g([1.0, 2.0], [3.0]))
     assert stats.mean_sd([3.0])[0] == 3.0 and math.isnan(stats.mean_sd([3.0])[1])
