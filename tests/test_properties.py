@@ -304,3 +304,34 @@ def test_the_sessions_for_a_power_are_the_smallest_n_that_reach_it(a, b, power):
     assert n >= 2 and stats.welch_power(n, diff, va, vb) >= power
     assert n == 2 or stats.welch_power(n - 1, diff, va, vb) < power  # the smallest
     assert stats.welch_power_n([1.0], b)[1] == "fewer than 2 sessions with a value"
+
+
+def test_the_paired_tests_reasons_at_their_boundaries():
+    """Each branch once, by hand: the cases a derandomized run may not draw."""
+    same = stats.paired([1.0, 2.0, math.nan], [1.0, 2.0, 5.0])
+    assert math.isnan(same.p) and same.mean_diff == 0.0 and same.median_diff == 0.0 and same.n == 2
+    assert same.reason == "no difference in any pair"
+    shift = stats.paired([2.0, 3.0, 4.0], [1.0, 2.0, 3.0])
+    assert math.isnan(shift.p) and shift.mean_diff == 1.0 and shift.median_diff == 1.0 and shift.n == 3
+    assert shift.reason == "every pair differs by the same amount (no variance)"
+    w = stats.paired([2, 3, 5, 9, 4, 8], [1, 1, 1, 1, 1, 1], "wilcoxon")  # ints welcome; exact p: 2 / 2^6
+    assert w.p == pytest.approx(2 / 64) and w.n == 6 and w.mean_diff == pytest.approx(25 / 6) and w.reason is None
+    one = stats.paired([math.nan, 2.0], [1.0, 1.0])
+    assert one.n == 1 and one.mean_diff == 1.0 and one.reason.startswith("fewer than 2 pairs")
+    t = stats.paired([1, 2, 4], [0, 0, 1])  # d = 1, 2, 3: t = 2 / (1 / sqrt 3)
+    assert t.p == pytest.approx(2 * scipy.stats.t.sf(2 * math.sqrt(3), 2)) and t.median_diff == 2.0
+
+
+@given(st.lists(st.one_of(small_ints, st.just(math.nan)), min_size=2, max_size=12), st.integers(0, 5))
+@settings(max_examples=25)
+def test_the_bca_interval_is_scipys_seeded_one(x, seed):
+    v = np.asarray(_values(x))
+    assume(len(v) >= 2 and np.ptp(v) > 0)
+    lo, hi = stats.bootstrap_ci(x, n_resamples=499, seed=seed)
+    res = scipy.stats.bootstrap((v,), np.mean, confidence_level=0.95, n_resamples=499, method="BCa",
+                                rng=np.random.default_rng(seed))
+    expected = tuple(res.confidence_interval)
+    if all(math.isfinite(e) for e in expected):
+        assert (lo, hi) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    narrow = stats.bootstrap_ci(x, confidence=0.5, n_resamples=499, seed=seed)
+    assert lo - 1e-9 <= narrow[0] <= narrow[1] <= hi + 1e-9
