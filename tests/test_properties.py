@@ -318,6 +318,13 @@ def test_the_paired_tests_reasons_at_their_boundaries():
     assert w.p == pytest.approx(2 / 64) and w.n == 6 and w.mean_diff == pytest.approx(25 / 6) and w.reason is None
     one = stats.paired([math.nan, 2.0], [1.0, 1.0])
     assert one.n == 1 and one.mean_diff == 1.0 and one.reason.startswith("fewer than 2 pairs")
+    loss = stats.paired([1.0, 1.0 + 1e-15, 1.0 + 2e-15], [0.0, 0.0, 0.0])  # scipy warns of precision loss
+    assert math.isnan(loss.p) and loss.n == 3 and loss.mean_diff == pytest.approx(1.0) and loss.median_diff > 1
+    assert loss.reason == "differences nearly identical (scipy warns of precision loss)"
+    flags = stats.paired([True, True, False], [False, False, False], "wilcoxon")  # booleans as 1 and 0
+    assert flags.p == pytest.approx(0.5) and flags.mean_diff == pytest.approx(2 / 3) and flags.median_diff == 1.0
+    unequal = stats.paired([1.0, 2.0], [1.0])
+    assert math.isnan(unequal.median_diff) and math.isnan(unequal.mean_diff) and math.isnan(unequal.p)
     t = stats.paired([1, 2, 4], [0, 0, 1])  # d = 1, 2, 3: t = 2 / (1 / sqrt 3)
     assert t.p == pytest.approx(2 * scipy.stats.t.sf(2 * math.sqrt(3), 2)) and t.median_diff == 2.0
 
