@@ -229,10 +229,6 @@ def _num(x: float) -> str:
     return f"{x:.3g}"
 
 
-def _p(p: float) -> str:
-    return stats.p_text(p)
-
-
 def _ms(x: np.ndarray) -> str:
     x = np.asarray(x, dtype=float)
     if len(x) and np.isnan(x).all():  # no session has a value (E_t or k_g never reached): censored, not "n/a ± n/a"
@@ -263,7 +259,7 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
     assert expect in DIRECTIONS
     p, why = stats.welch(x, y)
     n = int(min((~np.isnan(x)).sum(), (~np.isnan(y)).sum()))
-    text = f"{name} {_ms(x)} vs {base} {_ms(y)}, p {_p(p)}"
+    text = f"{name} {_ms(x)} vs {base} {_ms(y)}, p {stats.p_text(p)}"
     if why:
         return Outcome(NA, text, p, n, f"{name}: {why}")
     significant = p < stats.ALPHA
@@ -430,7 +426,7 @@ def distance_tutor_share_ctql(inp: ClaimInputs) -> Verdict:
     first, last = _first_last(ep)
     r = stats.paired(first, last, test="wilcoxon")
     text = (f"tutor share first 10% {_ms(first)}, last 10% {_ms(last)}; median first − last "
-            f"{_num(r.median_diff)}, p {_p(r.p)}")
+            f"{_num(r.median_diff)}, p {stats.p_text(r.p)}")
     if r.reason:
         if r.reason.startswith("no difference"):
             return Verdict(FAILS, text, r.p, r.n, "the share is the same at the start and at the end of every session")
@@ -558,7 +554,7 @@ def _lowest(inp: ClaimInputs, reward: str, column: str, who: list[tuple], expect
     rival = next(w for w in ranked if w != target) if holds else ranked[0]
     p, why = stats.welch(_values(rows[target], column), _values(rows[rival], column))
     notes = [f"{name} vs {'the runner-up' if holds else 'the lowest'}, {_short(rival[0], rival[2])}: Welch p "
-             + _p(p) + (f" ({why})" if why else "")]
+             + stats.p_text(p) + (f" ({why})" if why else "")]
     tied = [w for w in wanted if w != target and not math.isnan(means[w]) and _close(means[w], means[target])]
     if tied:
         notes.append("tied with " + ", ".join(_short(a, o) for a, _, o in tied))
@@ -630,7 +626,7 @@ PAIRED = ("paired t-test over sessions (scipy.stats.ttest_rel, two-sided, p < 0.
 def _paired_outcome(name: str, rows: pd.DataFrame, expect: str) -> Outcome:
     """rob_e_g against e_g of the same sessions: expect 'par' (no significant change) or 'higher'."""
     r = stats.paired(_values(rows, "rob_e_g"), _values(rows, "e_g"), test="t")
-    text = f"{name} perturbed − nominal {_num(r.mean_diff)} (mean over {r.n} sessions), p {_p(r.p)}"
+    text = f"{name} perturbed − nominal {_num(r.mean_diff)} (mean over {r.n} sessions), p {stats.p_text(r.p)}"
     if r.reason:
         return Outcome(NA, text, r.p, r.n, f"{name}: {r.reason}")
     significant = r.p < stats.ALPHA

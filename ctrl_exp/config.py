@@ -76,7 +76,7 @@ def check_keys(c: dict) -> None:
     for name in ("results_dir",):
         value = c.get(name)
         check(isinstance(value, str) and value.strip() != "", name, value, "a folder path (not empty)")
-    for name in ("force", "verify", "baseline", "progress"):
+    for name in spec.flags():
         check(isinstance(c.get(name), bool), name, c.get(name), "true or false")
 
 

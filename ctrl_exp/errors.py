@@ -3,6 +3,7 @@
 The CLI prints a ConfigError on one line (parameter, value, what is allowed) and exits with status 2.
 """
 
+import dataclasses
 import math
 
 
@@ -45,8 +46,6 @@ def as_declared(obj) -> None:
     """Every float field of a (frozen) dataclass as a float: ``1`` given for ``m: float`` is ``1.0``, so that one
     value is one configuration (one store key, the same bytes), whichever way it was written. Tuples of floats
     likewise; an int too large for a float is left for the checks to refuse."""
-    import dataclasses
-
     for f in dataclasses.fields(obj):
         kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
         value = getattr(obj, f.name)

@@ -12,6 +12,7 @@ the jobs again.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import logging
@@ -29,6 +30,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from . import CONF_DIR, pool
 from .errors import ConfigError, check, seed
+from .spec import flags as run_flags
 
 # flags after which Hydra does not run the app: leave those to Hydra
 _HANDS_OFF = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p", "--package", "-sc",
@@ -52,8 +54,7 @@ def _bool(name, value):
 
 # keys whose values are valid or not on their own: checked per value, not per job of the product
 INDEPENDENT = {"seed": lambda v: seed("seed", v), "robustness.seed": lambda v: seed("robustness.seed", v),
-               "force": lambda v: _bool("force", v), "progress": lambda v: _bool("progress", v),
-               "verify": lambda v: _bool("verify", v), "baseline": lambda v: _bool("baseline", v)}
+               **{name: functools.partial(_bool, name) for name in run_flags()}}
 
 # upper bounds that catch a typo in seconds (10,000x the paper's sizes would run for days)
 SIZE_LIMITS = {"sessions": 10_000, "episodes": 10_000_000, "steps": 1_000_000}
@@ -499,8 +500,10 @@ class Validator:
 
         if not self.setups:
             return
-        total = sum((estimate([s], options(c).sessions, options(c).robustness_setups, workers=0)
-                     for s, c in self.setups), start=estimate([], 0, 0, workers=0))
+        total = estimate([], 0, 0, workers=0)
+        for s, c in self.setups:
+            o = options(c)
+            total += estimate([s], o.sessions, o.robustness_setups, workers=0)
         note = check_memory(total.with_workers(min(os.cpu_count() or 1, total.sessions)),
                             self.setups[0][1].get("memory_fraction", 0.5))
         if note:

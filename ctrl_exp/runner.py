@@ -298,7 +298,7 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         if k in p.baselines and not new:
             continue  # a baseline is the job's news only where this job computed it
         origin = "computed" if len(new) == opts.sessions else "added   " if new else "stored  "
-        added = f" (sessions {store._ranges(new)} added to the stored ones)" if origin == "added   " else ""
+        added = f" (sessions {store.ranges(new)} added to the stored ones)" if origin == "added   " else ""
         if k in p.baselines:
             added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
         line = f"{origin} {summary_line(results_dir / k, opts.sessions)}{added}"

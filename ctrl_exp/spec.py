@@ -201,8 +201,9 @@ def settings() -> tuple[Setting, ...]:
     )
 
 
-def by_key() -> dict[str, Setting]:
-    return {s.key: s for s in settings()}
+def flags() -> list[str]:
+    """The top-level true/false settings (force, verify, baseline, progress): checked as such wherever given."""
+    return [s.key for s in settings() if s.type == "bool" and not s.section]
 
 
 def top_level() -> set[str]:

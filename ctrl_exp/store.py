@@ -230,7 +230,8 @@ def stored_sessions(setup_dir: Path) -> list[int]:
     folder = Path(setup_dir) / SESSIONS
     if not folder.is_dir():
         return []
-    return sorted(int(p.name) for p in folder.iterdir() if p.is_dir() and p.name.isdigit())
+    return sorted(int(p.name) for p in folder.iterdir()
+                  if p.is_dir() and p.name.isdigit() and p.name == part_dir(setup_dir, int(p.name)).name)
 
 
 def check_stored(setup_dir: Path, sessions, hashes: bool = False) -> None:
@@ -269,36 +270,28 @@ def _write_part(folder: Path, tables: dict[str, pa.Table], q: np.ndarray) -> Non
     write_manifest(folder)
 
 
-@contextlib.contextmanager
-def _writing(results_dir: Path, k: str, tmp: list[Path]):
-    """A write that fails (a full disk, a folder made unwritable, a quota) is one line naming the set-up, with its
-    temporary folders removed: nothing of it is visible, what was complete before stays."""
+def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
+                parts: dict[int, tuple[dict[str, pa.Table], np.ndarray]], meta: dict, replace: bool) -> Path:
+    """_write_setup, where a write that fails (a full disk, a folder made unwritable, a quota) is one line naming the
+    set-up, its temporary folders removed and its provenance entry taken back: nothing of it is visible, and what
+    was complete before stays."""
+    tmp: list[Path] = []
+    provenance = results_dir / PROVENANCE / f"{k}.json"
+    before = provenance.read_bytes() if provenance.is_file() else None
     try:
-        yield
+        return _write_setup(results_dir, k, config, tables, parts, meta, replace, tmp)
     except OSError as err:
         for path in tmp:
             if path.is_dir():
                 shutil.rmtree(path, ignore_errors=True)
             else:
                 path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # the provenance names only writes that landed
+            provenance.unlink(missing_ok=True) if before is None else provenance.write_bytes(before)
         why = err.strerror or str(err)
         raise StoreError(results_dir / k, f"could not be written ({why}{': ' + err.filename if err.filename else ''}"
                                           "); nothing of this write is visible and what was stored before is as it "
                                           "was: free space or fix the folder's permissions, then rerun") from None
-
-
-def write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
-                parts: dict[int, tuple[dict[str, pa.Table], np.ndarray]], meta: dict, replace: bool) -> Path:
-    tmp: list[Path] = []
-    provenance = results_dir / PROVENANCE / f"{k}.json"
-    before = provenance.read_bytes() if provenance.is_file() else None
-    with _writing(results_dir, k, tmp):
-        try:
-            return _write_setup(results_dir, k, config, tables, parts, meta, replace, tmp)
-        except OSError:  # the provenance names only writes that landed
-            with contextlib.suppress(OSError):
-                provenance.unlink(missing_ok=True) if before is None else provenance.write_bytes(before)
-            raise
 
 
 def _write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.Table],
@@ -335,10 +328,7 @@ def _write_setup(results_dir: Path, k: str, config: dict, tables: dict[str, pa.T
             tmp = final / SESSIONS / _private_name("tmp", k)
             tmp_folders.append(tmp)
             _write_part(tmp, t, q)
-            target = part_dir(final, s)
-            if target.exists():  # a damaged part that force did not replace cannot be here: check_stored refused it
-                shutil.rmtree(target)
-            os.rename(tmp, target)
+            os.rename(tmp, part_dir(final, s))  # a missing part only (Plan.need): an existing one is never replaced
         return final
     tmp = results_dir / _private_name("tmp", k)
     tmp_folders.append(tmp)
@@ -455,13 +445,13 @@ def check_episodes(setup_dir: Path, session: np.ndarray, j: np.ndarray, sessions
     path = Path(setup_dir) / SESSIONS
     if not (isinstance(e, int) and e > 0 and len(session) == len(sessions) * e
             and np.array_equal(session, np.repeat(np.asarray(sessions, dtype=session.dtype), e))):
-        raise StoreError(path, f"the episodes of sessions {_ranges(sessions)} are not {e} rows each, in order (meta."
+        raise StoreError(path, f"the episodes of sessions {ranges(sessions)} are not {e} rows each, in order (meta."
                                f"json's episodes); {_DAMAGED}")
     if not np.isfinite(j).all():
         raise StoreError(path, f"J holds NaN or inf; {_DAMAGED}")
 
 
-def _ranges(sessions: list[int]) -> str:
+def ranges(sessions: list[int]) -> str:
     """0-9, 12 (a list of indices, for a message)."""
     out, run = [], []
     for s in sessions:
@@ -536,7 +526,7 @@ def setup_sessions(setup_dir: Path, wanted: int | None = None, hashes: bool = Tr
         raise StoreError(d, "holds no session (an older store, or its parts were deleted); rerun its command to "
                             "compute them, or delete the set-up folder")
     if stored[:n] != list(range(n)):
-        have = _ranges(stored)
+        have = ranges(stored)
         raise StoreError(d, f"has the sessions {have}, not 0-{n - 1}; run its command with sessions={n} to compute "
                             "the missing ones")
     check_stored(d, range(n), hashes)

@@ -15,6 +15,7 @@ import jinja2
 from markupsafe import Markup
 
 from ..errors import ConfigError
+from ..stats import p_text
 
 TMP_SUFFIX = ".tmp"
 
@@ -25,12 +26,6 @@ def fmt(x, digits=3) -> str:
     if abs(x) >= 1000 or x == int(x) and abs(x) >= 100:
         return f"{x:.0f}"
     return f"{x:.{digits}g}"
-
-
-def p_text(p) -> str:
-    from ..stats import p_text as text
-
-    return text(p)
 
 
 def mean_sd(row) -> Markup:
