@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import codes
+from .dqn import DQN
 from .errors import as_declared, check, integer, number, positive, probability
 from .grid import Grid
 from .plants import PLANTS, Pendulum
@@ -23,7 +24,8 @@ LEARNERS = tuple(codes.LEARNERS)
 TUTORS = tuple(codes.TUTORS)
 # how a set-up is called: the scheme's prefix and the learner's name
 NAMES = {"q": ("QL", "CTQL", "pCTQL"), "sarsa": ("SARSA", "CT-SARSA", "pCT-SARSA"),
-         "expected_sarsa": ("Expected SARSA", "CT-Expected-SARSA", "pCT-Expected-SARSA")}
+         "expected_sarsa": ("Expected SARSA", "CT-Expected-SARSA", "pCT-Expected-SARSA"),
+         "dqn": ("DQN", "CT-DQN", "pCT-DQN")}
 
 
 def beta_from_omega(omega: float, eps_c: float) -> float:
@@ -92,11 +94,15 @@ class Setup:
     tutor_action: str = "nearest"  # nearest: the grid torque nearest to v(x); continuous: v(x) saturated, applied
     state_threshold: float = 0.0  # CTQL: the RL policy where max_u Q(x, u) > this
     q_init: float = 0.0  # every Q-value at the start of a session
+    dqn: DQN | None = None  # learner=dqn's hyper-parameters (None: the tabular learners)
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
         check(self.agent in AGENTS, "agent", self.agent, f"one of {list(AGENTS)}")
         check(self.learner in LEARNERS, "learner", self.learner, f"one of {list(LEARNERS)}")
+        if self.learner == "dqn" and self.dqn is None:
+            object.__setattr__(self, "dqn", DQN())
+        check(self.learner == "dqn" or self.dqn is None, "learner", self.learner, "dqn, the learner with a network")
         check(self.tutor in TUTORS, "tutor.method", self.tutor, f"one of {list(TUTORS)}")
         plant = self.plant
         check(type(plant) in PLANTS.values(), "env", plant, f"one of {list(PLANTS)}")

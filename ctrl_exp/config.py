@@ -18,6 +18,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from . import CONF_DIR, spec
 from .agents import REWARDS, Reward, Setup
+from .dqn import DQN
+from .dqn import KEYS as DQN_KEYS
 from .errors import ConfigError, check, integer, number, seed
 from .evaluation import check_perturbation
 from .grid import Grid
@@ -162,7 +164,10 @@ def build_setup(c: dict) -> Setup:
         believed = tuple(getattr(plant, n) if model.get(n) is None else model[n] for n in ("m", "l", "g"))
         extra = {"tutor": method, "switch_angle": tutor.get("switch_angle", 0.5),
                  "pump_gain": tutor.get("pump_gain"), "model": believed}
-    return Setup(learner=c["learner"]["name"], **extra, tutor_action=tutor.get("action", "nearest"),
+    learner = c["learner"]
+    if learner["name"] == "dqn":
+        extra["dqn"] = DQN(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in learner.items() if k != "name"})
+    return Setup(learner=learner["name"], **extra, tutor_action=tutor.get("action", "nearest"),
         state_threshold=agent.get("state_threshold", 0.0), q_init=c["learning"].get("q_init", 0.0),
         agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
         grid=_grid(plant, c.get("discretization")), k=tuple(float(v) for v in k), eps_c=tutor["eps_c"],
@@ -216,6 +221,13 @@ def unread(c: dict, key: str) -> str | None:
         reads = set(Reward(name=reward["name"]).identity(plant.gym_reward_weights)) - {"name"}  # what the store keys
         if part[1] not in reads:
             return f"a key the {reward.get('name')} reward reads here: {sorted({'name', *reads})}"
+    learner = (c.get("learner") or {}).get("name")
+    if part[0] == "learner" and len(part) > 1 and part[1] in DQN_KEYS and learner != "dqn":
+        return "learner=dqn: the Q-network's settings (the tabular learners have none)"
+    if learner == "dqn" and key in ("learning.alpha_scale", "learning.q_init"):
+        return "a tabular learner (learner=q, sarsa or expected_sarsa): DQN's step size is learner.learning_rate"
+    if learner == "dqn" and part[0] == "discretization" and len(part) > 1 and part[1] != "actions":
+        return "a tabular learner: DQN sees the state itself and reads only discretization.actions"
     if key == "omega" and agent != "pctql":
         return "agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"
     if key == "agent.state_threshold" and agent != "ctql":

@@ -28,8 +28,9 @@ import pyarrow as pa
 from . import interrupts, metrics, pool, store
 from .agents import Setup
 from .config import Options, build_setup, options, setup_configs
+from .dqn import blocks
 from .evaluation import nominal_setup, robustness_design
-from .session import SessionOutput, load, run_session, tutor_alone
+from .session import SessionOutput, load, run_session, run_sessions, tutor_alone
 
 log = logging.getLogger(__name__)  # a job's notices: Hydra's job log file (conf/hydra/job_logging/ctrl_exp.yaml)
 PACKAGES = ("ctrl-exp", "numpy", "numba", "llvmlite", "scipy", "pandas", "pyarrow", "hydra-core", "omegaconf",
@@ -136,10 +137,13 @@ def _git_commit() -> str:
     return (sha + ("+dirty" if dirty else "")) if sha else "unknown"
 
 
+DEEP_PACKAGES = ("jax", "jaxlib", "optax")  # in a DQN set-up's meta only: a tabular one's bytes need no JAX
+
+
 @functools.cache  # per process: a multirun's worker writes many set-ups (~0.05 s for the lookups)
-def _versions() -> dict:
+def _versions(deep: bool = False) -> dict:
     out = {"python": platform.python_version()}
-    for name in PACKAGES:
+    for name in PACKAGES + (DEEP_PACKAGES if deep else ()):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -231,7 +235,10 @@ class Plan:
         for k in keys:
             if not pool.queued(self.results_dir, k):
                 setup, design = self.setups[k], self.design(k)
-                calls = [(run_session, setup, self.opts.seed, s, design) for s in self.need(k)]
+                if setup.learner == "dqn":  # a block of sessions trained at once per call
+                    calls = [(run_sessions, setup, self.opts.seed, b, design) for b in blocks(self.need(k))]
+                else:
+                    calls = [(run_session, setup, self.opts.seed, s, design) for s in self.need(k)]
                 pool.submit(self.results_dir, k, calls + ([(tutor_alone, setup, design)]
                                                           if setup.agent != "ql" and self.needs_tutor(k) else []))
 
@@ -345,13 +352,19 @@ def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path
     if sessions is not None and sessions.queued(p.results_dir, k):
         for future in sessions.take(p.results_dir, k):  # the sessions queued, then (if queued) the tutor alone
             result = future.result()
-            if isinstance(result, SessionOutput):
-                outs[result.session] = result
-                bar.update(setup.episodes)
+            if isinstance(result, SessionOutput | list):  # a session, or a block of DQN sessions
+                for o in result if isinstance(result, list) else [result]:
+                    outs[o.session] = o
+                    bar.update(setup.episodes)
             else:
                 tutor = result
-    for s in need:
-        if s not in outs:  # not queued (no pool, or a part that went missing since it was queued)
+    # not queued (no pool, or a part that went missing since it was queued)
+    missing = [s for s in need if s not in outs]
+    if setup.learner == "dqn" and missing:
+        for o in run_sessions(setup, opts.seed, missing, design, progress=bar.update):
+            outs[o.session] = o
+    for s in missing:
+        if s not in outs:
             outs[s] = run_session(setup, opts.seed, s, design, progress=bar.update)
     bar.close()
     interrupts.check()  # before the set-up is written
@@ -380,7 +393,7 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
         "identity": store.identity(setup, opts.seed, opts.robustness),
-        "versions": dict(_versions()),
+        "versions": dict(_versions(setup.learner == "dqn")),
         "provenance": {
             "git_commit": _git_commit(), "host": platform.node(),
             "started_utc": datetime.fromtimestamp(start, UTC).isoformat(timespec="seconds"),

@@ -35,7 +35,7 @@ class SessionOutput:
     tutor_fraction: np.ndarray
     goal: np.ndarray
     settling: np.ndarray
-    q: np.ndarray
+    q: np.ndarray  # the final Q-table; DQN's: the network's parameters, flat (dqn_train.Trained)
     control: tuple  # k_g, e_g / x_max, goal over [nominal, design...]
     trajectory: np.ndarray
     seconds: float
@@ -70,6 +70,38 @@ def run_session(setup: Setup, seed: int, session: int, design: np.ndarray, progr
         raise NonFiniteError(setup, session, "a greedy rollout left the finite numbers")
     return SessionOutput(session, j, tutor, goal, settle, q, (k_g, e_g, ok), traj,
                          time.perf_counter() - start)
+
+
+def run_sessions(setup: Setup, seed: int, sessions: list[int], design: np.ndarray,
+                 progress=None) -> list[SessionOutput]:
+    """Several sessions of one set-up: the tabular learners' one after another (run_session), DQN's trained at once
+    (dqn_train: a session's numbers do not depend on which others are trained with it)."""
+    if setup.learner != "dqn":
+        return [run_session(setup, seed, s, design, progress) for s in sessions]
+    from . import dqn_train  # JAX: only where a DQN session runs
+
+    start = time.perf_counter()
+    trained = dqn_train.train(setup, seed, sessions, progress)
+    interrupts.check()
+    rows = np.vstack([nominal_setup(setup), design])
+    out = []
+    for i, s in enumerate(sessions):
+        j, params = trained.j[i], trained.params[i]
+        bad = np.flatnonzero(~np.isfinite(j))
+        if len(bad) or not np.isfinite(params).all():
+            where = f"episode {bad[0] + 1} has J = {j[bad[0]]}" if len(bad) else "the network holds NaN or inf"
+            raise NonFiniteError(setup, s, where)
+        k_g, e_g, ok, traj = dqn_train.rollouts(setup, params, trained.unravel, rows)
+        interrupts.check()
+        lived = ~np.isnan(traj[:-1]).all(axis=1)
+        if not np.isfinite(traj[:-1][lived]).all() or not np.isfinite(e_g[ok]).all():
+            raise NonFiniteError(setup, s, "a greedy rollout left the finite numbers")
+        out.append(SessionOutput(s, j, trained.tutor_fraction[i], trained.goal[i], trained.settling[i], params,
+                                 (k_g, e_g, ok), traj, 0.0))
+    seconds = (time.perf_counter() - start) / len(sessions)  # trained together: each its share
+    for o in out:
+        o.seconds = seconds
+    return out
 
 
 def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:

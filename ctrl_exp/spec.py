@@ -124,11 +124,13 @@ def settings() -> tuple[Setting, ...]:
         _s("omega", "float", "pCTQL's probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]", lo=0,
            hi=1, read_by=pctql, required=True),
         _s("learner.name", "str", "the update: q (max_u Q), sarsa (the action taken), expected_sarsa (E under the "
-           "epsilon-greedy policy)", choices=tuple(LEARNERS), required=True),
+           "epsilon-greedy policy): tabular; dqn (a Q-network, docs/dqn.md)", choices=tuple(LEARNERS), required=True),
+        *_dqn_settings(),
         _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True),
         _s("learning.alpha_scale", "float", "the learning rate alpha_e = (1 + e / alpha_scale)^(-1/2)", lo=0,
-           lo_open=True, required=True),
-        _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)"),
+           lo_open=True, required=True, read_by="the tabular learners"),
+        _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)",
+           read_by="the tabular learners"),
         _s("reward.name", "str", "distance (r^a: the decrease of theta^2 + w theta_dot^2, a prize near the top) or "
            "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True),
         _s("reward.velocity_weight", "float", "w: the velocity's weight in the distance or cost",
@@ -199,6 +201,29 @@ def settings() -> tuple[Setting, ...]:
         _s("cell", "int", "run only grid[cell] (presets sweep it)", nullable=True, identity=RUN),
         *_plant_settings(),
     )
+
+
+def _dqn_settings() -> list[Setting]:
+    """learner=dqn's hyper-parameters (dqn.DQN checks them)."""
+    dqn = {"read_by": "DQN", "where": ("learner=dqn",)}
+    return [
+        _s("learner.hidden", "list", "the Q-network's hidden layer sizes (ReLU), 1 to 8 layers of 1 to 4096", **dqn),
+        _s("learner.learning_rate", "float", "Adam's step size", lo=0, hi=1, lo_open=True, **dqn),
+        _s("learner.buffer", "int", "the replay buffer's capacity in transitions (at least learner.batch)", lo=1,
+           hi=10_000_000, **dqn),
+        _s("learner.batch", "int", "transitions per update, drawn uniformly from the buffer", lo=1, hi=65536, **dqn),
+        _s("learner.train_every", "int", "an update every this many steps", lo=1, **dqn),
+        _s("learner.learning_starts", "int", "no update before this many steps of a session", lo=0, **dqn),
+        _s("learner.target_period", "int", "steps between copies of the network into the target network", lo=1,
+           **dqn),
+        _s("learner.eps_start", "float", "the RL policy's exploration at the first step; it decays linearly to "
+           "agent.eps_rl", lo=0, hi=1, **dqn),
+        _s("learner.eps_decay", "float", "the fraction of a session's steps over which the exploration decays", lo=0,
+           hi=1, lo_open=True, **dqn),
+        _s("learner.max_grad_norm", "float", "the gradient's global norm is clipped to this", lo=0, lo_open=True,
+           **dqn),
+        _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn),
+    ]
 
 
 def flags() -> list[str]:

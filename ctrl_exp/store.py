@@ -81,6 +81,10 @@ def identity(setup: Setup, seed: int, robustness: dict) -> dict:
         d["state_threshold"] = setup.state_threshold
     if setup.q_init != 0.0:
         d["q_init"] = setup.q_init
+    if setup.learner == "dqn":  # a network: no state grid, no tabular step size or initial value
+        del d["alpha_scale"]
+        d["grid"] = {"actions": d["grid"]["actions"]}
+        d["dqn"] = setup.dqn.identity()
     if setup.agent == "pctql":
         d["omega"] = setup.omega
     return d

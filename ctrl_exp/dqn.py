@@ -1,0 +1,89 @@
+"""Deep Q-learning (``learner=dqn``): its settings, checked; plain Python, so that validating a set-up never imports
+JAX. The training program is ``dqn_train.py`` (JAX, the optional extra ``pip install -e '.[deep]'``).
+
+The network's defaults and why they were chosen: docs/dqn.md.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass
+
+from .errors import ConfigError, as_declared, check, integer, number
+
+BLOCK = 10  # sessions trained at once (dqn_train): the last block of a set-up is padded with sessions never stored
+
+
+def blocks(sessions: list[int]) -> list[list[int]]:
+    """The sessions in blocks of at most BLOCK, as they are trained."""
+    return [sessions[i:i + BLOCK] for i in range(0, len(sessions), BLOCK)]
+
+
+@dataclass(frozen=True)
+class DQN:
+    """A DQN learner's hyper-parameters (conf/learner/dqn.yaml). The discount is learning.gamma, the final
+    exploration agent.eps_rl, as for the tabular learners."""
+
+    hidden: tuple[int, ...] = (64, 64)  # the MLP's hidden layer sizes (ReLU)
+    learning_rate: float = 1e-3  # Adam's step size
+    buffer: int = 20000  # the replay buffer's capacity, in transitions (the oldest is overwritten)
+    batch: int = 64  # transitions per update, drawn uniformly from the buffer
+    train_every: int = 2  # an update every this many steps
+    learning_starts: int = 1000  # no update before this many steps of the session
+    target_period: int = 500  # the target network is the online one, copied every this many steps
+    eps_start: float = 1.0  # the RL policy's exploration at the first step, decaying linearly to agent.eps_rl
+    eps_decay: float = 0.5  # ... over this fraction of the session's steps
+    max_grad_norm: float = 10.0  # the gradient's global norm is clipped to this
+    huber_delta: float = 1.0  # the Huber loss's delta
+
+    def __post_init__(self):
+        hidden = self.hidden
+        check(isinstance(hidden, (list, tuple)) and 1 <= len(hidden) <= 8, "learner.hidden", _plain(hidden),
+              "a list of 1 to 8 layer sizes, e.g. [64, 64]")
+        for size in hidden:
+            check(integer("learner.hidden", size, 1) <= 4096, "learner.hidden", _plain(hidden),
+                  "layer sizes in [1, 4096]")
+        object.__setattr__(self, "hidden", tuple(int(v) for v in hidden))
+        as_declared(self)
+        check(0 < number("learner.learning_rate", self.learning_rate) <= 1, "learner.learning_rate",
+              self.learning_rate, "a number in (0, 1]")
+        check(integer("learner.batch", self.batch, 1) <= 65536, "learner.batch", self.batch,
+              "an integer in [1, 65536]")
+        check(integer("learner.buffer", self.buffer, 1) >= self.batch, "learner.buffer", self.buffer,
+              f"an integer >= learner.batch = {self.batch} (the buffer holds the transitions a batch is drawn from)")
+        check(self.buffer <= 10_000_000, "learner.buffer", self.buffer, "an integer in [learner.batch, 10000000]")
+        integer("learner.train_every", self.train_every, 1)
+        integer("learner.learning_starts", self.learning_starts, 0)
+        integer("learner.target_period", self.target_period, 1)
+        check(0 <= number("learner.eps_start", self.eps_start) <= 1, "learner.eps_start", self.eps_start,
+              "a probability in [0, 1]")
+        check(0 < number("learner.eps_decay", self.eps_decay) <= 1, "learner.eps_decay", self.eps_decay,
+              "a fraction in (0, 1] of the session's steps")
+        check(number("learner.max_grad_norm", self.max_grad_norm) > 0, "learner.max_grad_norm", self.max_grad_norm,
+              "a number > 0")
+        check(number("learner.huber_delta", self.huber_delta) > 0, "learner.huber_delta", self.huber_delta,
+              "a number > 0")
+
+    def identity(self) -> dict:
+        return {"hidden": list(self.hidden), "learning_rate": self.learning_rate, "buffer": self.buffer,
+                "batch": self.batch, "train_every": self.train_every, "learning_starts": self.learning_starts,
+                "target_period": self.target_period, "eps_start": self.eps_start, "eps_decay": self.eps_decay,
+                "max_grad_norm": self.max_grad_norm, "huber_delta": self.huber_delta}
+
+
+# the learner's keys besides name (conf/learner/dqn.yaml; spec.py declares them)
+KEYS = tuple(DQN.__dataclass_fields__)
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def check_installed() -> None:
+    """learner=dqn needs JAX and optax (the extra ``deep``): one line saying how to install them, before anything
+    runs."""
+    missing = [m for m in ("jax", "optax") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ConfigError("learner", "dqn", "", message=(
+            f"learner=dqn needs {' and '.join(missing)}, not installed: pip install -e '.[deep]' (JAX and optax, "
+            "the deep learner's optional extra)"))
