@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from . import CONF_DIR, spec
 from .agents import REWARDS, Reward, Setup
-from .dqn import DQN
+from .dqn import DQN, check_installed
 from .dqn import KEYS as DQN_KEYS
 from .errors import ConfigError, check, integer, number, seed
 from .evaluation import check_perturbation
@@ -166,6 +166,7 @@ def build_setup(c: dict) -> Setup:
                  "pump_gain": tutor.get("pump_gain"), "model": believed}
     learner = c["learner"]
     if learner["name"] == "dqn":
+        check_installed()
         extra["dqn"] = DQN(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in learner.items() if k != "name"})
     return Setup(learner=learner["name"], **extra, tutor_action=tutor.get("action", "nearest"),
         state_threshold=agent.get("state_threshold", 0.0), q_init=c["learning"].get("q_init", 0.0),

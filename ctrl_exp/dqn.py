@@ -64,6 +64,20 @@ class DQN:
         check(number("learner.huber_delta", self.huber_delta) > 0, "learner.huber_delta", self.huber_delta,
               "a number > 0")
 
+    def sizes(self, plant, n_actions: int) -> tuple[int, ...]:
+        """The network's layer sizes: its input (``n_features``), the hidden layers, one output per action."""
+        return (n_features(plant), *self.hidden, n_actions)
+
+    def parameters(self, plant, n_actions: int) -> int:
+        """The network's weights and biases."""
+        sizes = self.sizes(plant, n_actions)
+        return sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+    def session_bytes(self, plant, n_actions: int) -> float:
+        """What one session holds while it trains: the network, its target and Adam's two moments (float32), and
+        the replay buffer (two observations, action, reward and the terminal flag per transition)."""
+        return 4.0 * 4 * self.parameters(plant, n_actions) + self.buffer * (2 * 4.0 * n_features(plant) + 9)
+
     def identity(self) -> dict:
         return {"hidden": list(self.hidden), "learning_rate": self.learning_rate, "buffer": self.buffer,
                 "batch": self.batch, "train_every": self.train_every, "learning_starts": self.learning_starts,
@@ -73,6 +87,12 @@ class DQN:
 
 # the learner's keys besides name (conf/learner/dqn.yaml; spec.py declares them)
 KEYS = tuple(DQN.__dataclass_fields__)
+
+
+def n_features(plant) -> int:
+    """What the network sees: the pendulum's (cos theta, sin theta, theta_dot / max_speed), the cart-pole's four
+    coordinates over their bounds (an angle whose ends are one, as cos and sin: one more input)."""
+    return len(plant.state) + int(plant.circular)
 
 
 def _plain(value):

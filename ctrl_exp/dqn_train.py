@@ -31,6 +31,25 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)  # the plant in float64, as gymnasium's; the network stays float32
 
+
+def _use_compilation_cache() -> None:
+    """Keep the compiled programs between processes, in ctrl-exp's cache folder (evaluation.cache_dir), as numba
+    keeps the kernel: a later command loads a set-up's program instead of compiling it (seconds each). JAX keys an
+    entry on the program, the flags and its own version; a folder that cannot be written only leaves it uncached."""
+    from .evaluation import cache_dir
+
+    folder = cache_dir()
+    if folder is None or jax.config.jax_compilation_cache_dir:  # none, or the user's own
+        return
+    try:
+        (folder / "jax").mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(folder / "jax"))
+
+
+_use_compilation_cache()
+
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import optax  # noqa: E402
@@ -106,9 +125,6 @@ def features(plant, o, P):
     if plant == codes.PLANTS["pendulum"]:
         return jnp.stack([jnp.cos(o[0]), jnp.sin(o[0]), o[1] / P[4]]).astype(F32)
     return scaled(plant, o, P).astype(F32)
-
-
-N_FEATURES = {codes.PLANTS["pendulum"]: 3, codes.PLANTS["cartpole"]: 4}
 
 
 # ---- the tutor: kernel.tutor_action, then the nearest grid action ------------------------------------------------
@@ -202,7 +218,7 @@ def constants(setup) -> Constants:
         plant=codes.PLANTS[p.name], ndims=ndims, scheme=codes.AGENTS[setup.agent], reward=codes.REWARDS[
             setup.reward.name], tutor=codes.TUTORS[setup.tutor], continuous_tutor=setup.tutor_action == "continuous",
         steps=setup.steps, episodes=setup.episodes, n_minus=setup.n_minus,
-        sizes=(N_FEATURES[codes.PLANTS[p.name]], *d.hidden, len(setup.grid.actions)), gamma=setup.gamma,
+        sizes=d.sizes(p, len(setup.grid.actions)), gamma=setup.gamma,
         eps_start=d.eps_start, eps_end=setup.eps_rl, decay_steps=max(1.0, d.eps_decay * setup.episodes * setup.steps),
         eps_c=setup.eps_c, beta=setup.beta if setup.agent == "pctql" else 1.0, threshold=setup.state_threshold,
         eta=setup.eta, velocity_weight=setup.reward.velocity_weight, torque_weight=setup.reward.torque_weight,
@@ -359,9 +375,20 @@ _PROGRAMS: dict = {}
 
 
 def program(c: Constants):
+    """The set-up's compiled session loop, made once per process (and kept on disk by JAX's cache)."""
     if c not in _PROGRAMS:
         _PROGRAMS[c] = episodes_program(c)
     return _PROGRAMS[c]
+
+
+_INITIAL: dict = {}
+
+
+def initial_states(c: Constants):
+    """A jitted states(keys, s0) of a block's sessions (run op by op, the first one took 3 s)."""
+    if c not in _INITIAL:
+        _INITIAL[c] = jax.jit(jax.vmap(lambda k, s0: initial_state(c, k, s0), in_axes=(0, None)))
+    return _INITIAL[c]
 
 
 def session_key(seed: int, session: int):
@@ -395,7 +422,7 @@ def train(setup, seed: int, sessions: list[int], progress=None) -> Trained:
         block = sessions[first:first + BLOCK]
         padded = block + [block[-1]] * (BLOCK - len(block))  # the padding's results are dropped
         keys = jnp.stack([session_key(seed, s) for s in padded])
-        states = jax.vmap(lambda k: initial_state(c, k, s0))(keys)
+        states = initial_states(c)(keys, s0)
         o = {"j": jnp.zeros((BLOCK, c.episodes)), "tutor_fraction": jnp.zeros((BLOCK, c.episodes)),
              "goal": jnp.zeros((BLOCK, c.episodes), jnp.bool_), "settling": jnp.zeros((BLOCK, c.episodes), jnp.int64)}
         for e0 in range(0, c.episodes, chunk):

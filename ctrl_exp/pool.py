@@ -92,6 +92,7 @@ def watch_parent(parent: int) -> None:
 # computes
 WORKER_START_SECONDS = 1.0
 NS_PER_STEP = 70  # a session's learning or greedy evaluation step on the reference 2-core machine (docs/performance.md)
+NS_PER_STEP_DQN = 60_000  # a DQN session's learning step, ten sessions batched (docs/performance.md)
 
 
 def workers_for(n_jobs) -> int | None:

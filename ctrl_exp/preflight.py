@@ -442,7 +442,8 @@ def check_sizes(c: dict, n_setups: int) -> str | None:
     steps = c["sessions"] * c["episodes"] * c["steps"]
     check(steps <= MAX_STEPS_PER_SETUP, "sessions x episodes x steps", steps,
           f"at most {MAX_STEPS_PER_SETUP:.0e} learning steps per set-up (days of computing)")
-    seconds = steps * n_setups * pool.NS_PER_STEP * 1e-9 / max(1, os.cpu_count() or 1)
+    per_step = pool.NS_PER_STEP_DQN if (c.get("learner") or {}).get("name") == "dqn" else pool.NS_PER_STEP
+    seconds = steps * n_setups * per_step * 1e-9 / max(1, os.cpu_count() or 1)
     if seconds > 600:
         return (f"note: about {steps * n_setups:.2e} learning steps in {n_setups} set-up(s): "
                 f"roughly {seconds / 3600:.1f} h on 2 cores of the reference machine")

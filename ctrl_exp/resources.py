@@ -14,6 +14,7 @@ import math
 import os
 from dataclasses import dataclass
 
+from .dqn import BLOCK
 from .errors import ConfigError, check, number
 
 # bytes per row as the engine holds them (numpy) and Arrow builds them, rounded up
@@ -50,7 +51,12 @@ def estimate(setups, sessions: int, design_rows: int, workers: int = 1) -> Estim
     ``grid``, ``episodes``, ``steps`` and ``plant``) with a robustness design of ``design_rows`` rows."""
     q = rows = design = 0.0
     for s in setups:
-        q += sessions * 8.0 * math.prod(s.grid.shape)
+        if getattr(s, "learner", "q") == "dqn":  # a block's networks and replay buffers, and every session's network
+            n_actions = len(s.grid.actions)
+            q += min(sessions, BLOCK) * s.dqn.session_bytes(s.plant, n_actions)
+            q += sessions * 4.0 * s.dqn.parameters(s.plant, n_actions)
+        else:
+            q += sessions * 8.0 * math.prod(s.grid.shape)
         rows += sessions * (s.episodes * EPISODE_ROW + (design_rows + 1) * CONTROL_ROW
                             + (s.steps + 1) * TRAJECTORY_ROW)
         design += 2.0 * 8 * design_rows * len(s.plant.design_names)  # the design and its rows with the nominal one

@@ -49,8 +49,10 @@ def warm_up(plans: list[Plan], workers: int, copies: int = 1):
 
 
 def sessions_to_compute(plans: list[Plan]) -> int:
-    """The sessions these plans' set-ups still need (none for a stored one, unless forced)."""
-    return sum(len(p.need(k)) for p in plans for k in p.todo())
+    """The calls these plans' set-ups still need (none for a stored one, unless forced): a session each, a block of
+    sessions for DQN (trained at once)."""
+    return sum(len(blocks(p.need(k))) if p.setups[k].learner == "dqn" else len(p.need(k))
+               for p in plans for k in p.todo())
 
 
 def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
@@ -63,7 +65,10 @@ def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
         for k in p.todo():
             s = p.setups[k]
             tutor = s.steps * rows if s.agent != "ql" and p.needs_tutor(k) else 0
-            steps += len(p.need(k)) * s.steps * (s.episodes + rows) + tutor
+            learning = len(p.need(k)) * s.steps * s.episodes
+            if s.learner == "dqn":  # in tabular steps' worth
+                learning *= pool.NS_PER_STEP_DQN / pool.NS_PER_STEP
+            steps += learning + len(p.need(k)) * s.steps * rows + tutor
     return copies * steps * pool.NS_PER_STEP * 1e-9
 
 

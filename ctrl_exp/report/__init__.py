@@ -22,7 +22,7 @@ from ..errors import ConfigError, check
 from ..grid import Grid
 from . import exports
 from . import figures as fg
-from .analysis import METRICS, session_metrics, summarise, tutor_competence, tutor_effects
+from .analysis import METRICS, baseline_word, learner_of, session_metrics, summarise, tutor_competence, tutor_effects
 from .html import atomic_write, check_dir, env, fmt, prepare_dir, write_index
 from .load import SetupData, load, matches, patterns, plant_of
 
@@ -103,14 +103,15 @@ def _notices(setups, summary, skipped) -> list[str]:
         out.append(f"Skipped store entry {name}: {why}.")
     for reward in fg.rewards(setups):
         mine = [sd for sd in setups if sd.reward == reward]
+        name = baseline_word(mine)
+        untested = summary.comparison.str.startswith("no ") & summary.comparison.str.contains(" baseline with ")
         if not any(sd.meta["agent"] == "ql" for sd in mine):
-            out.append(f"No QL baseline with the {reward} reward in this store, so no set-up of it is tested. Add "
+            out.append(f"No {name} baseline with the {reward} reward in this store, so no set-up of it is tested. Add "
                        f"it with the same overrides as the others plus agent=ql reward={reward}, e.g. "
                        f"python -m ctrl_exp agent=ql reward={reward} results_dir=<this store>.")
-        elif summary[(summary.reward == reward) & summary.comparison.str.startswith("no QL")].shape[0]:
-            who = sorted({r.label for r in summary[(summary.reward == reward)
-                                                   & summary.comparison.str.startswith("no QL")].itertuples()})
-            out.append(f"Not tested ({reward}): {', '.join(who)}: no QL set-up shares their configuration "
+        elif summary[(summary.reward == reward) & untested].shape[0]:
+            who = sorted({r.label for r in summary[(summary.reward == reward) & untested].itertuples()})
+            out.append(f"Not tested ({reward}): {', '.join(who)}: no {name} set-up shares their configuration "
                        "(sizes, seed, plant, grid, learning constants).")
         sizes = sorted({sd.sizes for sd in mine})
         if len(sizes) > 1:
@@ -127,8 +128,9 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
     """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
     out, frames = [], []
     for i, group in enumerate(cl.comparable_groups(setups)):
-        if not any(sd.meta["agent"] == "ql" for sd in group) or plant_of(group[0]).name != "pendulum":
-            continue  # the paper's claims are about its pendulum
+        if (not any(sd.meta["agent"] == "ql" for sd in group) or plant_of(group[0]).name != "pendulum"
+                or learner_of(group[0]) != "q"):
+            continue  # the paper's claims are about tabular Q-learning on its pendulum
         have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
         table = cl.check_all(cl.ClaimInputs.from_setups(group, per_session))
         integrator = group[0].meta["integrator"]
@@ -220,7 +222,8 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
-        headline=headline, tables=tables, claims=claims, competence=competence.to_dict("records"),
+        headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
+        competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
         n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from .. import metrics, stats
+from ..agents import NAMES
 from .load import SetupData
 
 
@@ -65,6 +66,21 @@ def session_metrics(sd: SetupData) -> pd.DataFrame:
             "rob_e_g_sd": float(reached.e_g_over_xmax.std(ddof=1)) if len(reached) > 1 else math.nan,
         })
     return pd.DataFrame(rows)
+
+
+def learner_of(sd: SetupData) -> str:
+    return sd.meta["identity"].get("learner", "q")
+
+
+def baseline_name(sd: SetupData) -> str:
+    """What a set-up is compared with: its learner without a tutor (QL, SARSA, Expected SARSA, DQN)."""
+    return NAMES[learner_of(sd)][0]
+
+
+def baseline_word(setups: list[SetupData]) -> str:
+    """The baseline as a page names it: QL, or DQN, ... where every set-up has one learner, else a description."""
+    names = {baseline_name(sd) for sd in setups}
+    return names.pop() if len(names) == 1 else "the untutored baseline"
 
 
 def baseline_of(sd: SetupData, setups: list[SetupData]) -> SetupData | None:
@@ -133,7 +149,7 @@ def summarise(setups: list[SetupData], per_session: pd.DataFrame) -> pd.DataFram
             if sd.meta["agent"] == "ql" and base is sd:
                 comparison = "baseline"
             elif base is None:
-                comparison = "no QL baseline with this reward and otherwise the same configuration"
+                comparison = f"no {baseline_name(sd)} baseline with this reward and otherwise the same configuration"
             else:
                 y = theirs[m.column].to_numpy(dtype=float)
                 p, why = stats.welch(x, y)

@@ -116,8 +116,8 @@ def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
             ax.set_xlim(-0.6, len(part) - 0.4)
             ax.set_ylabel(f"{m.label} [{m.unit}]" if m.unit else m.label, fontsize=8)
             ax.margins(y=0.15)
-    fig.suptitle("mean over sessions with its 95% bootstrap interval; dashed: QL; bold label: Welch p < 0.05 "
-                 "against QL; (k/n): only k of n sessions have a value", fontsize=10)
+    fig.suptitle("mean over sessions with its 95% bootstrap interval; dashed: the untutored baseline; bold label: "
+                 "Welch p < 0.05 against it; (k/n): only k of n sessions have a value", fontsize=10)
     fig.tight_layout()
     return png(fig)
 
@@ -219,8 +219,9 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
         ax.axhline(0, color="#999", lw=0.8, ls="--")
         m = METRIC[metric]
         ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
-        ax.set_ylabel(f"{m.label} minus QL [{m.unit}]")
-        ax.set_title(f"{m.label}: set-up minus QL ({m.better} is better), 95% bootstrap interval", fontsize=9)
+        ax.set_ylabel(f"{m.label} minus baseline [{m.unit}]")
+        ax.set_title(f"{m.label}: set-up minus its baseline ({m.better} is better), 95% bootstrap interval",
+                     fontsize=9)
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
     handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=t) for t, mk in marks.items()]
     handles += [plt.Line2D([], [], color="#555", marker="o", ls="", label="Gym's integrator (filled)"),
@@ -254,11 +255,11 @@ def effects_forest(effects: pd.DataFrame) -> str | None:
                         color="#1f77b4" if significant else "#999")
         ax.axvline(0, color="#555", lw=0.8, ls="--")
         m = METRIC[metric]
-        ax.set_xlabel(f"{m.label} minus QL [{m.unit}] ({m.better} is better)", fontsize=8)
+        ax.set_xlabel(f"{m.label} minus baseline [{m.unit}] ({m.better} is better)", fontsize=8)
         ax.set_yticks(range(len(labels)))
         ax.set_yticklabels(labels, fontsize=7)
         ax.invert_yaxis()
-    fig.suptitle("set-up minus QL with the same configuration: mean difference over sessions, 95% stratified "
-                 "bootstrap interval (blue: the interval excludes 0)", fontsize=9)
+    fig.suptitle("set-up minus its untutored baseline of the same configuration: mean difference over sessions, 95% "
+                 "stratified bootstrap interval (blue: the interval excludes 0)", fontsize=9)
     fig.tight_layout()
     return png(fig)

@@ -1,0 +1,278 @@
+"""learner=dqn against independent truth: a numpy update step written from the definitions (forward pass, Huber
+gradient by hand, global-norm clipping, Adam), gymnasium's plants replaying a greedy rollout, the pure-Python
+reference's plants and tutors, a uniformly random policy; and the batching: a session's numbers are the same
+trained alone, in another block or at another place in it."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("jax")
+
+from ctrl_exp import dqn_train as dt  # noqa: E402
+from ctrl_exp.agents import Reward, Setup  # noqa: E402
+from ctrl_exp.dqn import DQN  # noqa: E402
+from ctrl_exp.errors import ConfigError  # noqa: E402
+from ctrl_exp.evaluation import nominal_setup, robustness_design  # noqa: E402
+from ctrl_exp.plants.cartpole import CartPole  # noqa: E402
+
+from . import reference  # noqa: E402
+
+SMALL = DQN(hidden=(16,), buffer=400, batch=16, learning_starts=40, train_every=1, target_period=30)
+
+
+@pytest.fixture(scope="module")
+def pctdqn():
+    """pCT-DQN with omega = 0.2 on the pendulum: 12 sessions (two blocks), then sessions 3 and 11 alone."""
+    setup = Setup(agent="pctql", omega=0.2, learner="dqn", dqn=SMALL, episodes=4, steps=50, n_minus=40,
+                  reward=Reward(name="gym"))
+    return setup, dt.train(setup, 0, list(range(12))), dt.train(setup, 0, [3]), dt.train(setup, 0, [11, 2])
+
+
+def test_a_sessions_numbers_do_not_depend_on_the_others_trained_with_it(pctdqn):
+    setup, all12, alone3, pair = pctdqn
+    for got, i in ((alone3, 0), (pair, 0), (pair, 1)):
+        s = [3] if got is alone3 else [11, 2]
+        for field in ("j", "tutor_fraction", "goal", "settling"):
+            assert np.array_equal(getattr(got, field)[i], getattr(all12, field)[s[i]]), field
+        assert np.array_equal(got.params[i], all12.params[s[i]])
+    assert not np.array_equal(all12.params[0], all12.params[1])  # every session its own stream
+
+
+def test_pctdqn_asks_the_tutor_with_probability_omega(pctdqn):
+    setup, all12, *_ = pctdqn
+    share = all12.tutor_fraction.mean()  # 12 x 4 x 50 steps, each the tutor with probability 0.2
+    assert abs(share - 0.2) < 4 * math.sqrt(0.2 * 0.8 / (12 * 4 * 50)), share
+
+
+def test_dqn_never_asks_the_tutor_and_ctdqn_asks_it_where_max_q_is_at_most_the_threshold():
+    base = dict(learner="dqn", dqn=SMALL, episodes=2, steps=30, n_minus=20)
+    assert (dt.train(Setup(agent="ql", **base), 0, [0]).tutor_fraction == 0).all()
+    # a threshold above every Q-value: the tutor at every step; below every one: never
+    assert (dt.train(Setup(agent="ctql", state_threshold=1e9, **base), 0, [0]).tutor_fraction == 1).all()
+    assert (dt.train(Setup(agent="ctql", state_threshold=-1e9, **base), 0, [0]).tutor_fraction == 0).all()
+
+
+def _replay_pendulum(traj, plant):
+    env = gym.make("Pendulum-v1", g=plant.g).unwrapped
+    env.reset(seed=0)
+    env.state = np.array([plant.theta0, plant.theta_dot0])
+    for k in range(len(traj) - 1):
+        env.step(np.array([traj[k, 2]], dtype=np.float64))
+        theta, theta_dot = env.state
+        assert reference.wrap(theta) == traj[k + 1, 0] and theta_dot == traj[k + 1, 1], k
+
+
+def test_the_greedy_rollout_replays_bit_for_bit_in_gymnasium(pctdqn):
+    setup, all12, *_ = pctdqn
+    rows = nominal_setup(setup)
+    k_g, e_g, goal, traj = dt.rollouts(setup, all12.params[0], all12.unravel, rows)
+    assert traj.shape == (setup.steps + 1, 3) and np.isnan(traj[-1, 2])
+    assert set(np.round(traj[:-1, 2], 12)) <= set(np.round(setup.grid.actions, 12))
+    _replay_pendulum(traj, setup.plant)
+    norms = np.hypot(traj[:, 0], traj[:, 1])  # the metrics from the trajectory, by their definition
+    inside = norms <= setup.eta
+    settle = next((k for k in range(len(norms)) if inside[k:].all()), None)
+    if settle is not None and settle <= setup.n_minus:
+        assert goal[0] and k_g[0] == settle and e_g[0] == pytest.approx(norms[settle:].mean() / setup.plant.x_max)
+    else:
+        assert not goal[0] and k_g[0] == -1 and np.isnan(e_g[0])
+
+
+def test_the_cartpoles_greedy_rollout_replays_in_gymnasium_and_ends_where_it_terminates():
+    plant = CartPole()
+    setup = Setup(agent="ql", learner="dqn", dqn=SMALL, plant=plant, k=(0.0,) * 4, episodes=2, steps=60, n_minus=30,
+                  grid=_cartpole_grid(plant),
+                  reward=Reward(name="gym"))
+    trained = dt.train(setup, 0, [0])
+    design = robustness_design(5, 2022, plant)
+    rows = np.vstack([nominal_setup(setup), design])
+    k_g, e_g, goal, traj = dt.rollouts(setup, trained.params[0], trained.unravel, rows)
+    env = gym.make("CartPole-v1").unwrapped
+    env.reset(seed=0)
+    env.state = np.array(plant.initial)
+    for k in range(setup.steps):
+        if np.isnan(traj[k, 4]):
+            assert np.isnan(traj[k:]).all()  # after the termination nothing
+            break
+        _, _, terminated, _, _ = env.step(int(traj[k, 4] > 0))  # gymnasium's actions: 0 pushes left, 1 right
+        if terminated:
+            assert np.isnan(traj[k + 1]).all() and not goal[0]
+            break
+        assert np.array_equal(np.asarray(env.state), traj[k + 1, :4]), k
+
+
+def _cartpole_grid(plant):
+    from ctrl_exp.grid import Grid
+
+    return Grid.of(plant)
+
+
+def test_the_plants_and_tutors_are_the_references():
+    """The JAX plants and tutors against tests/reference.py, bit for bit, on random states."""
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(5)
+    pendulum = Setup(agent="ctql", tutor="energy", switch_angle=0.4, pump_gain=None, learner="dqn")
+    pumped = Setup(agent="ctql", tutor="energy", switch_angle=0.4, pump_gain=3.0, learner="dqn",
+                   model=(1.1, 0.9, 10.0))
+    for setup in (pendulum, pumped, Setup(agent="ctql", tutor="near_top", learner="dqn")):
+        c = dt.constants(setup)
+        P = jnp.asarray(dt.plant_vector(setup))
+        for _ in range(200):
+            s = (rng.uniform(-8, 8), rng.uniform(-8, 8))
+            u = rng.uniform(-3, 3)
+            got = np.asarray(dt.pendulum_step(jnp.asarray([*s, 0.0, 0.0]), u, P))
+            assert tuple(got[:2]) == reference.plant_step(setup, s, u)
+            o = dt.observe(c.plant, jnp.asarray([*s, 0.0, 0.0]))
+            assert float(dt.tutor_action(c, o)) == reference.tutor_action(setup, s)
+    plant = CartPole()
+    setup = Setup(agent="ctql", learner="dqn", plant=plant, k=(-1.0, -2.0, -30.0, -5.0), grid=_cartpole_grid(plant))
+    c, P = dt.constants(setup), jnp.asarray(dt.plant_vector(setup))
+    for _ in range(200):
+        s = tuple(rng.uniform(-0.3, 0.3, 4))
+        u = rng.uniform(-12, 12)
+        assert tuple(np.asarray(dt.cartpole_step(jnp.asarray(s), u, P))) == reference.plant_step(setup, s, u)
+        assert float(dt.tutor_action(c, jnp.asarray(s))) == reference.tutor_action(setup, s)
+        assert float(dt.norm(c.plant, jnp.asarray(s), P)) == reference.norm(setup, s)
+
+
+def test_one_update_is_the_numpy_update_from_the_definitions():
+    """Forward pass, the Huber loss's gradient by hand, clipping to the global norm, Adam's first step."""
+    import jax
+    import jax.numpy as jnp
+
+    dqn = DQN(hidden=(5,), buffer=32, batch=8, learning_rate=0.01, max_grad_norm=0.5, huber_delta=1.0)
+    setup = Setup(agent="ql", learner="dqn", dqn=dqn, episodes=1, steps=10, n_minus=5, gamma=0.9)
+    c = dt.constants(setup)
+    st = dt.initial_state(c, dt.session_key(0, 0), jnp.zeros(4))
+    rng = np.random.default_rng(1)
+    n_a = c.sizes[-1]
+    st = {**st, "obs": jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
+          "next_obs": jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
+          "action": jnp.asarray(rng.integers(0, n_a, 32), jnp.int32),
+          "r": jnp.asarray(rng.normal(scale=3, size=32), jnp.float32),
+          "terminal": jnp.asarray(rng.random(32) < 0.3), "count": jnp.int64(32),
+          "target": jax.tree_util.tree_map(lambda x: x * 0.5, st["params"])}
+    new = dt.update(c, st)
+    # the batch the update drew (its key's first split), then everything in float64 numpy
+    _, sub = jax.random.split(st["key"])
+    i = np.asarray(jax.random.randint(sub, (8,), 0, 32))
+    (w1, b1), (w2, b2) = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in st["params"]]
+    (t1, tb1), (t2, tb2) = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in st["target"]]
+    x, a, r = np.asarray(st["obs"])[i].astype(float), np.asarray(st["action"])[i], np.asarray(st["r"])[i]
+    nxt, term = np.asarray(st["next_obs"])[i].astype(float), np.asarray(st["terminal"])[i]
+    target = r + np.where(term, 0.0, 0.9 * (np.maximum(nxt @ t1 + tb1, 0) @ t2 + tb2).max(axis=1))
+    z = x @ w1 + b1
+    h = np.maximum(z, 0)
+    q = (h @ w2 + b2)[np.arange(8), a]
+    dq = np.clip(q - target, -1.0, 1.0) / 8  # d mean(huber) / dq
+    dout = np.zeros((8, n_a))
+    dout[np.arange(8), a] = dq
+    g_w2, g_b2 = h.T @ dout, dout.sum(axis=0)
+    dz = (dout @ w2.T) * (z > 0)
+    g_w1, g_b1 = x.T @ dz, dz.sum(axis=0)
+    grads = [g_w1, g_b1, g_w2, g_b2]
+    total = math.sqrt(sum((g * g).sum() for g in grads))
+    scale = min(1.0, 0.5 / total)
+    expected = []
+    for p, g in zip([w1, b1, w2, b2], grads):
+        g = g * scale
+        m, v = 0.1 * g, 0.001 * g * g  # Adam's moments after one step (b1 = 0.9, b2 = 0.999), bias-corrected below
+        expected.append(p - 0.01 * (m / 0.1) / (np.sqrt(v / 0.001) + 1e-8))
+    got = [np.asarray(t) for pair in new["params"] for t in pair]
+    for e, g in zip(expected, got):
+        np.testing.assert_allclose(g, e, rtol=2e-5, atol=2e-6)
+    assert total > 0.5  # the clipping was exercised
+
+
+def test_dqn_learns_the_swing_up_at_a_small_budget_and_a_random_policy_does_not():
+    """60 episodes of 200 steps (gym reward): the last ten episodes' mean J of each of two sessions is above -800;
+    a uniformly random policy's, on the plain-Python plant, below -1000."""
+    setup = Setup(agent="ql", learner="dqn", dqn=DQN(learning_starts=500), episodes=60, steps=200, n_minus=150,
+                  reward=Reward(name="gym"))
+    trained = dt.train(setup, 0, [0, 1])
+    assert (trained.j[:, -10:].mean(axis=1) > -800).all(), trained.j[:, -10:].mean(axis=1)
+    rng = np.random.default_rng(0)
+    actions = setup.grid.actions
+    random_j = []
+    for _ in range(20):
+        s, j = (math.pi, 0.0), 0.0
+        for _ in range(200):
+            u = actions[int(rng.random() * len(actions))]
+            s = reference.plant_step(setup, s, u)
+            th = reference.wrap(s[0])
+            j -= th * th + 0.1 * s[1] * s[1] + 0.001 * u * u
+        random_j.append(j)
+    assert np.mean(random_j) < -1000, np.mean(random_j)
+
+
+@pytest.mark.parametrize("kw, parameter", [
+    ({"hidden": ()}, "learner.hidden"), ({"hidden": (0,)}, "learner.hidden"), ({"hidden": (5000,)}, "learner.hidden"),
+    ({"learning_rate": 0.0}, "learner.learning_rate"), ({"learning_rate": 1.5}, "learner.learning_rate"),
+    ({"buffer": 63}, "learner.buffer"), ({"batch": 0}, "learner.batch"),
+    ({"target_period": 0}, "learner.target_period"),
+    ({"train_every": 0}, "learner.train_every"), ({"learning_starts": -1}, "learner.learning_starts"),
+    ({"eps_start": 1.01}, "learner.eps_start"), ({"eps_start": -0.1}, "learner.eps_start"),
+    ({"eps_decay": 0.0}, "learner.eps_decay"), ({"eps_decay": 1.5}, "learner.eps_decay"),
+    ({"max_grad_norm": 0.0}, "learner.max_grad_norm"), ({"huber_delta": -1.0}, "learner.huber_delta"),
+    ({"batch": 2.5}, "learner.batch")])
+def test_settings_outside_their_ranges_are_refused_naming_the_parameter(kw, parameter):
+    with pytest.raises(ConfigError) as err:
+        DQN(**kw)
+    assert err.value.parameter == parameter
+    DQN(buffer=64, batch=64)  # a buffer of exactly one batch is enough
+
+
+def test_learner_dqn_without_the_extra_says_how_to_install_it(monkeypatch, capsys, tmp_path):
+    import importlib.util
+
+    from ctrl_exp.preflight import preflight
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name in ("jax", "optax")
+                        else real(name, *a))
+    with pytest.raises(SystemExit) as exc:
+        preflight(["learner=dqn", f"results_dir={tmp_path}/s"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith("error: learner=dqn needs jax and optax") and "'.[deep]'" in err
+
+
+def _run(overrides):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+        return run(cfg, overrides=overrides)
+
+
+DQN_RUN = ["learner=dqn", "agent=pctql", "omega=0.2", "reward=gym", "episodes=3", "steps=40", "metrics.n_minus=30",
+           "robustness.setups=4", "learner.hidden=[16]", "learner.buffer=400", "learner.batch=16",
+           "learner.learning_starts=40", "progress=false"]
+
+
+def test_dqn_sessions_are_stored_one_by_one_and_a_report_tests_ctdqn_against_dqn(tmp_path, capsys):
+    """sessions=2 then 3 (one more, in a block of its own) is the store of sessions=3 at once, baseline included;
+    the report names the set-ups DQN and pCT-DQN and tests one against the other."""
+    from ctrl_exp.report import build
+
+    from .helpers import store_digest
+
+    _run([*DQN_RUN, "sessions=2", f"results_dir={tmp_path}/grown"])
+    _run([*DQN_RUN, "sessions=3", f"results_dir={tmp_path}/grown"])
+    out = capsys.readouterr().out
+    assert "added    pCT-DQN ω=0.2" in out and "(sessions 2 added to the stored ones)" in out
+    dirs = _run([*DQN_RUN, "sessions=3", f"results_dir={tmp_path}/whole", "jobs=2"])  # two workers: the same bits
+    assert store_digest(tmp_path / "grown") == store_digest(tmp_path / "whole")
+    (d,) = dirs
+    assert np.load(d / "sessions" / "00002" / "q.npy").dtype == np.float32  # the network's parameters
+    page = build(tmp_path / "whole", tmp_path / "r").read_text()
+    assert "pCT-DQN" in page and "against DQN over sessions" in page and "p (Welch vs DQN)" in page
+    assert "the paper's claims are about (tabular Q-learning on the pendulum" in page  # not checked on DQN
