@@ -93,6 +93,12 @@ def deviations(setups) -> list[str]:
                              f"±{100 * r['perturbation']:g}% of nominal)")
             d = "Robustness: " + "; ".join(parts) + "."
         out.append(d)
+    if any(learner_of(sd) == "dqn" for sd in setups):
+        out.append("DQN, CT-DQN, pCT-DQN (not in the paper; docs/dqn.md): an MLP Q-network over the plant's "
+                   "observation with a replay buffer, a target network, the Huber loss and Adam; the exploration "
+                   "decays linearly from learner.eps_start to agent.eps_rl; the paper's schemes and tutors as for "
+                   "the tabular learners. A session's first axis is its episodes, each of N step slots (a cart-pole "
+                   "episode that terminates idles to its end).")
     return out
 
 
