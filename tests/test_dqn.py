@@ -43,6 +43,15 @@ def test_a_sessions_numbers_do_not_depend_on_the_others_trained_with_it(pctdqn):
     assert not np.array_equal(all12.params[0], all12.params[1])  # every session its own stream
 
 
+def test_training_in_chunks_for_a_progress_bar_gives_the_same_bits(pctdqn):
+    setup, all12, *_ = pctdqn
+    done = []
+    chunked = dt.train(setup, 0, [0, 1], progress=done.append)  # 4 episodes: one call per episode
+    assert sum(done) == 2 * setup.episodes and len(done) == setup.episodes
+    for i in (0, 1):
+        assert np.array_equal(chunked.j[i], all12.j[i]) and np.array_equal(chunked.params[i], all12.params[i])
+
+
 def test_pctdqn_asks_the_tutor_with_probability_omega(pctdqn):
     setup, all12, *_ = pctdqn
     share = all12.tutor_fraction.mean()  # 12 x 4 x 50 steps, each the tutor with probability 0.2
