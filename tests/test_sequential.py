@@ -1,0 +1,82 @@
+"""The group-sequential design against independent truth: the published Lan-DeMets O'Brien-Fleming bounds, and the
+procedure simulated on synthetic sessions (unequal variances, censoring) under the null and an alternative."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from ctrl_exp import sequential as sq
+
+# the values tabulated for Lan and DeMets' O'Brien-Fleming-type spending function with 5 equally spaced looks,
+# two-sided alpha = 0.05
+PUBLISHED = [4.877, 3.357, 2.680, 2.290, 2.031]
+
+
+def test_the_efficacy_bounds_are_the_published_ones():
+    bounds = sq.efficacy_bounds([0.2, 0.4, 0.6, 0.8, 1.0], 0.05)
+    np.testing.assert_allclose(bounds, PUBLISHED, atol=0.002)
+
+
+def test_the_whole_alpha_is_spent_and_no_more():
+    design = sq.Design(batch=5, maximum=30)
+    assert design.looks == [5, 10, 15, 20, 25, 30]
+    assert design.power(0.0, futility=False) == pytest.approx(0.05, abs=2e-4)  # rejection under the null
+    c, a = design.bounds()
+    assert (np.diff(c) < 0).all() and (a <= c).all() and a[-1] == 0  # bounds fall; futility never above efficacy
+    assert sq.Design(batch=7, maximum=30).looks == [7, 14, 21, 28, 30]  # the last look at the maximum
+
+
+def _simulate(design, rng, n_reps, mean_x, sd_x, sd_y, censor):
+    """The procedure's decisions (sequential.decide) on n_reps pairs of synthetic session sequences, their z at each
+    look from scipy's Welch test on the sessions so far (vectorised over the pairs); and beside it the naive
+    procedure's rejection rate: Welch at p < alpha after every batch, stopping at the first significant look."""
+    from scipy import stats as st
+
+    x = rng.normal(mean_x, sd_x, (n_reps, design.maximum))
+    y = rng.normal(0.0, sd_y, (n_reps, design.maximum))
+    x[rng.random(x.shape) < censor] = np.nan  # censored sessions: left out
+    y[rng.random(y.shape) < censor] = np.nan
+    z = np.empty((n_reps, len(design.looks)))
+    for k, n in enumerate(design.looks):
+        with warnings.catch_warnings():  # a group with fewer than 2 values left: NaN, as the module's z
+            warnings.simplefilter("ignore")
+            res = st.ttest_ind(x[:, :n], y[:, :n], axis=1, equal_var=False, nan_policy="omit")
+            diff = np.nanmean(x[:, :n], axis=1) - np.nanmean(y[:, :n], axis=1)
+        z[:, k] = np.copysign(st.norm.isf(np.asarray(res.pvalue) / 2), diff)
+    for i in range(3):  # the module's own statistic is this one
+        assert sq.z_of(x[i, :design.looks[1]], y[i, :design.looks[1]]) == pytest.approx(z[i, 1], rel=1e-9)
+    bounds = design.bounds()
+    def decisions(futility):
+        return np.array([next(d for k in range(len(design.looks))
+                              if (d := sq.decide(design, bounds, k, z[i, k], futility))) for i in range(n_reps)])
+
+    naive = (np.abs(z) >= st.norm.isf(design.alpha / 2)).any(axis=1).mean()
+    return decisions(True), decisions(False), naive
+
+
+def test_under_the_null_the_type_one_error_holds_over_all_looks_where_naive_repeated_tests_inflate_it():
+    """2000 simulated comparisons with equal means, sd 1 against 3, 20% of sessions censored, 6 looks."""
+    design = sq.Design(batch=5, maximum=30)
+    decisions, never_futile, naive = _simulate(design, np.random.default_rng(1), 2000, 0.0, 1.0, 3.0, 0.2)
+    rate = (decisions == "rejected").mean()
+    mc = 3 * math.sqrt(0.05 * 0.95 / 2000)  # three Monte-Carlo standard errors
+    assert rate <= 0.05 + mc, rate
+    worst = (never_futile == "rejected").mean()  # the futility stops never taken: the efficacy bounds alone
+    assert rate <= worst <= 0.05 + mc, worst
+    assert naive > 0.05 + mc and naive > 1.5 * rate, (naive, rate)  # what looking six times at p < 0.05 costs
+
+
+def test_under_the_alternative_the_power_is_the_designs():
+    """2000 simulated comparisons with a difference of 1 sd: the rejection rate is the normal-theory power of the
+    design with its futility stops (Design.power), within Monte-Carlo error and the small-sample gap between Welch's
+    t and z; never taking a futility stop would reject more often."""
+    design = sq.Design(batch=10, maximum=40)
+    decisions, _, _ = _simulate(design, np.random.default_rng(2), 2000, 1.0, 1.0, 1.0, 0.0)
+    expected = design.power(1.0)
+    rate = (decisions == "rejected").mean()
+    assert abs(rate - expected) < 3 * math.sqrt(expected * (1 - expected) / 2000) + 0.01, (rate, expected)
+    assert design.power(1.0, futility=False) > expected
+    stopped_early = np.isin(decisions, ["rejected", "futile"]).mean()
+    assert stopped_early > 0.9  # with a large effect almost every comparison is decided before or at the maximum
