@@ -13,7 +13,8 @@ defaults:
   - override hydra/job_logging: ctrl_exp  # log file per job; warnings on stderr, results alone on stdout
 
 omega: 0.01          # pCTQL: probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]
-sessions: 10         # S: independent sessions per set-up; stored one by one: sessions=20 after 10 computes 10-19
+sessions: 10         # S: independent sessions per set-up; stored one by one: sessions=20 after 10 computes 10-19;
+                     # auto: batches of sequential.batch until every comparison is decided (docs/sequential.md)
 episodes: 10000      # E: episodes per session
 steps: 400           # N: steps per episode
 seed: 0              # base seed; session s draws from SeedSequence([seed, s]) in every set-up
@@ -30,6 +31,14 @@ learning:
   gamma: 0.97
   alpha_scale: 1000.0   # alpha_e = (1 + e / alpha_scale)^(-1/2)
   q_init: 0.0           # every Q-value at the start of a session (the paper: 0)
+
+sequential:           # sessions=auto: looks after every batch, O'Brien-Fleming-type alpha spending (docs/sequential.md)
+  batch: 5              # sessions per set-up added before each look
+  maximum: 50           # sessions per set-up at the last look
+  alpha: 0.05           # the type I error of each comparison over all its looks (two-sided)
+  beta: 0.2             # the futility bound plans for power 1 - beta ...
+  effect: 1.0           # ... at this standardised difference (Hedges' g)
+  metrics: [E_t, J_avg] # the comparisons of each tutored set-up with its baseline
 
 robustness:
   setups: 1000          # Latin-hypercube set-ups for the control evaluation; 0 switches it off

@@ -34,7 +34,7 @@ GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 TOP_LEVEL = spec.top_level()
 SECTIONS = {name: (spec.section_keys(name), spec.required(name))
             for name in ("agent", "learner", "learning", "metrics", "robustness", "discretization", "tutor", "env",
-                         "reward")}
+                         "reward", "sequential")}
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,8 @@ class Options:
     robustness_seed: int
     perturbation: float
     jobs: int | None = None  # workers for the sessions of a job; None: decided by the runner
+    sequential: object = None  # sessions=auto: its sequential.Design (sessions is then its maximum)
+    compared: tuple = ()  # sessions=auto: the metrics compared
 
     @property
     def robustness(self) -> dict:
@@ -559,7 +561,37 @@ def options(c: dict) -> Options:
     jobs = c.get("jobs")
     check(jobs is None or jobs == -1 or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1),
           "jobs", jobs, "null, -1 or an integer >= 1")
-    return Options(sessions=integer("sessions", c["sessions"]), seed=seed("seed", c["seed"]),
+    design, compared = sequential_design(c) if c["sessions"] == "auto" else (None, ())
+    sessions = design.maximum if design else integer("sessions", c["sessions"])
+    return Options(sessions=sessions, sequential=design, compared=compared, seed=seed("seed", c["seed"]),
                    robustness_setups=integer("robustness.setups", rob["setups"], 0),
                    robustness_seed=seed("robustness.seed", rob["seed"]), perturbation=perturbation,
                    jobs=jobs)
+
+
+SEQUENTIAL_METRICS = ("E_t", "J_avg", "J_avg_t")
+
+
+def sequential_design(c: dict):
+    """sessions=auto's design from the sequential section, checked (one line per mistake)."""
+    from .sequential import Design
+
+    q = _section(c, "sequential")
+    batch = integer("sequential.batch", q.get("batch"), 2)
+    maximum = integer("sequential.maximum", q.get("maximum"), 2)
+    check(maximum >= batch, "sequential.maximum", maximum, f"an integer >= sequential.batch = {batch} (at least one "
+          "batch)")
+    check(maximum <= 10_000, "sequential.maximum", maximum, "an integer in [sequential.batch, 10000]")
+    check(maximum // batch <= 20, "sequential.batch", batch, f"at least sequential.maximum / 20 = {maximum / 20:g} "
+          "(at most 20 looks)")
+    for name, hi in (("alpha", 0.5), ("beta", 0.5)):
+        value = q.get(name)
+        check(0 < number(f"sequential.{name}", value) < hi, f"sequential.{name}", value, f"a number in (0, {hi:g})")
+    check(number("sequential.effect", q.get("effect")) > 0, "sequential.effect", q.get("effect"), "a number > 0")
+    chosen = q.get("metrics")
+    check(isinstance(chosen, list) and chosen and all(m in SEQUENTIAL_METRICS for m in chosen), "sequential.metrics",
+          chosen, f"a non-empty list of {list(SEQUENTIAL_METRICS)}")
+    check(c.get("baseline", True) is True, "baseline", c.get("baseline"), "true with sessions=auto (each tutored "
+          "set-up is compared with its baseline, computed beside it)")
+    return Design(batch=batch, maximum=maximum, alpha=float(q["alpha"]), beta=float(q["beta"]),
+                  effect=float(q["effect"])), tuple(chosen)

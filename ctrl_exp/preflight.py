@@ -439,7 +439,8 @@ def check_sizes(c: dict, n_setups: int) -> str | None:
         value = c.get(name)
         if isinstance(value, int) and not isinstance(value, bool):
             check(value <= limit, name, value, f"an integer in [1, {limit:,}] (a larger value is surely a typo)")
-    steps = c["sessions"] * c["episodes"] * c["steps"]
+    sessions = c["sessions"] if c["sessions"] != "auto" else (c.get("sequential") or {}).get("maximum", 0)
+    steps = sessions * c["episodes"] * c["steps"]
     check(steps <= MAX_STEPS_PER_SETUP, "sessions x episodes x steps", steps,
           f"at most {MAX_STEPS_PER_SETUP:.0e} learning steps per set-up (days of computing)")
     per_step = pool.NS_PER_STEP_DQN if (c.get("learner") or {}).get("name") == "dqn" else pool.NS_PER_STEP
@@ -730,6 +731,10 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         mode = base.hydra.mode
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
+                    check(not (a.multirun and cfg.get("sessions") == "auto"), "sessions", "auto",
+                          "an integer in a multirun (-m): sessions=auto adds sessions until one job's comparisons are "
+                          "decided; run a grid as one job (a preset without -m: python -m ctrl_exp "
+                          "experiment=<name> sessions=auto, or grid=[...])")
                     validator(cfg, extra + overrides)
                     if workers is not None:
                         pool.check_job(cfg)

@@ -29,6 +29,7 @@ from . import interrupts, metrics, pool, store
 from .agents import Setup
 from .config import Options, build_setup, options, setup_configs
 from .dqn import blocks
+from .errors import ConfigError
 from .evaluation import nominal_setup, robustness_design
 from .session import SessionOutput, load, run_session, run_sessions, tutor_alone
 
@@ -284,7 +285,16 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     overrides: the job's command-line overrides (a grid's cells are composed from them);
     job: the job's number in a multirun, to label its progress bar and give it a line of its own."""
     p = plan(cfg, overrides)
-    opts, results_dir = p.opts, p.results_dir
+    if p.opts.sequential is not None:
+        return _run_sequential(p, multirun, job)
+    _result_lines(p, _compute(p, multirun, job))
+    return [p.results_dir / k for k in p.setups if k not in p.baselines]
+
+
+def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
+    """Compute and store what the plan's set-ups lack (p.opts.sessions each); returns the sessions computed per
+    set-up."""
+    results_dir = p.results_dir
     todo = p.todo()
     shared = pool.current()  # a multirun through hydra/launcher=cores: one pool for every job's sessions
     workers = shared.workers if shared else _workers(p, multirun)
@@ -305,6 +315,12 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         for k in todo:
             computed[k] = p.need(k)
             _run_setup(p, k, workers, sessions, job)
+    return computed
+
+
+def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:
+    """Each set-up's line: computed, added or stored, with its summary over p.opts.sessions sessions."""
+    opts = p.opts
     for k in p.setups:
         new = computed.get(k, [])
         if k in p.baselines and not new:
@@ -313,11 +329,76 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         added = f" (sessions {store.ranges(new)} added to the stored ones)" if origin == "added   " else ""
         if k in p.baselines:
             added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
-        line = f"{origin} {summary_line(results_dir / k, opts.sessions)}{added}"
-        log.info(line)
-        sys.stdout.write(line + "\n")  # the command's result; one write: lines of parallel jobs stay whole
-        sys.stdout.flush()
-    return [results_dir / k for k in p.setups if k not in p.baselines]
+        _say(f"{origin} {summary_line(p.results_dir / k, opts.sessions)}{added}")
+
+
+def _say(line: str) -> None:
+    log.info(line)
+    sys.stdout.write(line + "\n")  # the command's result; one write: lines of parallel jobs stay whole
+    sys.stdout.flush()
+
+
+def session_values(setup_dir: Path, n: int, metric: str, episodes: int) -> np.ndarray:
+    """A learning metric (E_t, J_avg, J_avg_t) of sessions 0 .. n-1 of a stored set-up, NaN where censored."""
+    used = list(range(n))
+    ep = store.read_session_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(),
+                                                            "goal": pa.bool_()}, used)
+    store.check_episodes(setup_dir, ep["session"], ep["J"], used, episodes)
+    return np.array([metrics.learning_metrics(ep["J"][ep["session"] == s], ep["goal"][ep["session"] == s])[metric]
+                     for s in used], dtype=float)
+
+
+def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
+    """sessions=auto: the set-ups grow by sequential.batch sessions per look; after each look every comparison of a
+    tutored set-up with its baseline (each metric of sequential.metrics) not yet decided is tested on the sessions so
+    far (sequential.decide), until every one is decided or the maximum is reached (docs/sequential.md)."""
+    from .sequential import decide, z_of
+
+    design, compared = p.opts.sequential, p.opts.compared
+    bounds = design.bounds()
+    pairs = []
+    for k, s in p.setups.items():
+        if s.agent != "ql":
+            b = dataclasses.replace(s, agent="ql")
+            pairs.append((k, store.key(b, store.identity(b, p.opts.seed, p.opts.robustness))))
+    if not pairs:
+        raise ConfigError("sessions", "auto", "", message=(
+            "sessions=auto is not allowed here: expected a command with a tutored set-up (agent=ctql or pctql), "
+            "whose comparisons with its baseline decide when to stop"))
+    decided: dict[tuple[str, str], str] = {}
+    computed: dict[str, list[int]] = {}
+    for look, n in enumerate(design.looks):
+        p.opts = dataclasses.replace(p.opts, sessions=n)
+        for k, new in _compute(p, multirun, job).items():
+            computed.setdefault(k, []).extend(new)
+        c, a = bounds
+        for k, b in pairs:
+            for m in compared:
+                if (k, m) in decided:
+                    continue
+                s = p.setups[k]
+                z = z_of(session_values(p.results_dir / k, n, m, s.episodes),
+                         session_values(p.results_dir / b, n, m, s.episodes))
+                d = decide(design, bounds, look, z)
+                futile = f", futile |z| < {a[look]:.2f}" if look < len(design.looks) - 1 else ""
+                verdict = {"rejected": "decided: different (efficacy bound)", "futile": "decided: futile "
+                           "(futility bound)", "maximum": "not rejected at the maximum", None: "go on"}[d]
+                z_text = "n/a (fewer than 2 sessions of a group with a value)" if math.isnan(z) else f"{z:+.2f}"
+                _say(f"look {look + 1}/{len(design.looks)} ({n} sessions): {s.label} ({s.reward.name}) vs its "
+                     f"baseline, {m}: z = {z_text} (reject |z| >= {c[look]:.2f}{futile}): {verdict}")
+                if d is not None:
+                    decided[(k, m)] = {"decision": d, "look": look + 1, "looks": len(design.looks), "sessions": n,
+                                       "z": None if math.isnan(z) else z, "efficacy_bound": float(c[look]),
+                                       "futility_bound": float(a[look]) if futile else None}
+        if len(decided) == len(pairs) * len(compared):
+            break
+    design_text = {"batch": design.batch, "maximum": design.maximum, "alpha": design.alpha, "beta": design.beta,
+                   "effect": design.effect}
+    for k, b in pairs:
+        store.write_json(p.results_dir / store.SEQUENTIAL / f"{k}.json", {
+            "key": k, "baseline": b, "design": design_text, "metrics": {m: decided[(k, m)] for m in compared}})
+    _result_lines(p, computed)
+    return [p.results_dir / k for k in p.setups if k not in p.baselines]
 
 
 class _NoBar:

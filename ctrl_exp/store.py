@@ -264,6 +264,27 @@ def locked(results_dir: Path, keys: list[str]):
 
 
 PROVENANCE = ".provenance"  # <results_dir>/.provenance/<key>.json: when, where and how fast a set-up was computed
+SEQUENTIAL = ".sequential"  # <results_dir>/.sequential/<key>.json: a sessions=auto run's decisions for a set-up
+
+
+def write_json(path: Path, data: dict) -> None:
+    """A small JSON file, whole or not at all (a temporary file beside it, renamed over it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_sequential(results_dir: Path, k: str) -> dict | None:
+    """The decisions of the last sessions=auto run of set-up k, or None."""
+    path = Path(results_dir) / SEQUENTIAL / f"{k}.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _write_part(folder: Path, tables: dict[str, pa.Table], q: np.ndarray) -> None:

@@ -1,7 +1,9 @@
 """The group-sequential design against independent truth: the published Lan-DeMets O'Brien-Fleming bounds, and the
 procedure simulated on synthetic sessions (unequal variances, censoring) under the null and an alternative."""
 
+import json
 import math
+import re
 import warnings
 
 import numpy as np
@@ -80,3 +82,54 @@ def test_under_the_alternative_the_power_is_the_designs():
     assert design.power(1.0, futility=False) > expected
     stopped_early = np.isin(decisions, ["rejected", "futile"]).mean()
     assert stopped_early > 0.9  # with a large effect almost every comparison is decided before or at the maximum
+
+
+AUTO = ["agent=pctql", "omega=0.05", "episodes=800", "steps=400", "robustness.setups=0", "progress=false",
+        "sessions=auto", "sequential.batch=4", "sequential.maximum=12"]
+
+
+def test_sessions_auto_stops_when_every_comparison_is_decided_and_stores_what_it_ran(tmp_path):
+    from .helpers import cli, store_digest
+
+    res = cli([*AUTO, "sequential.metrics=[J_avg]", f"results_dir={tmp_path}/auto", f"hydra.run.dir={tmp_path}/h"],
+              cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("look 1/3 (4 sessions): pCTQL ω=0.05 (distance) vs its baseline, J_avg: z = ")
+    assert lines[0].endswith("(reject |z| >= 3.71, futile |z| < 0.00): go on")
+    assert lines[1].startswith("look 2/3 (8 sessions)") and lines[1].endswith("decided: different (efficacy bound)")
+    assert lines[2].startswith("computed pCTQL ω=0.05") and not any(line.startswith("look 3") for line in lines)
+    # what it stored is what sessions=8 stores: the same bytes
+    plain = cli([a for a in AUTO if not a.startswith(("sessions", "sequential"))] + ["sessions=8",
+                f"results_dir={tmp_path}/eight", f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path)
+    assert plain.returncode == 0, plain.stderr[-2000:]
+    assert store_digest(tmp_path / "auto") == store_digest(tmp_path / "eight")  # hidden .sequential/ left out
+    kept = json.loads(next((tmp_path / "auto" / ".sequential").iterdir()).read_text())
+    assert kept["metrics"]["J_avg"]["decision"] == "rejected" and kept["metrics"]["J_avg"]["sessions"] == 8
+    from ctrl_exp.report import build
+
+    page = build(tmp_path / "auto", tmp_path / "r").read_text()
+    assert "Sessions until decided (sessions=auto)" in page
+    assert re.search(r"J_avg</td><td class=\"l\">different \(efficacy bound\)</td><td>2 of 3</td><td>8</td>", page)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["sequential.maximum=3"], "error: sequential.maximum=3 is not allowed: expected an integer >= sequential.batch"),
+    (["sequential.batch=1"], "error: sequential.batch=1 is not allowed: expected an integer >= 2"),
+    (["sequential.alpha=0.7"], "error: sequential.alpha=0.7 is not allowed: expected a number in (0, 0.5)"),
+    (["sequential.metrics=[k_g]"],
+     "error: sequential.metrics=[k_g] is not allowed: expected a non-empty list of ['E_t', 'J_avg', 'J_avg_t']"),
+    (["baseline=false"], "error: baseline=false is not allowed: expected true with sessions=auto"),
+    (["-m", "omega=0.01,0.05"], "error: sessions=auto is not allowed: expected an integer in a multirun (-m)"),
+    (["sequential.effect=0"], "error: sequential.effect=0 is not allowed: expected a number > 0"),
+    (["agent=ql"], "sessions=auto is not allowed here: expected a command with a tutored set-up"),
+])
+def test_sessions_auto_refuses_bad_input_in_one_line(tmp_path, args, needle):
+    from .helpers import cli
+
+    given = {a.split("=")[0] for a in args} | ({"omega"} if "agent=ql" in args else set())
+    base = [a for a in AUTO if a.split("=")[0] not in given]
+    res = cli([*base, *args, f"results_dir={tmp_path}/s", f"hydra.run.dir={tmp_path}/h",
+               f"hydra.sweep.dir={tmp_path}/m"], cwd=tmp_path)
+    assert res.returncode == 2 and needle in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert not (tmp_path / "s").exists() or not any(p for p in (tmp_path / "s").iterdir() if p.name[0] != ".")

@@ -76,7 +76,8 @@ OTHER = {"tutor.k": "[6.0,2.0]", "tutor.poles": "[0.97,0.7]", "tutor.q": "[[2.0,
          "tutor.pump_gain": "2.0", "results_dir": "elsewhere", "jobs": "1", "omega": "0.02", "steps": "500",
          "metrics.n_minus": "301", "robustness.setups": "7", "seed": "1",
          "robustness.seed": "3", "episodes": "7", "sessions": "3", "cell": None, "grid": None,
-         "discretization.<state>": None, "learner.hidden": "[32,32]"}
+         "discretization.<state>": None, "learner.hidden": "[32,32]",
+         "sequential.metrics": "[J_avg]"}
 
 
 def _other(s: spec.Setting, default):
@@ -126,8 +127,10 @@ def _just_outside(s: spec.Setting):
 
 
 BOUNDED = [s for s in SETTINGS if s.type in ("float", "int") and (s.lo is not None or s.hi is not None)
-           and s.key not in ("omega", "memory_fraction", "learner.buffer", "learner.batch")]
-# omega's bound is 1 - eps_c; memory_fraction: test_resources; the buffer holds at least a batch: test_dqn
+           and s.key not in ("omega", "memory_fraction", "learner.buffer", "learner.batch", "sequential.batch",
+                             "sequential.maximum")]
+# omega's bound is 1 - eps_c; memory_fraction: test_resources; the buffer holds at least a batch: test_dqn; the
+# maximum at least a batch: test_sequential
 
 
 @pytest.mark.parametrize("s", BOUNDED, ids=lambda s: s.key)

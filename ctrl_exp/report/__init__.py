@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .. import CONF_DIR, stats
+from .. import CONF_DIR, stats, store
 from .. import claims as cl
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
@@ -100,6 +101,30 @@ def deviations(setups) -> list[str]:
                    "the tabular learners. A session's first axis is its episodes, each of N step slots (a cart-pole "
                    "episode that terminates idles to its end).")
     return out
+
+
+DECISIONS = {"rejected": "different (efficacy bound)", "futile": "futile (futility bound)",
+             "maximum": "not rejected at the maximum"}
+
+
+def _sequential_rows(results_dir, setups) -> list[dict]:
+    """The decisions a sessions=auto run recorded for this report's set-ups (store.read_sequential)."""
+    rows = []
+    for sd in setups:
+        kept = store.read_sequential(results_dir, sd.key)
+        if not kept:
+            continue
+        d = kept["design"]
+        design = (f"batch {d['batch']}, maximum {d['maximum']}, alpha {d['alpha']:g}, futility for g = "
+                  f"{d['effect']:g} at power {1 - d['beta']:g}")
+        for metric, r in kept["metrics"].items():
+            rows.append({"label": sd.label, "reward": sd.reward, "metric": metric,
+                         "decision": DECISIONS.get(r["decision"], r["decision"]), "look": r["look"],
+                         "looks": r["looks"], "sessions": r["sessions"],
+                         "z": math.nan if r["z"] is None else r["z"], "efficacy_bound": r["efficacy_bound"],
+                         "futility_bound": math.nan if r["futility_bound"] is None else r["futility_bound"],
+                         "design": design})
+    return rows
 
 
 def _notices(setups, summary, skipped) -> list[str]:
@@ -229,6 +254,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
+        sequential=_sequential_rows(results_dir, setups),
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
