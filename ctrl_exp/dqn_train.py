@@ -17,6 +17,7 @@ continuous action v(x) is the kernel's (``kernel.tutor_action``), taken as the n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -140,7 +141,7 @@ def tutor_action(c: Constants, o):
         m, l, g = c.model
         short = m * g * l / 2 - (0.5 * (m * l * l / 3) * o[1] * o[1] + m * g * l / 2 * jnp.cos(o[0]))
         bound = c.action_bound
-        if c.pump_gain > 0:
+        if c.pumped:
             far = jnp.minimum(jnp.maximum(c.pump_gain * short * o[1], -bound), bound)
         else:
             far = jnp.where(short * o[1] >= 0, bound, -bound)
@@ -180,6 +181,7 @@ class Constants:
     reward: int
     tutor: int
     continuous_tutor: bool
+    pumped: bool  # the energy tutor: a gain times the energy error, else bang-bang
     steps: int
     episodes: int
     n_minus: int
@@ -217,6 +219,7 @@ def constants(setup) -> Constants:
     return Constants(
         plant=codes.PLANTS[p.name], ndims=ndims, scheme=codes.AGENTS[setup.agent], reward=codes.REWARDS[
             setup.reward.name], tutor=codes.TUTORS[setup.tutor], continuous_tutor=setup.tutor_action == "continuous",
+        pumped=bool(setup.pump_gain),
         steps=setup.steps, episodes=setup.episodes, n_minus=setup.n_minus,
         sizes=d.sizes(p, len(setup.grid.actions)), gamma=setup.gamma,
         eps_start=d.eps_start, eps_end=setup.eps_rl, decay_steps=max(1.0, d.eps_decay * setup.episodes * setup.steps),
@@ -337,58 +340,81 @@ def update(c: Constants, st):
 
 
 # ---- the session loop: episodes of N steps, every session of the block at once ---------------------------------
-def episodes_program(c: Constants):
-    """A jitted run(states, e0, e1, outputs, s0, P, actions) of episodes e0 .. e1 - 1 for a block of sessions
-    (states batched on their first axis); returns the states and the per-episode outputs [block, episodes]."""
+def episodes_program(shape: Constants):
+    """A jitted run(states, e0, e1, outputs, s0, P, actions, numbers) of episodes e0 .. e1 - 1 for a block of
+    sessions (states batched on their first axis); returns the states and the per-episode outputs [block, episodes].
+    ``shape`` fixes the program (``structure``); the set-up's numbers (``numbers``) are its arguments, so that
+    set-ups differing only in them (omega, a gain, the learning rate, ...) share one compiled program."""
 
-    def one_episode(e, carry):
-        states, out, s0, P, actions = carry
-        states = jax.vmap(lambda st: reset(c, st, s0, P))(states)
+    def run(states, e0, e1, out, s0, P, actions, numbers):
+        c = dataclasses.replace(shape, **numbers)
 
-        def one_step(states, k):
-            t = e * c.steps + k  # the session's step: the same in every session of the block
-            states = jax.vmap(lambda st: act(c, st, k, t, P, actions))(states)
-            states = jax.lax.cond((t + 1 >= c.learning_starts) & ((t + 1) % c.train_every == 0),
-                                  jax.vmap(lambda st: update(c, st)), lambda st: st, states)
-            states = jax.lax.cond((t + 1) % c.target_period == 0,
-                                  lambda st: {**st, "target": st["params"]}, lambda st: st, states)
-            return states, None
+        def one_episode(e, carry):
+            states, out = carry
+            states = jax.vmap(lambda st: reset(c, st, s0, P))(states)
 
-        states, _ = jax.lax.scan(one_step, states, jnp.arange(c.steps, dtype=jnp.int64))
-        k_g = states["last_out"] + 1
-        goal = (k_g <= c.n_minus) & ~states["dead"]
-        out = {"j": out["j"].at[:, e].set(states["j"]),
-               "tutor_fraction": out["tutor_fraction"].at[:, e].set(states["tutor_steps"] / states["taken"]),
-               "goal": out["goal"].at[:, e].set(goal),
-               "settling": out["settling"].at[:, e].set(jnp.where(goal, k_g, -1))}
-        return states, out, s0, P, actions
+            def one_step(states, k):
+                t = e * c.steps + k  # the session's step: the same in every session of the block
+                states = jax.vmap(lambda st: act(c, st, k, t, P, actions))(states)
+                states = jax.lax.cond((t + 1 >= c.learning_starts) & ((t + 1) % c.train_every == 0),
+                                      jax.vmap(lambda st: update(c, st)), lambda st: st, states)
+                states = jax.lax.cond((t + 1) % c.target_period == 0,
+                                      lambda st: {**st, "target": st["params"]}, lambda st: st, states)
+                return states, None
 
-    @jax.jit
-    def run(states, e0, e1, out, s0, P, actions):
-        states, out, *_ = jax.lax.fori_loop(e0, e1, one_episode, (states, out, s0, P, actions))
-        return states, out
+            states, _ = jax.lax.scan(one_step, states, jnp.arange(c.steps, dtype=jnp.int64))
+            k_g = states["last_out"] + 1
+            goal = (k_g <= c.n_minus) & ~states["dead"]
+            out = {"j": out["j"].at[:, e].set(states["j"]),
+                   "tutor_fraction": out["tutor_fraction"].at[:, e].set(states["tutor_steps"] / states["taken"]),
+                   "goal": out["goal"].at[:, e].set(goal),
+                   "settling": out["settling"].at[:, e].set(jnp.where(goal, k_g, -1))}
+            return states, out
 
-    return run
+        return jax.lax.fori_loop(e0, e1, one_episode, (states, out))
+
+    return jax.jit(run)
+
+
+# the numbers of a set-up: arguments of its compiled programs, not constants in them
+NUMBERS = ("gamma", "eps_start", "eps_end", "decay_steps", "eps_c", "beta", "threshold", "eta", "velocity_weight",
+           "torque_weight", "prize", "prize_radius", "k", "switch_angle", "pump_gain", "model", "action_bound",
+           "learning_rate", "max_grad_norm", "huber_delta")
+
+
+def structure(c: Constants) -> Constants:
+    """What the compiled program depends on: c without its numbers (the key of the programs made)."""
+    return dataclasses.replace(c, **{n: None for n in NUMBERS})
+
+
+NETWORK_NUMBERS = ("gamma", "learning_rate", "max_grad_norm", "huber_delta")  # they meet float32: float32 too
+
+
+def numbers(c: Constants) -> dict:
+    return {n: jnp.asarray(getattr(c, n), jnp.float32 if n in NETWORK_NUMBERS else jnp.float64) for n in NUMBERS}
 
 
 _PROGRAMS: dict = {}
 
 
 def program(c: Constants):
-    """The set-up's compiled session loop, made once per process (and kept on disk by JAX's cache)."""
-    if c not in _PROGRAMS:
-        _PROGRAMS[c] = episodes_program(c)
-    return _PROGRAMS[c]
+    """The compiled session loop of c's structure, made once per process (and kept on disk by JAX's cache)."""
+    shape = structure(c)
+    if shape not in _PROGRAMS:
+        _PROGRAMS[shape] = episodes_program(shape)
+    return _PROGRAMS[shape]
 
 
 _INITIAL: dict = {}
 
 
 def initial_states(c: Constants):
-    """A jitted states(keys, s0) of a block's sessions (run op by op, the first one took 3 s)."""
-    if c not in _INITIAL:
-        _INITIAL[c] = jax.jit(jax.vmap(lambda k, s0: initial_state(c, k, s0), in_axes=(0, None)))
-    return _INITIAL[c]
+    """A jitted states(keys, s0, numbers) of a block's sessions (run op by op, the first one took 3 s)."""
+    shape = structure(c)
+    if shape not in _INITIAL:
+        _INITIAL[shape] = jax.jit(jax.vmap(
+            lambda k, s0, values: initial_state(dataclasses.replace(shape, **values), k, s0), in_axes=(0, None, None)))
+    return _INITIAL[shape]
 
 
 def session_key(seed: int, session: int):
@@ -411,7 +437,7 @@ def train(setup, seed: int, sessions: list[int], progress=None) -> Trained:
     """Train the given sessions of a set-up, in blocks of BLOCK (the last padded): progress(n) after every chunk
     of episodes with the number of session-episodes done."""
     c = constants(setup)
-    run = program(c)
+    run, values = program(c), numbers(c)
     s0 = jnp.asarray((*setup.plant.initial, 0.0, 0.0, 0.0)[:4], jnp.float64)
     P = jnp.asarray(plant_vector(setup), jnp.float64)
     actions = jnp.asarray(setup.grid.actions, jnp.float64)
@@ -422,12 +448,12 @@ def train(setup, seed: int, sessions: list[int], progress=None) -> Trained:
         block = sessions[first:first + BLOCK]
         padded = block + [block[-1]] * (BLOCK - len(block))  # the padding's results are dropped
         keys = jnp.stack([session_key(seed, s) for s in padded])
-        states = initial_states(c)(keys, s0)
+        states = initial_states(c)(keys, s0, values)
         o = {"j": jnp.zeros((BLOCK, c.episodes)), "tutor_fraction": jnp.zeros((BLOCK, c.episodes)),
              "goal": jnp.zeros((BLOCK, c.episodes), jnp.bool_), "settling": jnp.zeros((BLOCK, c.episodes), jnp.int64)}
         for e0 in range(0, c.episodes, chunk):
             e1 = min(e0 + chunk, c.episodes)
-            states, o = run(states, jnp.int64(e0), jnp.int64(e1), o, s0, P, actions)
+            states, o = run(states, jnp.int64(e0), jnp.int64(e1), o, s0, P, actions, values)
             if progress is not None:
                 jax.block_until_ready(o)
                 progress(len(block) * (e1 - e0))
@@ -447,10 +473,11 @@ def plant_vector(setup) -> np.ndarray:
 
 
 # ---- the greedy evaluation -----------------------------------------------------------------------------------------
-def evaluation_program(c: Constants, perturbed: tuple):
+def evaluation_program(c, perturbed: tuple):
     """A jitted rollouts(params, rows, P, actions) -> (norms [rows, N + 1], trajectory of row 0 [N + 1, d + 1]) of
     the greedy policy argmax_u Q(x, u) (no exploration, no tutor) from each row (perturbed constants, then the
-    initial state); a norm is inf after a termination."""
+    initial state); a norm is inf after a termination. c: what it reads (plant, ndims, steps), the same for every
+    scheme and tutor of a plant."""
 
     def rollout(params, row, P, actions):
         P = P.at[jnp.array(perturbed)].set(row[:len(perturbed)])
@@ -483,10 +510,11 @@ def rollouts(setup, params_flat: np.ndarray, unravel, rows: np.ndarray, trajecto
     from . import kernel
 
     c = constants(setup)
-    key = (c, setup.plant.perturbed)
+    shape = Evaluated(c.plant, c.ndims, c.steps)
+    key = (shape, setup.plant.perturbed)
     if key not in _EVALUATIONS:
         params_index = kernel.PLANT_PARAMS[setup.plant.name]
-        _EVALUATIONS[key] = evaluation_program(c, tuple(params_index.index(n) for n in setup.plant.perturbed))
+        _EVALUATIONS[key] = evaluation_program(shape, tuple(params_index.index(n) for n in setup.plant.perturbed))
     params = unravel(jnp.asarray(params_flat))
     norms, traj = _EVALUATIONS[key](params, jnp.asarray(rows, jnp.float64), jnp.asarray(plant_vector(setup)),
                                     jnp.asarray(setup.grid.actions, jnp.float64))
@@ -499,3 +527,12 @@ def rollouts(setup, params_flat: np.ndarray, unravel, rows: np.ndarray, trajecto
 
 
 _EVALUATIONS: dict = {}
+
+
+@dataclass(frozen=True)
+class Evaluated:
+    """What the greedy evaluation's program depends on."""
+
+    plant: int
+    ndims: int
+    steps: int

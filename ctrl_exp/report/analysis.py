@@ -219,7 +219,8 @@ def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence
             lo, hi, why = stats.bootstrap_interval(lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis),
                                                    x, y, n_resamples=2000, vectorized=True)
             omega = sd.meta.get("omega")
-            scheme = {"ctql": "CTQL", "pctql": f"pCTQL ω={omega:g}" if omega is not None else "pCTQL"}.get(
+            names = NAMES[learner_of(sd)]  # CTQL, CT-SARSA, CT-DQN, ...
+            scheme = {"ctql": names[1], "pctql": f"{names[2]} ω={omega:g}" if omega is not None else names[2]}.get(
                 sd.meta["agent"], sd.meta["agent"])
             rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "scheme": scheme,
                          "reward": sd.reward, "integrator": c.integrator, "tutor": c.tutor, "competence": c.competence,
