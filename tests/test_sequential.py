@@ -122,14 +122,23 @@ def test_sessions_auto_stops_when_every_comparison_is_decided_and_stores_what_it
     (["baseline=false"], "error: baseline=false is not allowed: expected true with sessions=auto"),
     (["-m", "omega=0.01,0.05"], "error: sessions=auto is not allowed: expected an integer in a multirun (-m)"),
     (["sequential.effect=0"], "error: sequential.effect=0 is not allowed: expected a number > 0"),
-    (["agent=ql"], "sessions=auto is not allowed here: expected a command with a tutored set-up"),
 ])
-def test_sessions_auto_refuses_bad_input_in_one_line(tmp_path, args, needle):
+def test_sessions_auto_refuses_bad_settings_in_one_line_before_anything_runs(tmp_path, capsys, args, needle):
+    from ctrl_exp.preflight import preflight
+
+    given = {a.split("=")[0] for a in args}
+    base = [a for a in AUTO if a.split("=")[0] not in given]
+    with pytest.raises(SystemExit) as exc:
+        preflight([*base, *args, f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists()
+
+
+def test_sessions_auto_without_a_tutored_set_up_is_one_line(tmp_path):
     from .helpers import cli
 
-    given = {a.split("=")[0] for a in args} | ({"omega"} if "agent=ql" in args else set())
-    base = [a for a in AUTO if a.split("=")[0] not in given]
-    res = cli([*base, *args, f"results_dir={tmp_path}/s", f"hydra.run.dir={tmp_path}/h",
-               f"hydra.sweep.dir={tmp_path}/m"], cwd=tmp_path)
-    assert res.returncode == 2 and needle in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
-    assert not (tmp_path / "s").exists() or not any(p for p in (tmp_path / "s").iterdir() if p.name[0] != ".")
+    base = [a for a in AUTO if not a.startswith(("agent", "omega"))]
+    res = cli([*base, "agent=ql", f"results_dir={tmp_path}/s", f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "sessions=auto is not allowed here: expected a command with a tutored set-up" in res.stderr
