@@ -52,7 +52,7 @@ def _inside(lo, hi, fractions, mean=None) -> float:
     if k == 1:
         return float(st.norm.cdf(hi[0] - mean[0]) - st.norm.cdf(lo[0] - mean[0]))
     return float(st.multivariate_normal.cdf(np.asarray(hi, dtype=float), mean=mean, cov=_cov(fractions),
-                                            allow_singular=True, maxpts=50_000 * k, abseps=1e-6, releps=0.0,
+                                            allow_singular=True, maxpts=20_000 * k, abseps=1e-5, releps=0.0,
                                             lower_limit=np.asarray(lo, dtype=float),
                                             rng=np.random.default_rng(SEED)))
 
@@ -69,7 +69,7 @@ def efficacy_bounds(fractions, alpha: float = 0.05) -> np.ndarray:
         def excess(c, k=k, before=before, target=target):
             return before - _inside([-b for b in bounds] + [-c], bounds + [c], fractions[:k + 1]) - target
 
-        bounds.append(float(optimize.brentq(excess, 0.1, 20.0, xtol=1e-5)) if target > 1e-12 else math.inf)
+        bounds.append(float(optimize.brentq(excess, 0.1, 20.0, xtol=1e-4)) if target > 1e-12 else math.inf)
     return np.array(bounds)
 
 
@@ -92,7 +92,7 @@ def futility_bounds(fractions, efficacy: np.ndarray, drift: float, beta: float =
         if cross(-10.0) >= 0:
             a = -10.0
         else:
-            a = float(optimize.brentq(cross, -10.0, float(efficacy[k]), xtol=1e-6)) if cross(float(efficacy[k])) > 0 \
+            a = float(optimize.brentq(cross, -10.0, float(efficacy[k]), xtol=1e-4)) if cross(float(efficacy[k])) > 0 \
                 else float(efficacy[k])
         out.append(min(max(a, 0.0), float(efficacy[k])))
     return np.array(out + [0.0])
