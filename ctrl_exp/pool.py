@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import warnings
 from concurrent.futures import Future
 from pathlib import Path
 
@@ -34,6 +35,11 @@ class SessionPool:
         note = "ignore:resource_tracker:UserWarning"
         if note not in os.environ.get("PYTHONWARNINGS", ""):
             os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), note]))
+        # loky restarts a worker whose memory grew 300 MB past its first call (its "memory leak" guard): a DQN
+        # worker's JAX programs do. The worker returns its result first and a new one takes the queue, so nothing is
+        # lost; loky's warning about it would read as a fault
+        warnings.filterwarnings("ignore", "A worker stopped while some jobs were given to the executor",
+                                UserWarning)
         self._executor = get_reusable_executor(max_workers=workers, initializer=watch_parent, initargs=(os.getpid(),))
         self._queued: dict[tuple[str, str], list[Future]] = {}
         if warm_up is not None:

@@ -46,7 +46,7 @@ def warm_up(plans: list[Plan], workers: int, copies: int = 1):
     todo = [p.setups[k] for p in plans for k in p.todo()]
     if copies * sessions_to_compute(plans) < workers:
         return None
-    return functools.partial(load, todo[0].plant)
+    return functools.partial(load, todo[0].plant, any(s.learner == "dqn" for s in todo))
 
 
 def sessions_to_compute(plans: list[Plan]) -> int:

@@ -109,9 +109,12 @@ def tutor_alone(setup: Setup, design: np.ndarray) -> tuple:
     return tutor_competence(setup, np.vstack([nominal_setup(setup), design]))
 
 
-def load(plant) -> None:
+def load(plant, deep: bool = False) -> None:
     """Load the compiled session and rollouts of this plant (a tiny session, its result dropped): a pool worker's
-    first call (runner.warm_up)."""
+    first call (runner.warm_up); deep: JAX too, for DQN sessions (loky takes a worker's memory after its first call
+    as its reference, and restarts a worker that grows 300 MB beyond it: JAX alone would)."""
+    if deep:
+        from . import dqn_train  # noqa: F401
     setup = Setup(agent="ql", plant=plant, grid=Grid.of(plant), k=(0.0,) * len(plant.state), episodes=1, steps=2,
                   n_minus=1)
     run_session(setup, 0, 0, np.empty((0, len(plant.design_names))))
