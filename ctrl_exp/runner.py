@@ -371,6 +371,7 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
         p.opts = dataclasses.replace(p.opts, sessions=n)
         for k, new in _compute(p, multirun, job).items():
             computed.setdefault(k, []).extend(new)
+        p.force = False  # force=true recomputes the first look's sessions; the later looks add to them
         c, a = bounds
         for k, b in pairs:
             for m in compared:

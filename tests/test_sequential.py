@@ -135,6 +135,29 @@ def test_sessions_auto_refuses_bad_settings_in_one_line_before_anything_runs(tmp
     assert not (tmp_path / "s").exists()
 
 
+def test_sessions_auto_with_force_recomputes_the_first_look_only(tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    args = [a for a in AUTO if not a.startswith("episodes")] + ["episodes=50", "sequential.metrics=[J_avg]",
+                                                                 f"results_dir={tmp_path}/s"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        run(compose(config_name="config", overrides=args), overrides=args)
+        first = capsys.readouterr().out
+        forced = [*args, "force=true"]
+        run(compose(config_name="config", overrides=forced), overrides=forced)
+        again = capsys.readouterr().out
+    (d,) = [p for p in (tmp_path / "s").iterdir() if p.name.startswith("pctql")]
+    writes = json.loads((tmp_path / "s" / ".provenance" / f"{d.name}.json").read_text())["writes"]
+    looks = first.count("look ")
+    assert looks >= 1 and again.count("look ") == looks  # the same data, the same looks
+    # a forced write starts the set-up's provenance anew: the forced run recomputed 0-3 at its first look, then
+    # each later look added only its batch (recomputing at every look would leave one write of 0 ... n-1)
+    assert [w["sessions"] for w in writes] == [list(range(4 * i, 4 * i + 4)) for i in range(looks)], writes
+
+
 def test_sessions_auto_without_a_tutored_set_up_is_one_line(tmp_path):
     from .helpers import cli
 
