@@ -79,3 +79,13 @@ def test_the_sessions_needed_for_power_are_the_smallest_n_with_that_power():
     assert stats.welch_power(n3, -2.0, 1.0, 1.0) >= 0.5 > stats.welch_power(n3 - 1, -2.0, 1.0, 1.0)
     same = stats.welch_power_n([1.0, 2.0, 3.0], [3.0, 1.0, 2.0])  # equal means: no n gives power
     assert math.isinf(same[0]) or math.isnan(same[0])
+
+
+def test_welch_says_why_when_scipy_gives_no_p():
+    p, why = stats.welch([1.7e308, 1.7e308, 1.6e308], [1.0, 2.0, 3.0])  # the variance overflows: scipy's p is NaN
+    assert math.isnan(p) and why == "scipy gives no p-value for these values"
+
+
+def test_a_bootstrap_whose_every_resample_gives_one_value_is_that_point():
+    x = np.array([3.1, 4.7, 2.2, 5.9, 4.4])  # BCa of a constant statistic is NaN; the interval is the point
+    assert stats.bootstrap_interval(lambda a: 1.0, x, method="BCa") == (1.0, 1.0, None)
