@@ -348,14 +348,15 @@ def episodes_program(shape: Constants):
 
     def run(states, e0, e1, out, s0, P, actions, numbers):
         c = dataclasses.replace(shape, **numbers)
+        Ps = per_session(P, states["j"].shape[0])
 
         def one_episode(e, carry):
             states, out = carry
-            states = jax.vmap(lambda st: reset(c, st, s0, P))(states)
+            states = jax.vmap(lambda st, P: reset(c, st, s0, P))(states, Ps)
 
             def one_step(states, k):
                 t = e * c.steps + k  # the session's step: the same in every session of the block
-                states = jax.vmap(lambda st: act(c, st, k, t, P, actions))(states)
+                states = jax.vmap(lambda st, P: act(c, st, k, t, P, actions))(states, Ps)
                 states = jax.lax.cond((t + 1 >= c.learning_starts) & ((t + 1) % c.train_every == 0),
                                       jax.vmap(lambda st: update(c, st)), lambda st: st, states)
                 states = jax.lax.cond((t + 1) % c.target_period == 0,
@@ -374,6 +375,14 @@ def episodes_program(shape: Constants):
         return jax.lax.fori_loop(e0, e1, one_episode, (states, out))
 
     return jax.jit(run)
+
+
+def per_session(P, n: int):
+    """The plant's parameters once per session, as an array of their own. XLA computes a vectorised division by a
+    broadcast value (a bound shared by the block) as a multiplication by its reciprocal, one ulp off x / bound in
+    about a tenth of the cases (measured); divided by an array of the same shape it divides. The barrier keeps XLA
+    from seeing the copies as the broadcast they are."""
+    return jax.lax.optimization_barrier(jnp.broadcast_to(P, (n, P.shape[0])))
 
 
 # the numbers of a set-up: arguments of its compiled programs, not constants in them
@@ -501,7 +510,8 @@ def evaluation_program(c, perturbed: tuple):
         final = jnp.concatenate([last[-1], jnp.array([jnp.nan])])
         return norms, jnp.concatenate([rows, final[None]])
 
-    return jax.jit(jax.vmap(rollout, in_axes=(None, 0, None, None)))
+    vmapped = jax.vmap(rollout, in_axes=(None, 0, 0, None))
+    return jax.jit(lambda params, rows, P, actions: vmapped(params, rows, per_session(P, rows.shape[0]), actions))
 
 
 def rollouts(setup, params_flat: np.ndarray, unravel, rows: np.ndarray, trajectory: bool = True):

@@ -59,7 +59,7 @@ def test_pctdqn_asks_the_tutor_with_probability_omega(pctdqn):
 
 
 def test_dqn_never_asks_the_tutor_and_ctdqn_asks_it_where_max_q_is_at_most_the_threshold():
-    base = dict(learner="dqn", dqn=SMALL, episodes=2, steps=30, n_minus=20)
+    base = dict(learner="dqn", dqn=SMALL, episodes=4, steps=50, n_minus=40, reward=Reward(name="gym"))
     assert (dt.train(Setup(agent="ql", **base), 0, [0]).tutor_fraction == 0).all()
     # a threshold above every Q-value: the tutor at every step; below every one: never
     assert (dt.train(Setup(agent="ctql", state_threshold=1e9, **base), 0, [0]).tutor_fraction == 1).all()
@@ -122,7 +122,9 @@ def _cartpole_grid(plant):
 
 
 def test_the_plants_and_tutors_are_the_references():
-    """The JAX plants and tutors against tests/reference.py, bit for bit, on random states."""
+    """The JAX plants and tutors, compiled as the programs compile them (jit, vmap, the parameters per session:
+    dqn_train.per_session), against tests/reference.py, bit for bit, on random states."""
+    import jax
     import jax.numpy as jnp
 
     rng = np.random.default_rng(5)
@@ -132,22 +134,29 @@ def test_the_plants_and_tutors_are_the_references():
     for setup in (pendulum, pumped, Setup(agent="ctql", tutor="near_top", learner="dqn")):
         c = dt.constants(setup)
         P = jnp.asarray(dt.plant_vector(setup))
-        for _ in range(200):
-            s = (rng.uniform(-8, 8), rng.uniform(-8, 8))
-            u = rng.uniform(-3, 3)
-            got = np.asarray(dt.pendulum_step(jnp.asarray([*s, 0.0, 0.0]), u, P))
-            assert tuple(got[:2]) == reference.plant_step(setup, s, u)
-            o = dt.observe(c.plant, jnp.asarray([*s, 0.0, 0.0]))
-            assert float(dt.tutor_action(c, o)) == reference.tutor_action(setup, s)
+        states = np.column_stack([rng.uniform(-8, 8, (200, 2)), np.zeros((200, 2))])
+        u = rng.uniform(-3, 3, 200)
+        step = jax.jit(lambda s, u, P: jax.vmap(dt.pendulum_step)(s, u, dt.per_session(P, 200)))
+        tutor = jax.jit(jax.vmap(lambda s, c=c: dt.tutor_action(c, dt.observe(c.plant, s))))
+        got, v = np.asarray(step(jnp.asarray(states), jnp.asarray(u), P)), np.asarray(tutor(jnp.asarray(states)))
+        for i in range(200):
+            s = tuple(states[i, :2])
+            assert tuple(got[i, :2]) == reference.plant_step(setup, s, u[i]), i
+            assert v[i] == reference.tutor_action(setup, s), i
     plant = CartPole()
     setup = Setup(agent="ctql", learner="dqn", plant=plant, k=(-1.0, -2.0, -30.0, -5.0), grid=_cartpole_grid(plant))
     c, P = dt.constants(setup), jnp.asarray(dt.plant_vector(setup))
-    for _ in range(200):
-        s = tuple(rng.uniform(-0.3, 0.3, 4))
-        u = rng.uniform(-12, 12)
-        assert tuple(np.asarray(dt.cartpole_step(jnp.asarray(s), u, P))) == reference.plant_step(setup, s, u)
-        assert float(dt.tutor_action(c, jnp.asarray(s))) == reference.tutor_action(setup, s)
-        assert float(dt.norm(c.plant, jnp.asarray(s), P)) == reference.norm(setup, s)
+    states, u = rng.uniform(-0.3, 0.3, (200, 4)), rng.uniform(-12, 12, 200)
+    step = jax.jit(lambda s, u, P: jax.vmap(dt.cartpole_step)(s, u, dt.per_session(P, 200)))
+    tutor = jax.jit(jax.vmap(lambda s: dt.tutor_action(c, s)))
+    norm = jax.jit(lambda s, P: jax.vmap(lambda s, P: dt.norm(c.plant, s, P))(s, dt.per_session(P, 200)))
+    got, v, n = (np.asarray(f(*a)) for f, a in ((step, (jnp.asarray(states), jnp.asarray(u), P)),
+                                                 (tutor, (jnp.asarray(states),)), (norm, (jnp.asarray(states), P))))
+    for i in range(200):
+        s = tuple(states[i])
+        assert tuple(got[i]) == reference.plant_step(setup, s, u[i]), i
+        assert v[i] == reference.tutor_action(setup, s), i
+        assert n[i] == reference.norm(setup, s), i
 
 
 def test_one_update_is_the_numpy_update_from_the_definitions():
@@ -158,7 +167,7 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
     dqn = DQN(hidden=(5,), buffer=32, batch=8, learning_rate=0.01, max_grad_norm=0.5, huber_delta=1.0)
     setup = Setup(agent="ql", learner="dqn", dqn=dqn, episodes=1, steps=10, n_minus=5, gamma=0.9)
     c = dt.constants(setup)
-    st = dt.initial_state(c, dt.session_key(0, 0), jnp.zeros(4))
+    st = jax.jit(lambda k: dt.initial_state(c, k, jnp.zeros(4)))(dt.session_key(0, 0))
     rng = np.random.default_rng(1)
     n_a = c.sizes[-1]
     st = {**st, "obs": jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
@@ -167,7 +176,7 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
           "r": jnp.asarray(rng.normal(scale=3, size=32), jnp.float32),
           "terminal": jnp.asarray(rng.random(32) < 0.3), "count": jnp.int64(32),
           "target": jax.tree_util.tree_map(lambda x: x * 0.5, st["params"])}
-    new = dt.update(c, st)
+    new = jax.jit(lambda st: dt.update(c, st))(st)
     # the batch the update drew (its key's first split), then everything in float64 numpy
     _, sub = jax.random.split(st["key"])
     i = np.asarray(jax.random.randint(sub, (8,), 0, 32))
@@ -262,9 +271,10 @@ def _run(overrides):
         return run(cfg, overrides=overrides)
 
 
-DQN_RUN = ["learner=dqn", "agent=pctql", "omega=0.2", "reward=gym", "episodes=3", "steps=40", "metrics.n_minus=30",
+# SMALL's settings and the fixture's sizes: the same compiled programs (a set-up's numbers are their arguments)
+DQN_RUN = ["learner=dqn", "agent=pctql", "omega=0.2", "reward=gym", "episodes=4", "steps=50", "metrics.n_minus=40",
            "robustness.setups=4", "learner.hidden=[16]", "learner.buffer=400", "learner.batch=16",
-           "learner.learning_starts=40", "progress=false"]
+           "learner.learning_starts=40", "learner.train_every=1", "learner.target_period=30", "progress=false"]
 
 
 def test_dqn_sessions_are_stored_one_by_one_and_a_report_tests_ctdqn_against_dqn(tmp_path, capsys):
