@@ -28,6 +28,8 @@ def test_clean_holm_and_paired_compute_in_floats_whatever_they_are_given():
     assert stats.iqm(np.array([[1, 2, 3, 4]]), axis=-1)[0] == 2.5
 
 
+# scipy's own reference call warns of precision loss with a constant group (stats.welch silences it: its p is right)
+@pytest.mark.filterwarnings("ignore:Precision loss occurred:RuntimeWarning")
 def test_welch_with_one_constant_group_has_a_p_and_with_two_the_reason():
     a, b = [0.0, 1.0, 0.0, 1.0], [2.0, 2.0, 2.0, 2.0]  # ptp 1 and 0: Welch's denominator from a alone
     p, why = stats.welch(a, b)
