@@ -81,9 +81,15 @@ PARENT_POLL_SECONDS = 0.5
 def watch_parent(parent: int) -> None:
     """A worker's first call: end this worker when the process that started it is gone. Whatever ends the command
     (kill -9 included, which no handler sees), its workers end within PARENT_POLL_SECONDS, never to go on computing
-    sessions nobody will store (loky's workers waited for their next call for many minutes, ~180 MB each)."""
+    sessions nobody will store (loky's workers waited for their next call for many minutes, ~180 MB each).
+
+    It also ignores SIGINT: a Ctrl-C in a terminal reaches the whole process group, and the command ends its workers
+    itself (SessionPool.close); a worker interrupted while it waits for a call printed the start of a traceback
+    ("Process LokyProcess-2:") beside the command's one line (seen once in CI)."""
     import threading
     import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent:
