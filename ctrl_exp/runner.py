@@ -161,12 +161,7 @@ def summary_line(setup_dir: Path, sessions: int) -> str:
     """E_t, J_avg and censored sessions of a stored set-up's first ``sessions`` sessions, read back from the
     store."""
     meta = store.read_meta(setup_dir, required=("label", "episodes"))
-    used = list(range(sessions))
-    ep = store.read_session_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(),
-                                                            "goal": pa.bool_()}, used)
-    session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)
-    store.check_episodes(setup_dir, session, j_all, used, meta["episodes"])
-    rows = [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in used]
+    rows = session_metrics(setup_dir, sessions, meta["episodes"])
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
     label = meta["label"]
@@ -262,8 +257,7 @@ def draft(cfg, overrides: list[str] | None = None) -> Plan:
     if c0.get("baseline", True):
         for s in setups:  # the same learner untutored: what the report tests a tutored set-up against
             if s.agent != "ql":
-                b = dataclasses.replace(s, agent="ql")
-                k = store.key(b, store.identity(b, opts.seed, opts.robustness))
+                b, k = baseline_key(s, opts)
                 if k not in p.setups:
                     p.setups[k] = b
                     p.baselines.add(k)
@@ -338,14 +332,21 @@ def _say(line: str) -> None:
     sys.stdout.flush()
 
 
-def session_values(setup_dir: Path, n: int, metric: str, episodes: int) -> np.ndarray:
-    """A learning metric (E_t, J_avg, J_avg_t) of sessions 0 .. n-1 of a stored set-up, NaN where censored."""
+def session_metrics(setup_dir: Path, n: int, episodes: int) -> list[dict]:
+    """The learning metrics (metrics.learning_metrics: E_t NaN where censored, J_avg, J_avg_t) of sessions
+    0 .. n-1 of a stored set-up, read back from the store."""
     used = list(range(n))
     ep = store.read_session_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(),
                                                             "goal": pa.bool_()}, used)
-    store.check_episodes(setup_dir, ep["session"], ep["J"], used, episodes)
-    return np.array([metrics.learning_metrics(ep["J"][ep["session"] == s], ep["goal"][ep["session"] == s])[metric]
-                     for s in used], dtype=float)
+    session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)
+    store.check_episodes(setup_dir, session, j_all, used, episodes)
+    return [metrics.learning_metrics(j_all[session == s], goal[session == s]) for s in used]
+
+
+def baseline_key(s: Setup, opts: Options) -> tuple[Setup, str]:
+    """A tutored set-up's baseline (the same learner untutored) and its store key."""
+    b = dataclasses.replace(s, agent="ql")
+    return b, store.key(b, store.identity(b, opts.seed, opts.robustness))
 
 
 def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
@@ -356,16 +357,12 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
 
     design, compared = p.opts.sequential, p.opts.compared
     bounds = design.bounds()
-    pairs = []
-    for k, s in p.setups.items():
-        if s.agent != "ql":
-            b = dataclasses.replace(s, agent="ql")
-            pairs.append((k, store.key(b, store.identity(b, p.opts.seed, p.opts.robustness))))
+    pairs = [(k, baseline_key(s, p.opts)[1]) for k, s in p.setups.items() if s.agent != "ql"]
     if not pairs:
         raise ConfigError("sessions", "auto", "", message=(
             "sessions=auto is not allowed here: expected a command with a tutored set-up (agent=ctql or pctql), "
             "whose comparisons with its baseline decide when to stop"))
-    decided: dict[tuple[str, str], str] = {}
+    decided: dict[tuple[str, str], dict] = {}
     computed: dict[str, list[int]] = {}
     for look, n in enumerate(design.looks):
         p.opts = dataclasses.replace(p.opts, sessions=n)
@@ -373,13 +370,15 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
             computed.setdefault(k, []).extend(new)
         p.force = False  # force=true recomputes the first look's sessions; the later looks add to them
         c, a = bounds
+        # each set-up of an undecided comparison read once per look (a baseline is shared)
+        open_ = {key for k, b in pairs if any((k, m) not in decided for m in compared) for key in (k, b)}
+        read = {key: session_metrics(p.results_dir / key, n, p.setups[key].episodes) for key in open_}
         for k, b in pairs:
             for m in compared:
                 if (k, m) in decided:
                     continue
                 s = p.setups[k]
-                z = z_of(session_values(p.results_dir / k, n, m, s.episodes),
-                         session_values(p.results_dir / b, n, m, s.episodes))
+                z = z_of(*(np.array([r[m] for r in read[key]], dtype=float) for key in (k, b)))
                 d = decide(design, bounds, look, z)
                 futile = f", futile |z| < {a[look]:.2f}" if look < len(design.looks) - 1 else ""
                 verdict = {"rejected": "decided: different (efficacy bound)", "futile": "decided: futile "
