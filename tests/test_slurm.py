@@ -324,9 +324,9 @@ def test_scancel_mid_session_then_rerun_completes_the_store(slurm, tmp_path, req
 
 def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, tmp_path):
     # two different commands with the same two set-ups (CTQL and pCTQL w=0.01, distance), submitted at once;
-    # one task at a time per sweep on a 2-CPU node, so that both sweeps' tasks for a set-up run together. Their
-    # first tasks are held until one moment (sbatch --begin): the commands reach Slurm seconds apart, and a task
-    # of these sizes is over in about two
+    # one task at a time per sweep on a 2-CPU node. Their first tasks (the same set-up) are held until one moment
+    # (sbatch --begin), so that they run together: the commands reach Slurm seconds apart, and a task of these
+    # sizes is over in about two
     import datetime
 
     begin = (datetime.datetime.now() + datetime.timedelta(seconds=10)).strftime("%Y-%m-%dT%H:%M:%S")
@@ -344,11 +344,11 @@ def test_two_sweeps_sharing_set_ups_at_once_compute_each_once(slurm, reference, 
     for name in names:
         assert sorted(o for o, n in lines if n == name) == ["computed", "stored"], (name, lines)
     assert contents(store) == contents(reference(), names)
-    # Slurm's record: the two sweeps' tasks for each set-up ran at the same time
-    for index in (0, 1):
-        (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
-                              (task_ids(tmp_path / sweep)[index] for sweep in "ab"))
-        assert a0 <= b1 and b0 <= a1, (index, a0, a1, b0, b1)  # sacct's times have 1 s resolution
+    # Slurm's record: the two sweeps' first tasks (held until the same moment) ran at the same time, so the two
+    # commands met at one set-up. Their second tasks start when each sweep's first ends: they may or may not overlap
+    (a0, a1), (b0, b1) = (sacct(slurm, task, "Start,End")[task] for task in
+                          (task_ids(tmp_path / sweep)[0] for sweep in "ab"))
+    assert a0 <= b1 and b0 <= a1, (a0, a1, b0, b1)  # sacct's times have 1 s resolution
 
 
 def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, reference, tmp_path):
