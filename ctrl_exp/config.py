@@ -34,7 +34,7 @@ GROUPS = ("agent", "learner", "reward", "env", "tutor", "metrics", "experiment")
 TOP_LEVEL = spec.top_level()
 SECTIONS = {name: (spec.section_keys(name), spec.required(name))
             for name in ("agent", "learner", "learning", "metrics", "robustness", "discretization", "tutor", "env",
-                         "reward", "sequential")}
+                         "reward", "sequential", "search")}
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,7 @@ class Options:
     jobs: int | None = None  # workers for the sessions of a job; None: decided by the runner
     sequential: object = None  # sessions=auto: its sequential.Design (sessions is then its maximum)
     compared: tuple = ()  # sessions=auto: the metrics compared
+    search: object = None  # search.trials > 0: its search.Search
 
     @property
     def robustness(self) -> dict:
@@ -563,7 +564,13 @@ def options(c: dict) -> Options:
           "jobs", jobs, "null, -1 or an integer >= 1")
     design, compared = sequential_design(c) if c["sessions"] == "auto" else (None, ())
     sessions = design.maximum if design else integer("sessions", c["sessions"])
-    return Options(sessions=sessions, sequential=design, compared=compared, seed=seed("seed", c["seed"]),
+    from .search import settings as search_settings
+
+    searched = search_settings(c)
+    check(not (searched and design), "sessions", "auto", "an integer with search.trials > 0 (a search compares its "
+          "trials, not each with a baseline)")
+    return Options(sessions=sessions, sequential=design, compared=compared, search=searched,
+                   seed=seed("seed", c["seed"]),
                    robustness_setups=integer("robustness.setups", rob["setups"], 0),
                    robustness_seed=seed("robustness.seed", rob["seed"]), perturbation=perturbation,
                    jobs=jobs)

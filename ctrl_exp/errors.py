@@ -92,7 +92,8 @@ def integer(name: str, value, minimum: int = 1) -> int:
     return value
 
 
-SEED_BITS = {"seed": 63, "robustness.seed": 32}  # numpy's SeedSequence takes any; pyDOE's RandomState 32 bits
+# numpy's SeedSequence takes any; pyDOE's and Optuna's RandomState 32 bits
+SEED_BITS = {"seed": 63, "robustness.seed": 32, "search.seed": 32}
 
 
 def seed(name: str, value) -> int:

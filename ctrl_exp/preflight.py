@@ -125,6 +125,8 @@ def _values(o) -> list[str]:
         return ConfigError(o.get_key_element(), o.input_line.split("=", 1)[1], allowed,
                            message=f"{o.input_line} is not allowed: expected {allowed}")
 
+    if o.get_key_element().lstrip("+~").startswith("search.space."):
+        raise _search_range_unquoted(o)
     if o.is_interval_sweep():
         raise refused("choice(...), range(...), glob(...) or a,b,c: an interval is sampled by sweepers such as "
                       "Optuna's, not listed by the basic sweeper")
@@ -135,6 +137,14 @@ def _values(o) -> list[str]:
     if not values:
         raise refused("a sweep of at least one value")
     return values
+
+
+def _search_range_unquoted(o) -> ConfigError:
+    """search.space.<key>=interval(...) unquoted: Hydra reads it as a sweep of the key, not as the search's range."""
+    key, value = o.input_line.split("=", 1)
+    return ConfigError(o.get_key_element(), value, "", message=(
+        f"{o.input_line} is not allowed: Hydra reads an unquoted range as a sweep; a search's range is a string, "
+        f"quoted inside the shell's quotes: \"{key}='{value}'\""))
 
 
 def _axes(overrides: list[str], sweeper_params: dict) -> list[tuple[str, list[str]]]:
@@ -584,6 +594,8 @@ def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int)
         first = draft(cfg, overrides)
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
         return
+    if first.opts.search is not None:  # its trials' set-ups are known only as the search goes
+        return
     n = workers_for([first], *workers, copies=n_jobs)
     loads = warm_up([first], n, copies=n_jobs)
     if loads is not None:
@@ -605,9 +617,11 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) ->
         if not _resolves_here(cfg):  # left to the launcher
             continue
         try:
-            plans.append(plan(cfg, overrides))
+            p = plan(cfg, overrides)
         except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
             continue
+        if p.opts.search is None:  # a search's trials are known only as it goes: the job queues each
+            plans.append(p)
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
     n = workers_for(plans, *workers, copies=copies)
@@ -675,6 +689,8 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name=job_name):
             parsed = _parser().parse_overrides(a.overrides)
             for o in parsed:  # Hydra refuses these in several lines (exit 1), after the results folder was made
+                if o.is_sweep_override() and o.get_key_element().lstrip("+~").startswith("search.space."):
+                    raise _search_range_unquoted(o)
                 if o.is_sweep_override() and not a.multirun \
                         and not o.get_key_element().startswith("hydra.sweeper.params."):
                     raise ConfigError(o.get_key_element(), o.input_line.split("=", 1)[1], message=(

@@ -281,6 +281,10 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
     p = plan(cfg, overrides)
     if p.opts.sequential is not None:
         return _run_sequential(p, multirun, job)
+    if p.opts.search is not None:
+        from .search import run as run_search
+
+        return run_search(p, setup_configs(cfg, overrides), multirun, job)
     _result_lines(p, _compute(p, multirun, job))
     return [p.results_dir / k for k in p.setups if k not in p.baselines]
 
@@ -332,10 +336,10 @@ def _say(line: str) -> None:
     sys.stdout.flush()
 
 
-def session_metrics(setup_dir: Path, n: int, episodes: int) -> list[dict]:
+def session_metrics(setup_dir: Path, n: int | list[int], episodes: int) -> list[dict]:
     """The learning metrics (metrics.learning_metrics: E_t NaN where censored, J_avg, J_avg_t) of sessions
-    0 .. n-1 of a stored set-up, read back from the store."""
-    used = list(range(n))
+    0 .. n-1 (or of the sessions listed) of a stored set-up, read back from the store."""
+    used = list(range(n)) if isinstance(n, int) else list(n)
     ep = store.read_session_columns(setup_dir, "episodes", {"session": pa.int32(), "J": pa.float64(),
                                                             "goal": pa.bool_()}, used)
     session, j_all, goal = ep["session"], ep["J"], ep["goal"]  # numpy, no pandas (store.column)

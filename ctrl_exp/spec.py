@@ -196,6 +196,19 @@ def settings() -> tuple[Setting, ...]:
            lo=0, lo_open=True, identity=RUN, where=("sessions=auto",)),
         _s("sequential.metrics", "list", "sessions=auto: the metrics compared (E_t, J_avg, J_avg_t)", identity=RUN,
            where=("sessions=auto",)),
+        _s("search.trials", "int", "Optuna trials, each a set-up of its own in the store (0: no search; "
+           "docs/search.md)", lo=0, hi=10_000, identity=RUN),
+        _s("search.space", "mapping", "search.trials > 0: config key -> range in Hydra's sweep grammar "
+           "(interval(a, b), tag(log, interval(a, b)), range(a, b), choice(x, y))", identity=RUN),
+        _s("search.objectives", "list", "search.trials > 0: E_t (minimised; censored: E + 1), goal_share (maximised): "
+           "two make a multi-objective search", identity=RUN),
+        _s("search.sampler", "str", "search.trials > 0: Optuna's sampler", choices=("tpe", "random", "nsga2"),
+           identity=RUN),
+        _s("search.sampler_options", "mapping", "search.trials > 0: further arguments of Optuna's sampler",
+           identity=RUN),
+        _s("search.seed", "int", "search.trials > 0: the sampler's seed", lo=0, hi=2**32 - 1, identity=RUN),
+        _s("search.confirm", "int", "search.trials > 0: fresh sessions measuring the best set-up again (0: none)",
+           lo=0, hi=10_000, identity=RUN),
         _s("results_dir", "path", "the results store", identity=RUN),
         _s("baseline", "bool", "also compute each tutored set-up's untutored baseline (the same learner, QL for "
            "CTQL), which the report tests it against; stored once, shared by every set-up that needs it",
@@ -237,6 +250,11 @@ def _dqn_settings() -> list[Setting]:
            **dqn),
         _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn),
     ]
+
+
+def find(key: str) -> Setting | None:
+    """The declared setting of a dotted key, or None."""
+    return next((s for s in settings() if s.key == key), None)
 
 
 def flags() -> list[str]:

@@ -77,7 +77,10 @@ OTHER = {"tutor.k": "[6.0,2.0]", "tutor.poles": "[0.97,0.7]", "tutor.q": "[[2.0,
          "metrics.n_minus": "301", "robustness.setups": "7", "seed": "1",
          "robustness.seed": "3", "episodes": "7", "sessions": "3", "cell": None, "grid": None,
          "discretization.<state>": None, "learner.hidden": "[32,32]",
-         "sequential.metrics": "[J_avg]"}
+         "sequential.metrics": "[J_avg]", "search.space": "{omega: 'interval(0.01, 0.1)'}",
+         "search.objectives": "[E_t,goal_share]", "search.sampler": "random",
+         "search.sampler_options": "{n_startup_trials: 3}",
+         "search.trials": ("2", "+search.space.omega='interval(0.01, 0.1)'")}
 
 
 def _other(s: spec.Setting, default):
@@ -105,7 +108,7 @@ def test_an_identity_decision_is_what_the_store_does(s):
     other = _other(s, default)
     if other is None:
         pytest.skip(f"{s.key}: a preset's structure or a plant's grid name (tested by the presets and the grids)")
-    prefix = "++" if s.key in ("tutor.model",) else ""
+    prefix = "++" if s.key in ("tutor.model", "search.space", "search.sampler_options") else ""
     other, *more = (other,) if isinstance(other, str) else other
     changed = _config(*where, f"{prefix}{s.key}={other}", *more)
     assert (_identity(changed) != _identity(c)) == s.changes_numbers, (s.key, other)
@@ -128,9 +131,9 @@ def _just_outside(s: spec.Setting):
 
 BOUNDED = [s for s in SETTINGS if s.type in ("float", "int") and (s.lo is not None or s.hi is not None)
            and s.key not in ("omega", "memory_fraction", "learner.buffer", "learner.batch", "sequential.batch",
-                             "sequential.maximum")]
+                             "sequential.maximum", "search.trials")]
 # omega's bound is 1 - eps_c; memory_fraction: test_resources; the buffer holds at least a batch: test_dqn; the
-# maximum at least a batch: test_sequential
+# maximum at least a batch: test_sequential; a search needs a space: test_search
 
 
 @pytest.mark.parametrize("s", BOUNDED, ids=lambda s: s.key)

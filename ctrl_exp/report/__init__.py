@@ -127,6 +127,49 @@ def _sequential_rows(results_dir, setups) -> list[dict]:
     return rows
 
 
+def _searches(results_dir, setups) -> list[dict]:
+    """The searches (search.trials > 0) recorded in the store whose trials this report shows, each with its trials,
+    its best set-ups (the Pareto front with two objectives) re-measured on fresh sessions, and its figure."""
+    from ..search import read_searches
+
+    keys = {sd.key: sd for sd in setups}
+    out = []
+    for record in read_searches(results_dir):
+        if not any(t["key"] in keys for t in record["trials"]):
+            continue
+        meta = keys.get(record["best"][0]) or next(keys[t["key"]] for t in record["trials"] if t["key"] in keys)
+        record = {**record, "reward": meta.reward, "integrator": meta.meta.get("integrator", "")}
+        s = record["settings"]
+        objectives = s["objectives"]
+        best = set(record["best"])
+        trials = [{"number": t["number"] + 1,
+                   "params": ", ".join(f"{k}={fmt_value(v)}" for k, v in t["params"].items()),
+                   "scores": [t["values"][o] for o in objectives], "best": t["key"] in best,
+                   "label": keys[t["key"]].label if t["key"] in keys else t["key"]} for t in record["trials"]]
+        confirmed = []
+        for k in record["best"]:
+            c = record["confirmed"].get(k)
+            params = next(t["params"] for t in record["trials"] if t["key"] == k)
+            seen = next(t["values"] for t in record["trials"] if t["key"] == k)
+            confirmed.append({"params": ", ".join(f"{a}={fmt_value(v)}" for a, v in params.items()),
+                              "seen": [seen[o] for o in objectives],
+                              "fresh": [c[o] for o in objectives] if c else None,
+                              "n": len(c[objectives[0]]["values"]) if c else 0})
+        n, conf = record["sessions"], s["confirm"]
+        out.append({"label": record["label"], "reward": record["reward"], "integrator": record["integrator"],
+                    "objectives": objectives, "trials": trials, "confirmed": confirmed, "name": record["name"],
+                    "space": ", ".join(f"{k} in {v}" for k, v in s["space"].items()),
+                    "settings": f"{s['trials']} trials of {n} sessions, Optuna's {s['sampler']} sampler "
+                                f"(seed {s['seed']}{', ' + str(s['sampler_options']) if s['sampler_options'] else ''})",
+                    "fresh": f"sessions {n} to {n + conf - 1}" if conf else "",
+                    "figure": fg.search(record)})
+    return out
+
+
+def fmt_value(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
 def _notices(setups, summary, skipped) -> list[str]:
     """What a reader must know before the tables, said once at the top."""
     out = []
@@ -254,7 +297,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
-        sequential=_sequential_rows(results_dir, setups),
+        sequential=_sequential_rows(results_dir, setups), searches=_searches(results_dir, setups),
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],

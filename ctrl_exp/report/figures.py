@@ -263,3 +263,43 @@ def effects_forest(effects: pd.DataFrame) -> str | None:
                  "stratified bootstrap interval (blue: the interval excludes 0)", fontsize=9)
     fig.tight_layout()
     return png(fig)
+
+
+def search(record: dict) -> str:
+    """A search's trials: with one objective, its value against each searched key (log axis for a log range), the
+    best trial marked; with two, E_t against the goal share, the Pareto front joined and marked."""
+    import matplotlib.pyplot as plt
+
+    trials, objectives, best = record["trials"], list(record["settings"]["objectives"]), set(record["best"])
+    on_front = [t["key"] in best for t in trials]
+    if len(objectives) == 2:
+        fig, ax = plt.subplots(figsize=(5.2, 3.6))
+        x = np.array([t["values"]["E_t"] for t in trials])
+        y = np.array([t["values"]["goal_share"] for t in trials])
+        front = np.array(on_front)
+        ax.scatter(x[~front], y[~front], s=18, color="0.6", label="trial")
+        order = np.argsort(x[front])
+        ax.plot(x[front][order], y[front][order], "o-", color="C3", ms=6, label="Pareto front")
+        ax.set_xlabel("E_t (episodes; lower is better)")
+        ax.set_ylabel("goal share of the robustness rollouts")
+        ax.legend(**LEGEND)
+    else:
+        o = objectives[0]
+        keys = list(record["settings"]["space"])
+        fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
+        for ax, k in zip(axes[0], keys):
+            v = [t["params"][k] for t in trials]
+            numeric = all(isinstance(a, int | float) and not isinstance(a, bool) for a in v)
+            xs = np.array(v, dtype=float) if numeric else np.array([str(a) for a in v])
+            ys = np.array([t["values"][o] for t in trials])
+            mark = np.array(on_front)
+            ax.scatter(xs[~mark], ys[~mark], s=18, color="0.6", label="trial")
+            ax.scatter(xs[mark], ys[mark], s=50, color="C3", marker="*", label="best")
+            if "log" in record["settings"]["space"][k] and numeric:
+                ax.set_xscale("log")
+            ax.set_xlabel(k)
+            ax.set_ylabel(o + (" (episodes; lower is better)" if o == "E_t" else ""))
+        axes[0][-1].legend(**LEGEND)
+    fig.suptitle(f"{record['label']} ({record['reward']}, {record['integrator']}): {len(trials)} trials of "
+                 f"{record['sessions']} sessions", fontsize=9)
+    return png(fig)

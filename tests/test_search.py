@@ -1,0 +1,190 @@
+"""The Optuna search (search.trials > 0): each trial is the set-up a plain run of its values computes, told what the
+store holds (checked against a plain recomputation from the stored tables), served stored when asked again; the best
+set-up re-measured on fresh sessions with scipy's interval; the Pareto front the non-dominated trials; every bad
+setting one line before anything runs."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+SMALL = ["agent=pctql", "sessions=3", "episodes=300", "steps=100", "metrics.n_minus=20", "robustness.setups=20",
+         "progress=false", "search.trials=4", "search.confirm=3",
+         "+search.space.omega='tag(log, interval(0.001, 0.2))'"]
+GOAL_WINDOW = 10  # the paper's E_t: the first episode that closes 10 goal episodes in a row (docs/model.md)
+
+
+def _args(*extra):
+    """SMALL with these overrides in place of its own of the same keys."""
+    given = {a.split("=")[0] for a in extra}
+    return [a for a in SMALL if a.split("=")[0] not in given] + list(extra)
+
+
+def _run(args, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        run(compose(config_name="config", overrides=args), overrides=args)
+    return capsys.readouterr().out.splitlines()
+
+
+def _record(store):
+    (path,) = (store / ".search").iterdir()
+    return json.loads(path.read_text()), path.read_bytes()
+
+
+def _objectives_by_hand(setup_dir, sessions, episodes):
+    """E_t (censored: E + 1) and the goal share of the robustness rollouts, from the stored tables with pandas."""
+    from .helpers import part_table
+
+    ep, control = part_table(setup_dir, "episodes"), part_table(setup_dir, "control")
+    e_t, share = [], []
+    for s in sessions:
+        run, first = 0, None
+        for e, ok in enumerate(ep[ep.session == s].sort_values("episode").goal, start=1):
+            run = run + 1 if ok else 0
+            if run >= GOAL_WINDOW and first is None:
+                first = e
+        e_t.append(episodes + 1 if first is None else first)
+        rows = control[(control.session == s) & (control.setup != "nominal")]
+        share.append(rows.goal.mean())
+    return np.array(e_t, float), np.array(share)
+
+
+def test_each_trial_is_the_set_up_a_plain_run_computes_and_is_told_what_the_store_holds(tmp_path, capsys):
+    from ctrl_exp import store
+
+    from .helpers import store_digest
+
+    lines = _run([*SMALL, f"results_dir={tmp_path}/s"], capsys)
+    trials = [line for line in lines if line.startswith("trial ")]
+    assert [t.split()[1] for t in trials] == ["1/4", "2/4", "3/4", "4/4"] and all("computed" in t for t in trials)
+    record, _ = _record(tmp_path / "s")
+    assert [t["number"] for t in record["trials"]] == [0, 1, 2, 3]
+    for t in record["trials"]:
+        omega = t["params"]["omega"]
+        assert 0.001 <= omega <= 0.2
+        e_t, _ = _objectives_by_hand(tmp_path / "s" / t["key"], range(3), 300)
+        assert t["values"]["E_t"] == pytest.approx(e_t.mean(), abs=1e-12)
+    # the first trial is what a plain run of its omega stores, under the same key, with the same bytes
+    first = record["trials"][0]
+    _run([a for a in SMALL if not a.startswith(("search", "+search"))] + [f"omega={first['params']['omega']!r}",
+                                                                         f"results_dir={tmp_path}/plain"], capsys)
+    searched = store_digest(tmp_path / "s")[first["key"]]  # without the fresh sessions 3-5 of the best set-up
+    searched = {f: h for f, h in searched.items() if not f.startswith(tuple(f"sessions/{s:05d}/" for s in (3, 4, 5)))}
+    assert store_digest(tmp_path / "plain")[first["key"]] == searched
+    # the best set-up was measured again on sessions 3-5, its interval scipy's BCa bootstrap of their values
+    import scipy.stats
+
+    (best,) = record["best"]
+    assert store.stored_sessions(tmp_path / "s" / best) == list(range(6))
+    fresh, _ = _objectives_by_hand(tmp_path / "s" / best, range(3, 6), 300)
+    kept = record["confirmed"][best]["E_t"]
+    assert kept["values"] == fresh.tolist() and kept["mean"] == pytest.approx(fresh.mean())
+    if np.ptp(fresh) > 0:
+        ci = scipy.stats.bootstrap((fresh,), np.mean, n_resamples=9999, method="BCa",
+                                   rng=np.random.default_rng(0)).confidence_interval
+        assert kept["ci95"] == pytest.approx([ci.low, ci.high]) or not all(map(math.isfinite, ci))
+    assert min(t["values"]["E_t"] for t in record["trials"]) == next(
+        t["values"]["E_t"] for t in record["trials"] if t["key"] == best)
+
+
+def test_the_same_search_again_serves_every_trial_stored_and_writes_the_same_record(tmp_path, capsys):
+    from .helpers import store_digest
+
+    args = _args("search.trials=3", "search.confirm=0", f"results_dir={tmp_path}/s")
+    _run(args, capsys)
+    before, raw = _record(tmp_path / "s")
+    digest = store_digest(tmp_path / "s")
+    lines = _run(args, capsys)
+    trials = [line for line in lines if line.startswith("trial ")]
+    assert len(trials) == 3 and all(" stored " in t for t in trials), lines
+    assert _record(tmp_path / "s")[1] == raw and store_digest(tmp_path / "s") == digest
+
+
+def test_a_choice_asked_twice_is_one_set_up_computed_once(tmp_path, capsys):
+    lines = _run(_args("search.confirm=0", "search.sampler=random", "+search.space.omega='choice(0.01, 0.05)'",
+                       f"results_dir={tmp_path}/s"), capsys)
+    trials = [line for line in lines if line.startswith("trial ")]
+    record, _ = _record(tmp_path / "s")
+    keys = [t["key"] for t in record["trials"]]
+    assert len(set(keys)) <= 2 < len(keys)
+    assert sum(" computed " in t for t in trials) == len(set(keys))  # the repeats are served stored
+    assert len([d for d in (tmp_path / "s").iterdir() if d.name.startswith("pctql")]) == len(set(keys))
+
+
+def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows_it(tmp_path, capsys):
+    from ctrl_exp.report import build
+
+    _run(_args("search.trials=5", "search.confirm=2", "search.objectives=[E_t,goal_share]",
+               f"results_dir={tmp_path}/s"), capsys)
+    record, _ = _record(tmp_path / "s")
+    points = {t["key"]: (t["values"]["E_t"], -t["values"]["goal_share"]) for t in record["trials"]}
+
+    def dominated(p):
+        return any(q[0] <= p[0] and q[1] <= p[1] and q != p for q in points.values())
+
+    assert sorted(record["best"]) == sorted(k for k, p in points.items() if not dominated(p))
+    assert set(record["confirmed"]) == set(record["best"])
+    page = build(tmp_path / "s", tmp_path / "r").read_text()
+    assert "Searches (search.trials)" in page and "on the Pareto front" in page
+    assert page.count("goal_share on fresh sessions [95% CI]") == 1 and "All 5 trials" in page
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["+search.space.omega='interval(0.5, 1.2)'"],
+     "search.space.omega=interval(0.5, 1.2) is not allowed: omega=1.2 is inside it, and there omega=1.2 is not "
+     "allowed"),
+    (["+search.space.omega='tag(log, interval(0, 0.1))'"], "expected a log interval of numbers > 0"),
+    (["+search.space.omega='interval(0.1, 0.01)'"], "expected an interval(a, b) of finite numbers with a < b"),
+    (["+search.space.omega=0.1"], "expected interval(a, b), tag(log, interval(a, b))"),
+    (["+search.space.gain='interval(1, 2)'"], "expected a key of the set-up's config (gain is not one"),
+    (["+search.space.tutor.k='interval(1, 2)'"], "expected a key with one value (tutor.k is a list: search one of"),
+    (["+search.space.sessions='range(2, 5)'"], "expected a setting that changes the set-up's numbers"),
+    (["agent=ctql"], "search.space.omega='tag(log, interval(0.001, 0.2))' is not allowed: expected a key this set-up "
+                     "reads (it needs agent=pctql"),
+    (["+search.sampler_options.bogus=1"], "search.sampler_options={\"bogus\": 1} is not allowed: Optuna's TPESampler "
+                                          "refuses it"),
+    (["search.sampler=cmaes"], "search.sampler=cmaes is not allowed: expected one of ['tpe', 'random', 'nsga2']"),
+    (["search.objectives=[E_t,goal_share]", "robustness.setups=0"], "expected E_t alone with robustness.setups=0"),
+    (["search.objectives=[J_avg]"], "expected a list of one or two of ['E_t', 'goal_share']"),
+    (["+search.space.omega=interval(0.001, 0.1)"], "+search.space.omega=interval(0.001, 0.1) is not allowed: Hydra "
+     "reads an unquoted range as a sweep; a search's range is a string, quoted inside the shell's quotes: "
+     "\"+search.space.omega='interval(0.001, 0.1)'\""),
+    (["search.trials=-1"], "search.trials=-1 is not allowed: expected an integer >= 0"),
+    (["search.trials=10001"], "search.trials=10001 is not allowed: expected an integer in [0, 10000]"),
+    (["search.confirm=1"], "search.confirm=1 is not allowed: expected 0 (no re-measurement) or an integer in [2"),
+    (["sessions=auto"], "sessions=auto is not allowed: expected an integer with search.trials > 0"),
+])
+def test_a_bad_search_setting_is_one_line_before_anything_runs(tmp_path, capsys, args, needle):
+    from ctrl_exp.preflight import preflight
+
+    base = [a for a in SMALL if not (a.startswith("+search.space") and any(g.startswith("+search.space")
+                                                                           for g in args))]
+    given = {a.split("=")[0] for a in args}
+    base = [a for a in base if a.split("=")[0] not in given]
+    with pytest.raises(SystemExit) as exc:
+        preflight([*base, *args, f"results_dir={tmp_path}/s"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists()
+
+
+def test_the_omega_search_preset_runs_four_searches_through_the_cores_launcher(tmp_path):
+    from .helpers import cli
+
+    res = cli(["-m", "experiment=omega_search", "sessions=2", "episodes=60", "steps=50", "metrics.n_minus=10",
+               "robustness.setups=4", "search.trials=2", "search.confirm=2", "progress=false",
+               f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    records = [json.loads(p.read_text()) for p in sorted((tmp_path / "s" / ".search").iterdir())]
+    assert len(records) == 4 and all(len(r["trials"]) == 2 for r in records)
+    assert {(r["label"], json.loads(json.dumps(r["settings"]["space"]))["omega"]) for r in records} == {
+        ("pCTQL", "tag(log, interval(0.001, 0.2))")}
+    integrators = {(tmp_path / "s" / r["trials"][0]["key"] / "meta.json").read_text().count('"euler"') > 0
+                   for r in records}
+    assert integrators == {True, False}
