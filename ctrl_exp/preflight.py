@@ -594,7 +594,7 @@ def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int)
         first = draft(cfg, overrides)
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
         return
-    if first.opts.search is not None:  # its trials' set-ups are known only as the search goes
+    if first.opts.search is not None or first.opts.sequential is not None:  # known only as it goes
         return
     n = workers_for([first], *workers, copies=n_jobs)
     loads = warm_up([first], n, copies=n_jobs)
@@ -620,8 +620,8 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) ->
             p = plan(cfg, overrides)
         except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
             continue
-        if p.opts.search is None:  # a search's trials are known only as it goes: the job queues each
-            plans.append(p)
+        if p.opts.search is None and p.opts.sequential is None:  # a search's trials and sessions=auto's looks are
+            plans.append(p)  # known only as the job goes: it queues each
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
     n = workers_for(plans, *workers, copies=copies)
@@ -747,10 +747,6 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         mode = base.hydra.mode
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
-                    check(not (a.multirun and cfg.get("sessions") == "auto"), "sessions", "auto",
-                          "an integer in a multirun (-m): sessions=auto adds sessions until one job's comparisons are "
-                          "decided; run a grid as one job (a preset without -m: python -m ctrl_exp "
-                          "experiment=<name> sessions=auto, or grid=[...])")
                     validator(cfg, extra + overrides)
                     if workers is not None:
                         pool.check_job(cfg)
@@ -759,6 +755,11 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         warm_pool(workers, cfg, extra + overrides, len(jobs) * launched)
             if validator is not None:
                 validator.finish()
+                auto = [s for s, c in validator.setups if c.get("sessions") == "auto"]
+                if auto and all(s.agent == "ql" for s in auto):
+                    raise ConfigError("sessions", "auto", "", message=(
+                        "sessions=auto is not allowed here: expected a command with a tutored set-up (agent=ctql or "
+                        "pctql), whose comparisons with its baseline decide when to stop"))
                 if workers is not None and early_pool:
                     start_pool(workers, checked, launched)
             CHECKED = True

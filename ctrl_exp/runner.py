@@ -362,6 +362,11 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
     design, compared = p.opts.sequential, p.opts.compared
     bounds = design.bounds()
     pairs = [(k, baseline_key(s, p.opts)[1]) for k, s in p.setups.items() if s.agent != "ql"]
+    if not pairs and multirun:  # the baseline of the multirun's tutored jobs (the preflight saw one): they add its
+        for k, s in p.setups.items():  # sessions look by look, as their comparisons need them
+            _say(f"baseline {s.label} ({s.reward.name}): sessions=auto adds its sessions with the looks of this "
+                 f"command's tutored jobs  [{p.results_dir / k}]")
+        return [p.results_dir / k for k in p.setups]
     if not pairs:
         raise ConfigError("sessions", "auto", "", message=(
             "sessions=auto is not allowed here: expected a command with a tutored set-up (agent=ctql or pctql), "

@@ -120,7 +120,6 @@ def test_sessions_auto_stops_when_every_comparison_is_decided_and_stores_what_it
     (["sequential.metrics=[k_g]"],
      "error: sequential.metrics=[k_g] is not allowed: expected a non-empty list of ['E_t', 'J_avg', 'J_avg_t']"),
     (["baseline=false"], "error: baseline=false is not allowed: expected true with sessions=auto"),
-    (["-m", "omega=0.01,0.05"], "error: sessions=auto is not allowed: expected an integer in a multirun (-m)"),
     (["sequential.effect=0"], "error: sequential.effect=0 is not allowed: expected a number > 0"),
 ])
 def test_sessions_auto_refuses_bad_settings_in_one_line_before_anything_runs(tmp_path, capsys, args, needle):
@@ -165,3 +164,35 @@ def test_sessions_auto_without_a_tutored_set_up_is_one_line(tmp_path):
     res = cli([*base, "agent=ql", f"results_dir={tmp_path}/s", f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert "sessions=auto is not allowed here: expected a command with a tutored set-up" in res.stderr
+
+
+def test_a_multirun_of_sessions_auto_decides_each_jobs_comparisons_and_its_baselines_grow_with_them(tmp_path):
+    from .helpers import cli
+
+    res = cli(["-m", "experiment=smoke", "sessions=auto", "sequential.batch=2", "sequential.maximum=6",
+               "sequential.metrics=[J_avg]", "episodes=200", "steps=100", "metrics.n_minus=20", "robustness.setups=0",
+               "progress=false", f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    lines = res.stdout.splitlines()
+    # the two QL cells are the baselines of the three tutored ones: they compute nothing of their own
+    assert sum(line.startswith("baseline QL") for line in lines) == 2, lines
+    records = [json.loads(p.read_text()) for p in (tmp_path / "s" / ".sequential").iterdir()]
+    assert len(records) == 3 and all(r["metrics"]["J_avg"]["decision"] for r in records)
+    from ctrl_exp import store
+
+    for r in records:  # each tutored set-up holds the sessions of its last look; its baseline at least as many
+        n = r["metrics"]["J_avg"]["sessions"]
+        assert store.stored_sessions(tmp_path / "s" / r["key"]) == list(range(n))
+        assert len(store.stored_sessions(tmp_path / "s" / r["baseline"])) >= n
+
+
+def test_a_multirun_of_sessions_auto_without_a_tutored_job_is_one_line(tmp_path, capsys):
+    from ctrl_exp.preflight import preflight
+
+    base = [a for a in AUTO if not a.startswith(("agent", "omega"))]
+    with pytest.raises(SystemExit) as exc:
+        preflight(["-m", *base, "agent=ql", "seed=0,1", f"results_dir={tmp_path}/s", f"hydra.sweep.dir={tmp_path}/m"],
+                  "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "sessions=auto is not allowed here: expected a command with a tutored set-up" in err

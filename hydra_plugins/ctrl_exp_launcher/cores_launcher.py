@@ -61,11 +61,12 @@ class CoresLauncher(Launcher):
         runs: list[JobReturn] = []
         plans = [p for p in map(_plan, configs) if p is not None]
         early = pool.early()  # the preflight's, sized as below from the jobs it planned
-        searches = sum(1 for cfg in configs if (cfg.get("search") or {}).get("trials"))
+        searches = sum(1 for cfg in configs if (cfg.get("search") or {}).get("trials") or cfg.get("sessions") == "auto")
         workers = early.workers if early is not None else most if searches else workers_for(
             plans, most, self.n_jobs is None)
         why = "" if self.n_jobs is not None else (
-            f" (n_jobs null: {searches} search(es), whose trials are known only as they go: every core)" if searches
+            f" (n_jobs null: {searches} search(es) or sessions=auto job(s), whose work is known only as they go: "
+            f"every core)" if searches
             else f" (n_jobs null: {sessions_to_compute(plans)} session(s) to compute, estimated at "
             f"~{estimated_seconds(plans):.2g} s; a worker per {pool.WORKER_START_SECONDS:g} s of them, at most one "
             f"per session and {most} in all)")
@@ -84,8 +85,8 @@ class CoresLauncher(Launcher):
 def _plan(cfg: DictConfig):
     """A job's plan, to queue its sessions. A job whose set-ups cannot be planned here (its config names its own
     output folder, which exists only once it runs) queues nothing (None): it computes its sessions in the pool when
-    it runs, or fails then with its own error, as with any launcher. Nor does a search's (search.trials > 0): what
-    it computes is known only as its trials are told."""
+    it runs, or fails then with its own error, as with any launcher. Nor does a search's (search.trials > 0) or a
+    sessions=auto job's: what they compute is known only as their trials are told and their looks decided."""
     from ctrl_exp.config import interpolates, without_hydra
     from ctrl_exp.runner import plan
 
@@ -93,6 +94,6 @@ def _plan(cfg: DictConfig):
         if interpolates(cfg, "${hydra"):  # resolved only in the job, where Hydra's node is the job's
             return None
         p = plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
-        return None if p.opts.search is not None else p
+        return None if p.opts.search is not None or p.opts.sequential is not None else p
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
         return None
