@@ -70,6 +70,7 @@ class ClaimInputs:
     tutor_k: tuple[float, float] | None = None
     actions: np.ndarray | None = None
     problems: dict[str, str] = field(default_factory=dict)  # "plant" / "tutor" -> why it is not known
+    sequential: dict[str, dict] = field(default_factory=dict)  # key -> its sessions=auto decisions (see _decided)
 
     @classmethod
     def from_setups(cls, setups: Iterable, sessions: pd.DataFrame) -> ClaimInputs:
@@ -97,8 +98,9 @@ class ClaimInputs:
             problems["tutor"] = f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}"
         else:
             problems["tutor"] = "no CTQL or pCTQL set-up, so no tutor gain K"
+        decided = {sd.key: sd.sequential for sd in setups if getattr(sd, "sequential", None)}
         return cls(rows, {sd.key: sd.episodes for sd in setups}, {sd.key: sd.control for sd in setups},
-                   plant, k, actions, problems)
+                   plant, k, actions, problems, decided)
 
 
 def comparable_groups(setups: Iterable) -> list[list]:
@@ -247,24 +249,49 @@ class Outcome(NamedTuple):
     power: str = ""  # for a comparison that is not significant: sessions per group for 80% power
 
 
+def _decided(inp: ClaimInputs, rows: pd.DataFrame, base: pd.DataFrame, column: str) -> dict | None:
+    """The sessions=auto decision on this comparison (set-up rows against base rows, one metric), where the run
+    that made it compared the same two set-ups and these rows are the sessions it left (its last look: a comparison
+    decided at an earlier look keeps its decision while the set-up grows for its other metrics); else None (more
+    sessions were added since, or fewer are read)."""
+    record = inp.sequential.get(rows.key.iloc[0]) if len(rows) else None
+    if not record or record.get("baseline") != (base.key.iloc[0] if len(base) else None):
+        return None
+    decided = record.get("metrics") or {}
+    d = decided.get(column)
+    last = max((m.get("sessions", 0) for m in decided.values()), default=0)
+    return d if d and last == len(rows) else None
+
+
 def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: str = "QL",
-                   censored: tuple[int, int] | None = None) -> Outcome:
+                   censored: tuple[int, int] | None = None, decision: dict | None = None) -> Outcome:
     """x (the set-up) against y (its baseline): expect 'lower', 'higher' or 'par'.
 
     censored (E_t only): how many sessions of x and of y are censored. They are left out of the test, and
     they are the slowest sessions; when the counts differ, leaving them out makes the group with more of
     them look faster than it is. A result stands only if that bias works against it (e.g. "x lower" holds
     when QL has the more censored sessions); otherwise the comparison is n/a.
+
+    decision: a sessions=auto run's decision on this comparison (_decided): significance is then its group-sequential
+    decision (rejected by the efficacy bound), valid over its looks, instead of a fixed-sample Welch test at the
+    final count (whose p is still shown).
     """
     assert expect in DIRECTIONS
     p, why = stats.welch(x, y)
     n = int(min((~np.isnan(x)).sum(), (~np.isnan(y)).sum()))
     text = f"{name} {_ms(x)} vs {base} {_ms(y)}, p {stats.p_text(p)}"
-    if why:
+    if decision is not None:
+        what = {"rejected": "different (efficacy bound)", "futile": "futile (futility bound)",
+                "maximum": "not rejected at the maximum"}.get(decision["decision"], decision["decision"])
+        text += (f"; sessions=auto: {what} at look {decision['look']} of {decision['looks']} "
+                 f"({decision['sessions']} sessions)")
+    if why and decision is None:
         return Outcome(NA, text, p, n, f"{name}: {why}")
-    significant = p < stats.ALPHA
+    significant = p < stats.ALPHA if decision is None else decision["decision"] == "rejected"
     power = ""
-    if not significant:
+    if decision is not None:
+        pass  # the sequential design planned its own power (docs/sequential.md)
+    elif not significant:
         need, why_not = stats.welch_power_n(x, y, POWER, stats.ALPHA)
         power = f"{name} {need}" if why_not is None else f"{name} n/a ({why_not})"
     x_higher = np.nanmean(x) > np.nanmean(y)
@@ -339,7 +366,7 @@ def _against_ql(inp: ClaimInputs, column: str, reward: str, who: list[tuple], ex
     y = _values(base, column)
     outcomes = [_welch_outcome(_short(a, o), _values(rows[(a, reward, o)], column), y, expect,
                                censored=(int(rows[(a, reward, o)].censored.sum()), int(base.censored.sum()))
-                               if column == "E_t" else None)
+                               if column == "E_t" else None, decision=_decided(inp, rows[(a, reward, o)], base, column))
                 for a, o in who]
     notes = _censored(rows, column) if column in ("E_t", "J_avg_t") else (
         _missing_values(rows, column, missing_why) if missing_why else [])

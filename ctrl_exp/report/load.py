@@ -33,6 +33,7 @@ class SetupData:
     trajectories: pd.DataFrame
     tutor: pd.DataFrame | None = None  # the tutor alone from the nominal start and the design (tutored set-ups)
     label: str = field(default="")  # unique in the report: the stored label, plus what sets it apart
+    sequential: dict | None = None  # a sessions=auto run's decisions for this set-up (store.read_sequential)
 
     def __post_init__(self):
         self.label = self.label or self.meta["label"]
@@ -99,7 +100,8 @@ def _read(d: Path, sessions: int | None) -> SetupData:
                          "rerun it with force=true")
     store.check_episodes(d, ep.session.to_numpy(), ep.J.to_numpy(), used, meta["episodes"])
     tutor = store.read_table(d, "tutor").to_pandas() if (d / "tutor.parquet").is_file() else None
-    return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"], tutor)
+    return SetupData(d.name, meta, tables["episodes"], tables["control"], tables["trajectories"], tutor,
+                     sequential=store.read_sequential(d.parent, d.name))
 
 
 def _version(d: Path) -> int | None:
