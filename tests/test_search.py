@@ -133,6 +133,9 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     page = build(tmp_path / "s", tmp_path / "r").read_text()
     assert "Searches (search.trials)" in page and "on the Pareto front" in page
     assert page.count("goal_share on fresh sessions [95% CI]") == 1 and "All 5 trials" in page
+    others = len({t["key"] for t in record["trials"]} - set(record["best"]))
+    # the other figures draw the search's best set-ups and the baseline, not every trial
+    assert (f"The figures leave out the {others} trials of the searches that are not their best" in page) == (others > 0)
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -188,3 +191,13 @@ def test_the_omega_search_preset_runs_four_searches_through_the_cores_launcher(t
     integrators = {(tmp_path / "s" / r["trials"][0]["key"] / "meta.json").read_text().count('"euler"') > 0
                    for r in records}
     assert integrators == {True, False}
+
+
+def test_a_tutors_gain_is_searched_by_its_items_index_and_each_trial_holds_that_gain(tmp_path, capsys):
+    args = [a for a in _args("agent=ctql", "search.trials=2", "search.confirm=0", f"results_dir={tmp_path}/s")
+            if not a.startswith("+search.space")]
+    _run([*args, "+search.space.tutor.k.0='interval(4, 8)'"], capsys)
+    record, _ = _record(tmp_path / "s")
+    for t in record["trials"]:
+        meta = json.loads((tmp_path / "s" / t["key"] / "meta.json").read_text())
+        assert meta["tutor_k"] == [t["params"]["tutor.k.0"], 1.83]  # the first gain searched, the second as given

@@ -162,7 +162,8 @@ def _searches(results_dir, setups) -> list[dict]:
                     "settings": f"{s['trials']} trials of {n} sessions, Optuna's {s['sampler']} sampler "
                                 f"(seed {s['seed']}{', ' + str(s['sampler_options']) if s['sampler_options'] else ''})",
                     "fresh": f"sessions {n} to {n + conf - 1}" if conf else "",
-                    "figure": fg.search(record)})
+                    "figure": fg.search(record), "trial_keys": [t["key"] for t in record["trials"]],
+                    "best_keys": list(record["best"])})
     return out
 
 
@@ -253,9 +254,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     per_session = pd.concat([session_metrics(sd) for sd in setups], ignore_index=True)
     summary = summarise(setups, per_session)
     shown = setups
+    searches = _searches(results_dir, setups)
+    trial_keys = {t for s in searches for t in s["trial_keys"]} - {k for s in searches for k in s["best_keys"]}
     if curves:
         shown = [sd for sd in setups if matches(sd.key, curves)]
         check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
+    elif trial_keys:  # dozens of trials in one axes say nothing: their own figure is the search's
+        shown = [sd for sd in setups if sd.key not in trial_keys]
     claims, claims_frame = claim_tables(setups, per_session)
     competence = tutor_competence(setups)
     effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
@@ -265,9 +270,13 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
             src = f(shown, setups, summary, effects)
             pictures.append((caption, src)) if src is not None else inapplicable.append(n)
     left_out = []  # what the figures option leaves out (the default report draws every figure that applies)
+    if trial_keys and not curves:
+        left_out.append(f"The figures leave out the {len(trial_keys & {sd.key for sd in setups})} trials of the "
+                        "searches that are not their best (each search has its own figure, in the Searches "
+                        "section); curves=[...] selects set-ups to draw.")
     if figures is not None:
-        left_out = [f"Not drawn (the figures option): {', '.join(n for n in FIGURE_NAMES if n not in drawn)}."
-                    ] if len(drawn) < len(FIGURE_NAMES) else []
+        left_out += [f"Not drawn (the figures option): {', '.join(n for n in FIGURE_NAMES if n not in drawn)}."
+                     ] if len(drawn) < len(FIGURE_NAMES) else []
         if inapplicable:
             left_out.append(f"Asked for, but not drawn: they do not apply to these set-ups: {', '.join(inapplicable)}.")
         if curves and not {"curves", "tutor_used"} & set(drawn):
@@ -297,7 +306,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
-        sequential=_sequential_rows(results_dir, setups), searches=_searches(results_dir, setups),
+        sequential=_sequential_rows(results_dir, setups), searches=searches,
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
         x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
