@@ -135,7 +135,8 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     assert page.count("goal_share on fresh sessions [95% CI]") == 1 and "All 5 trials" in page
     others = len({t["key"] for t in record["trials"]} - set(record["best"]))
     # the other figures draw the search's best set-ups and the baseline, not every trial
-    assert (f"The figures leave out the {others} trials of the searches that are not their best" in page) == (others > 0)
+    left_out = f"The figures leave out the {others} trials of the searches that are not their best"
+    assert (left_out in page) == (others > 0)
 
 
 @pytest.mark.parametrize("args, needle", [
