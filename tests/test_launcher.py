@@ -1,5 +1,5 @@
 """hydra/launcher=cores (hydra_plugins/ctrl_exp_launcher): one pool of sessions for every job of a multirun, started
-as the work pays for and queued by the preflight; the joblib launcher's bits; Ctrl-C and refusals that leave no worker."""
+as the work pays for and queued by the preflight; the joblib launcher's bits; Ctrl-C and refusals leave no worker."""
 
 import os
 
