@@ -128,8 +128,8 @@ def _values(o) -> list[str]:
     if o.get_key_element().lstrip("+~").startswith("search.space."):
         raise _search_range_unquoted(o)
     if o.is_interval_sweep():
-        raise refused("choice(...), range(...), glob(...) or a,b,c: an interval is sampled by sweepers such as "
-                      "Optuna's, not listed by the basic sweeper")
+        raise refused("choice(...), range(...), glob(...) or a,b,c: an interval is sampled by a search, not listed "
+                      "by the basic sweeper: add hydra/sweeper=optuna (docs/search.md)")
     try:
         values = list(o.sweep_string_iterator())
     except (ValueError, HydraException) as err:
@@ -558,6 +558,7 @@ def _check_output_dir(cfg, multirun: bool) -> None:
 
 
 CORES = "hydra_plugins.ctrl_exp_launcher.cores_launcher.CoresLauncher"
+OPTUNA_SWEEPER = "hydra_plugins.ctrl_exp_launcher.search_sweeper.SearchSweeper"  # conf/hydra/sweeper/optuna.yaml
 
 
 def _cores_workers(base, parsed: list, params: dict) -> tuple[int, bool] | None:
@@ -631,6 +632,30 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) ->
         pool.start_early(n, warm_up(plans, n, copies))
     for p in plans:
         p.queue(pool.early(), p.todo())
+
+
+def _optuna_job(a: Args, parsed: list, base) -> list[str]:
+    """hydra/sweeper=optuna's one job (search.sweeper_job of the command line's task overrides and the sweeper's
+    settings), with the command line's own Hydra overrides; a range in hydra.sweeper.params unquoted is refused."""
+    from omegaconf import OmegaConf
+
+    from .search import sweeper_job
+
+    hydra_lines, task = [], []
+    for o in parsed:
+        key = o.key_or_group.lstrip("+~")
+        if key.startswith(("hydra.", "hydra/")):
+            if o.is_sweep_override():
+                value = o.input_line.split("=", 1)[1]
+                raise ConfigError(o.get_key_element(), value, "", message=(
+                    f"{o.input_line} is not allowed: with hydra/sweeper=optuna a range goes on the key itself "
+                    f"({key.removeprefix('hydra.sweeper.params.')}={value}), or quoted in hydra.sweeper.params: "
+                    f"\"{o.input_line.split('=', 1)[0]}='{value}'\""))
+            hydra_lines.append(o.input_line)
+        else:
+            task.append(o.input_line)
+    settings = OmegaConf.to_container(base.hydra.sweeper, resolve=True)
+    return hydra_lines + sweeper_job(task, settings)
 
 
 def _as_hydra_composes(name: str, overrides: list[str], cfg, mode):
@@ -722,11 +747,16 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                 RUN_CONFIG = _as_hydra_composes(name, plain, base, RunMode.MULTIRUN)
             params = dict(base.hydra.sweeper.params or {}) if base is not None else {}
             params = {k: str(v) for k, v in params.items()}
-            jobs = job_overrides(args, params if a.multirun else None)
-            launched = copies(args, params) if a.multirun else 1  # Hydra's jobs for each of these
-            if a.multirun:
-                _check_independent(args, params)
-            validator = Validator(a.overrides) if validate == "run" else None
+            searched = base is not None and base.hydra.sweeper.get("_target_") == OPTUNA_SWEEPER
+            if searched:  # hydra/sweeper=optuna: one job, the search its sweeps and params translate into
+                jobs = [_optuna_job(a, parsed, base)]
+                launched, params = 1, {}
+            else:
+                jobs = job_overrides(args, params if a.multirun else None)
+                launched = copies(args, params) if a.multirun else 1  # Hydra's jobs for each of these
+                if a.multirun:
+                    _check_independent(args, params)
+            validator = (Validator(jobs[0] if searched else a.overrides)) if validate == "run" else None
             # the cores launcher's own refusals (n_jobs, a job's ``jobs``), here before anything is made
             workers = _cores_workers(base, parsed, params) if a.multirun and validator is not None else None
             checked: list[tuple] = []  # (job config without hydra, its overrides): for start_pool

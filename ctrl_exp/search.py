@@ -148,6 +148,8 @@ def settings(c: dict) -> Search | None:
     space = q.get("space")
     check(isinstance(space, dict), "search.space", space, "a mapping of config keys to ranges, e.g. "
           "+search.space.omega='tag(log, interval(0.001, 0.2))'")
+    check(trials > 0 or not space, "search.trials", trials, "an integer >= 1 with search.space set (the search's "
+          "trials; with hydra/sweeper=optuna, hydra.sweeper.n_trials): a space without trials searches nothing")
     check(bool(space) or trials == 0, "search.space", space, "at least one range with search.trials > 0, e.g. "
           "+search.space.omega='tag(log, interval(0.001, 0.2))'")
     dims = tuple(_dimension(k, v) for k, v in _flat(space))
@@ -373,3 +375,43 @@ def read_searches(results_dir) -> list[dict]:
         except (OSError, ValueError) as err:
             logging.getLogger(__name__).warning("skipped the search record %s: %s", path, err)
     return out
+
+
+_SWEEPER_KEYS = {"n_trials": "trials", "objectives": "objectives", "sampler": "sampler", "seed": "seed",
+                 "confirm": "confirm"}
+
+
+def sweeper_job(arguments: list[str], sweeper: dict) -> list[str]:
+    """The one job of ``hydra/sweeper=optuna``: the command line's plain overrides, each swept key as a range of
+    search.space (an interval, a choice, a range; ``a,b`` is choice(a, b)), hydra.sweeper.params' ranges for the keys
+    it does not sweep, and the sweeper's non-null settings as search.* (n_trials is search.trials). The preflight
+    checks this job, and the sweeper launches it: one translation."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(arguments)
+    plain, space = [], {}
+    for o in parsed:
+        key = o.get_key_element().lstrip("+~")
+        if o.is_sweep_override():
+            value = o.input_line.split("=", 1)[1]
+            space[key] = f"choice({value})" if o.is_choice_sweep() and not value.startswith("choice(") else value
+        else:
+            plain.append(o.input_line)
+    for key, value in (sweeper.get("params") or {}).items():
+        space.setdefault(key, str(value))
+    job = list(plain)
+    for name, setting in _SWEEPER_KEYS.items():
+        value = sweeper.get(name)
+        if value is not None:
+            job = [line for line in job if line.split("=", 1)[0].lstrip("+~") != f"search.{setting}"]
+            job.append(f"search.{setting}={_override_value(value)}")
+    for key, value in space.items():
+        quoted = value.replace("\\", "\\\\").replace("'", "\\'")
+        job.append(f"++search.space.{key}='{quoted}'")
+    return job
+
+
+def _override_value(v) -> str:
+    if isinstance(v, list):
+        return "[" + ",".join(map(str, v)) + "]"
+    return str(v)

@@ -202,3 +202,49 @@ def test_a_tutors_gain_is_searched_by_its_items_index_and_each_trial_holds_that_
     for t in record["trials"]:
         meta = json.loads((tmp_path / "s" / t["key"] / "meta.json").read_text())
         assert meta["tutor_k"] == [t["params"]["tutor.k.0"], 1.83]  # the first gain searched, the second as given
+
+
+def test_hydra_sweeper_optuna_is_the_same_search_spelled_as_a_hydra_sweeper(tmp_path, capsys):
+    from .helpers import cli, store_digest
+
+    base = [a for a in SMALL if not a.startswith(("search.", "+search."))]
+    res = cli(["-m", "hydra/sweeper=optuna", "omega=tag(log, interval(0.001, 0.2))", "hydra.sweeper.n_trials=3",
+               "hydra.sweeper.confirm=2", *base, f"results_dir={tmp_path}/hydra", f"hydra.sweep.dir={tmp_path}/m"],
+              cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert sum(line.startswith("trial ") for line in res.stdout.splitlines()) == 3
+    _run([*base, "search.trials=3", "search.confirm=2", "+search.space.omega='tag(log, interval(0.001, 0.2))'",
+          f"results_dir={tmp_path}/section"], capsys)
+    assert _record(tmp_path / "hydra")[1] == _record(tmp_path / "section")[1]
+    assert store_digest(tmp_path / "hydra") == store_digest(tmp_path / "section")
+
+
+def test_the_sweepers_translation_makes_each_swept_key_a_range_and_keeps_the_rest():
+    from ctrl_exp.search import sweeper_job
+
+    job = sweeper_job(["agent=ctql", "tutor.k.0=interval(2, 8)", "agent.state_threshold=-1,0", "seed=range(0, 3)"],
+                      {"n_trials": 5, "objectives": ["E_t", "goal_share"], "sampler": None, "seed": 7,
+                       "confirm": None, "params": {"tutor.k.1": "interval(1, 3)", "seed": "ignored: swept"}})
+    assert job == ["agent=ctql", "search.trials=5", "search.objectives=[E_t,goal_share]", "search.seed=7",
+                   "++search.space.tutor.k.0='interval(2, 8)'", "++search.space.agent.state_threshold='choice(-1,0)'",
+                   "++search.space.seed='range(0, 3)'", "++search.space.tutor.k.1='interval(1, 3)'"]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["omega=interval(0.5, 1.2)"], "search.space.omega=interval(0.5, 1.2) is not allowed: omega=1.2 is inside it"),
+    (["hydra.sweeper.params.omega=interval(0.01, 0.1)"], "hydra.sweeper.params.omega=interval(0.01, 0.1) is not "
+     "allowed: with hydra/sweeper=optuna a range goes on the key itself (omega=interval(0.01, 0.1))"),
+    (["omega=tag(log, interval(0.001, 0.2))"], "search.trials=0 is not allowed: expected an integer >= 1 with "
+     "search.space set"),
+])
+def test_hydra_sweeper_optuna_refuses_in_one_line_before_anything_runs(tmp_path, capsys, args, needle):
+    from ctrl_exp.preflight import preflight
+
+    base = [a for a in SMALL if not a.startswith(("search.", "+search."))]
+    trials = [] if "search.trials=0" in needle else ["hydra.sweeper.n_trials=2"]
+    with pytest.raises(SystemExit) as exc:
+        preflight(["-m", "hydra/sweeper=optuna", *base, *trials, *args, f"results_dir={tmp_path}/s",
+                   f"hydra.sweep.dir={tmp_path}/m"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists()
