@@ -481,6 +481,9 @@ class Validator:
         from .config import build_setup, key_of, options, reaches, setup_configs  # the engine, with a job to check
 
         configs = setup_configs(cfg, overrides)
+        trials = (configs[0].get("search") or {}).get("trials")
+        check(not (trials and len(configs) > 1), "search.trials", trials, "0 in a job of several set-ups (a grid): a "
+              "search varies one set-up; pick one with cell=<index>, or leave the grid out")
         options(configs[0])
         self.grid = self.grid or cfg.get("grid") is not None
         for o in overrides:

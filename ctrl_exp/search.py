@@ -294,8 +294,8 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
     from .stats import bootstrap_ci
 
     search: Search = p.opts.search
-    check(len(configs) == 1, "search.trials", search.trials, "a job of one set-up: a search varies one set-up (pick "
-          "one of a grid with cell=<index>, or leave the grid out)")
+    check(len(configs) == 1, "search.trials", search.trials, "0 in a job of several set-ups (a grid): a search "
+          "varies one set-up; pick one with cell=<index>, or leave the grid out")
     c = configs[0]
     n, total = p.opts.sessions, search.trials
     base_key = next(k for k in p.setups if k not in p.baselines)

@@ -178,6 +178,17 @@ def test_a_bad_search_setting_is_one_line_before_anything_runs(tmp_path, capsys,
     assert not (tmp_path / "s").exists()
 
 
+def test_a_search_of_a_grid_is_one_line_naming_search_trials(tmp_path, capsys):
+    from ctrl_exp.preflight import preflight
+
+    base = [a for a in SMALL if not a.startswith("agent=")]
+    with pytest.raises(SystemExit) as exc:  # its first set-up (QL) does not read omega: not what is wrong
+        preflight([*base, "experiment=smoke", f"results_dir={tmp_path}/s"], "config")
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "search.trials=4 is not allowed: expected 0 in a job of several set-ups (a grid)" in err
+
+
 def test_the_omega_search_preset_runs_four_searches_through_the_cores_launcher(tmp_path):
     from .helpers import cli
 
