@@ -366,3 +366,31 @@ def test_a_fully_censored_metric_says_censored_and_a_mean_sd_cell_does_not_wrap(
     i = html.find("n/a &plusmn; n/a")
     assert "censored (4/4)" in html and i < 0 and "n/a ± n/a" not in html, html[i - 400:i + 40]
     assert "<span class=\"nowrap\">102 &plusmn; 1.29</span>" in html  # CTQL's J_avg (101 ... 104): one line
+
+
+@pytest.mark.parametrize("env, tutors, others", [
+    ("cartpole", ["cartpole_lqr", "cartpole_pole_only"], []),
+    ("pendulum", ["paper", "poles", "lqr"], []),
+    ("pendulum", ["paper", "lqr"], ["tutor.k=[5.0,1.5]"]),  # a gain of the user's own: no option name fits
+])
+def test_set_ups_that_differ_in_their_tutor_are_labelled_by_its_option_name(tmp_path, env, tutors, others):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.report.load import load
+    from ctrl_exp.runner import run
+
+    from .helpers import TINY
+
+    store = tmp_path / "s"
+    runs = [[f"tutor={t}"] for t in tutors] + [[f"tutor={tutors[0]}", o] for o in others]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for extra in runs:
+            args = [f"env={env}", "agent=ctql", *TINY, "metrics.n_minus=10", "baseline=false",
+                    f"results_dir={store}", *extra]
+            run(compose(config_name="config", overrides=args), overrides=args)
+    labels = sorted(sd.label for sd in load(store)[0])
+    if others:  # the gains tell them apart where one is no option's
+        assert all("k=[" in label for label in labels) and not any("tutor=" in label for label in labels), labels
+    else:
+        assert labels == sorted(f"CTQL (tutor={t})" for t in tutors), labels

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fnmatch
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,6 +166,45 @@ def _show(key: str, value, paper_grid: dict) -> str:
     return f"{short}={value}" if short else str(value)
 
 
+_TUTOR_OWN = ("k", "eps_c", "kind", "switch_angle", "pump_gain", "model")  # what a tutor option sets (not action)
+
+
+def _tutor_key(tutor: dict) -> str:
+    return json.dumps({k: tutor[k] for k in _TUTOR_OWN if k in tutor}, sort_keys=True)
+
+
+@functools.cache
+def _tutor_options(plant: str) -> dict[str, str]:
+    """conf/tutor's options as a set-up of this plant stores them: what each puts in the identity -> its name (an
+    option the plant refuses is left out; two options giving one tutor: neither is named)."""
+    from .. import CONF_DIR
+    from ..config import build_setup, composer, setup_configs
+
+    found: dict[str, list[str]] = {}
+    with composer() as compose:
+        for path in sorted((CONF_DIR / "tutor").glob("*.yaml")):
+            overrides = [f"env={plant}", f"tutor={path.stem}", "agent=ctql"]
+            try:
+                s = build_setup(setup_configs(compose(overrides), overrides)[0])
+            except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
+                continue
+            found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
+                             []).append(path.stem)
+    return {k: names[0] for k, names in found.items() if len(names) == 1}
+
+
+def _tutor_names(group: list[SetupData]) -> dict[str, str] | None:
+    """Each set-up's tutor by its conf/tutor option name, where every one of the group is one of them (else None)."""
+    names = {}
+    for sd in group:
+        tutor = sd.meta["identity"].get("tutor")
+        name = _tutor_options(sd.meta.get("plant", "pendulum")).get(_tutor_key(tutor)) if tutor else None
+        if name is None:
+            return None
+        names[sd.key] = name
+    return names
+
+
 def _unique_labels(setups: list[SetupData]) -> None:
     """Two set-ups with one label (and reward) get what tells them apart, read off their identities:
     "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
@@ -181,6 +221,12 @@ def _unique_labels(setups: list[SetupData]) -> None:
         keys = sorted({k for f in flat.values() for k in f})
         differ = [k for k in keys if k != "store_version"
                   and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+        own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
+        names = _tutor_names(group) if own else None
+        if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
+            differ = [k for k in differ if k not in own] + ["tutor"]
+            for sd in group:
+                flat[sd.key]["tutor"] = names[sd.key]
         # each set-up says where it departs from the group's most common value (the baseline of a study)
         common = {}
         for k in differ:
