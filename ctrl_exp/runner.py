@@ -157,14 +157,14 @@ def _versions(deep: bool = False) -> dict:
     return out
 
 
-def summary_line(setup_dir: Path, sessions: int) -> str:
+def summary_line(setup_dir: Path, sessions: int, label: str | None = None) -> str:
     """E_t, J_avg and censored sessions of a stored set-up's first ``sessions`` sessions, read back from the
-    store."""
+    store; label: what to call it (its stored label by default)."""
     meta = store.read_meta(setup_dir, required=("label", "episodes"))
     rows = session_metrics(setup_dir, sessions, meta["episodes"])
     e_t = np.array([r["E_t"] for r in rows])
     j = np.array([r["J_avg"] for r in rows])
-    label = meta["label"]
+    label = label or meta["label"]
     done = e_t[~np.isnan(e_t)]
 
     def spread(x, digits):
@@ -316,9 +316,26 @@ def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
     return computed
 
 
+def _labels(p: Plan) -> dict[str, str]:
+    """The set-ups' labels in the result lines: where two of this command's set-ups share a label and reward, what
+    tells them apart, as the report says it (labels.unique: "CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)")."""
+    from types import SimpleNamespace
+
+    metas = {k: store.read_meta(p.results_dir / k) for k in p.setups}
+    seen = [(m["label"], m.get("reward")) for m in metas.values()]
+    if len(set(seen)) == len(seen):
+        return {}
+    from .labels import unique
+
+    shown = [SimpleNamespace(key=k, meta=m, reward=m.get("reward"), label=m["label"]) for k, m in metas.items()]
+    unique(shown)
+    return {s.key: s.label for s in shown}
+
+
 def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:
     """Each set-up's line: computed, added or stored, with its summary over p.opts.sessions sessions."""
     opts = p.opts
+    labels = _labels(p)
     for k in p.setups:
         new = computed.get(k, [])
         if k in p.baselines and not new:
@@ -327,7 +344,7 @@ def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:
         added = f" (sessions {store.ranges(new)} added to the stored ones)" if origin == "added   " else ""
         if k in p.baselines:
             added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
-        _say(f"{origin} {summary_line(p.results_dir / k, opts.sessions)}{added}")
+        _say(f"{origin} {summary_line(p.results_dir / k, opts.sessions, labels.get(k))}{added}")
 
 
 def _say(line: str) -> None:

@@ -394,3 +394,22 @@ def test_set_ups_that_differ_in_their_tutor_are_labelled_by_its_option_name(tmp_
         assert all("k=[" in label for label in labels) and not any("tutor=" in label for label in labels), labels
     else:
         assert labels == sorted(f"CTQL (tutor={t})" for t in tutors), labels
+
+
+def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    from .helpers import TINY
+
+    args = ["env=cartpole", "agent=ctql", "grid=[{tutor: cartpole_lqr},{tutor: cartpole_pole_only}]", *TINY,
+            "metrics.n_minus=10", f"results_dir={tmp_path}/s"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        run(compose(config_name="config", overrides=args), overrides=args)
+    lines = capsys.readouterr().out.splitlines()
+    import re
+
+    assert [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in lines] == [
+        "CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL"], lines

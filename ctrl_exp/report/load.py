@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import fnmatch
-import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +11,7 @@ import pandas as pd
 
 from .. import store
 from ..errors import ConfigError, check
+from ..labels import unique as unique_labels
 from ..store import StoreError
 
 REWARD_ORDER = {"distance": 0, "gym": 1}
@@ -139,112 +139,8 @@ def load(results_dir, select=None, sessions=None) -> tuple[list[SetupData], list
         check(bool(dirs), "select", patterns(select), f"patterns matching set-up folders in {results_dir}")
     check(bool(dirs), "results_dir", str(results_dir), "a results store holding at least one complete set-up")
     out = sorted((_read(d, sessions) for d in dirs), key=SetupData.order)
-    _unique_labels(out)
+    unique_labels(out)
     return out, skipped
-
-
-SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
-
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def _show(key: str, value, paper_grid: dict) -> str:
-    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else key)
-    if isinstance(value, list) and len(value) > 4:
-        value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
-    elif isinstance(value, list) and all(isinstance(v, float) for v in value):
-        value = f"[{', '.join(f'{v:.3g}' for v in value)}]"  # a gain K: three digits tell gains apart
-    return f"{short}={value}" if short else str(value)
-
-
-_TUTOR_OWN = ("k", "eps_c", "kind", "switch_angle", "pump_gain", "model")  # what a tutor option sets (not action)
-
-
-def _tutor_key(tutor: dict) -> str:
-    return json.dumps({k: tutor[k] for k in _TUTOR_OWN if k in tutor}, sort_keys=True)
-
-
-@functools.cache
-def _tutor_options(plant: str) -> dict[str, str]:
-    """conf/tutor's options as a set-up of this plant stores them: what each puts in the identity -> its name (an
-    option the plant refuses is left out; two options giving one tutor: neither is named)."""
-    from .. import CONF_DIR
-    from ..config import build_setup, composer, setup_configs
-
-    found: dict[str, list[str]] = {}
-    with composer() as compose:
-        for path in sorted((CONF_DIR / "tutor").glob("*.yaml")):
-            overrides = [f"env={plant}", f"tutor={path.stem}", "agent=ctql"]
-            try:
-                s = build_setup(setup_configs(compose(overrides), overrides)[0])
-            except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
-                continue
-            found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
-                             []).append(path.stem)
-    return {k: names[0] for k, names in found.items() if len(names) == 1}
-
-
-def _tutor_names(group: list[SetupData]) -> dict[str, str] | None:
-    """Each set-up's tutor by its conf/tutor option name, where every one of the group is one of them (else None)."""
-    names = {}
-    for sd in group:
-        tutor = sd.meta["identity"].get("tutor")
-        name = _tutor_options(sd.meta.get("plant", "pendulum")).get(_tutor_key(tutor)) if tutor else None
-        if name is None:
-            return None
-        names[sd.key] = name
-    return names
-
-
-def _unique_labels(setups: list[SetupData]) -> None:
-    """Two set-ups with one label (and reward) get what tells them apart, read off their identities:
-    "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
-    from ..grid import Grid
-    paper = Grid.paper()
-    paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
-    groups: dict[tuple, list[SetupData]] = {}
-    for sd in setups:
-        groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
-    for group in groups.values():
-        if len(group) < 2:
-            continue
-        flat = {sd.key: _flat(sd.meta["identity"]) for sd in group}
-        keys = sorted({k for f in flat.values() for k in f})
-        differ = [k for k in keys if k != "store_version"
-                  and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
-        own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
-        names = _tutor_names(group) if own else None
-        if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
-            differ = [k for k in differ if k not in own] + ["tutor"]
-            for sd in group:
-                flat[sd.key]["tutor"] = names[sd.key]
-        # each set-up says where it departs from the group's most common value (the baseline of a study)
-        common = {}
-        for k in differ:
-            values = [json.dumps(f.get(k), sort_keys=True) for f in flat.values()]
-            counts = sorted((values.count(v) for v in set(values)), reverse=True)
-            top = max(dict.fromkeys(values), key=values.count)
-            # a common value only where one value clearly is (ties: every set-up says its own)
-            common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
-        labels = {}
-        for sd in group:
-            f = flat[sd.key]
-            labels[sd.key] = ", ".join(_show(k, f.get(k), paper_grid) for k in differ
-                                       if json.dumps(f.get(k), sort_keys=True) != common[k]
-                                       and f.get(k) is not None) or "baseline"
-        for sd in group:
-            if list(labels.values()).count(labels[sd.key]) > 1:
-                labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
-            sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
 
 
 def plant_of(sd):

@@ -1,0 +1,113 @@
+"""What tells set-ups of one label apart, read off their store identities: "CTQL (E=2000)", "CTQL (euler,
+action=continuous)", "CTQL (tutor=cartpole_lqr)". The report's labels and the command's result lines both say it
+this way. A set-up here is anything with ``key``, ``meta`` (its meta.json), ``reward`` and a ``label`` to set."""
+
+from __future__ import annotations
+
+import functools
+import json
+
+from . import store
+
+SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _show(key: str, value, paper_grid: dict) -> str:
+    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else key)
+    if isinstance(value, list) and len(value) > 4:
+        value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
+    elif isinstance(value, list) and all(isinstance(v, float) for v in value):
+        value = f"[{', '.join(f'{v:.3g}' for v in value)}]"  # a gain K: three digits tell gains apart
+    return f"{short}={value}" if short else str(value)
+
+
+_TUTOR_OWN = ("k", "eps_c", "kind", "switch_angle", "pump_gain", "model")  # what a tutor option sets (not action)
+
+
+def _tutor_key(tutor: dict) -> str:
+    return json.dumps({k: tutor[k] for k in _TUTOR_OWN if k in tutor}, sort_keys=True)
+
+
+@functools.cache
+def _tutor_options(plant: str) -> dict[str, str]:
+    """conf/tutor's options as a set-up of this plant stores them: what each puts in the identity -> its name (an
+    option the plant refuses is left out; two options giving one tutor: neither is named)."""
+    from . import CONF_DIR
+    from .config import build_setup, composer, setup_configs
+
+    found: dict[str, list[str]] = {}
+    with composer() as compose:
+        for path in sorted((CONF_DIR / "tutor").glob("*.yaml")):
+            overrides = [f"env={plant}", f"tutor={path.stem}", "agent=ctql"]
+            try:
+                s = build_setup(setup_configs(compose(overrides), overrides)[0])
+            except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
+                continue
+            found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
+                             []).append(path.stem)
+    return {k: names[0] for k, names in found.items() if len(names) == 1}
+
+
+def _tutor_names(group: list) -> dict[str, str] | None:
+    """Each set-up's tutor by its conf/tutor option name, where every one of the group is one of them (else None)."""
+    names = {}
+    for sd in group:
+        tutor = sd.meta["identity"].get("tutor")
+        name = _tutor_options(sd.meta.get("plant", "pendulum")).get(_tutor_key(tutor)) if tutor else None
+        if name is None:
+            return None
+        names[sd.key] = name
+    return names
+
+
+def unique(setups: list) -> None:
+    """Two set-ups with one label (and reward) get what tells them apart, read off their identities:
+    "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
+    from .grid import Grid
+    paper = Grid.paper()
+    paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
+    groups: dict[tuple, list] = {}
+    for sd in setups:
+        groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
+    for group in groups.values():
+        if len(group) < 2:
+            continue
+        flat = {sd.key: _flat(sd.meta["identity"]) for sd in group}
+        keys = sorted({k for f in flat.values() for k in f})
+        differ = [k for k in keys if k != "store_version"
+                  and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+        own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
+        names = _tutor_names(group) if own else None
+        if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
+            differ = [k for k in differ if k not in own] + ["tutor"]
+            for sd in group:
+                flat[sd.key]["tutor"] = names[sd.key]
+        # each set-up says where it departs from the group's most common value (the baseline of a study)
+        common = {}
+        for k in differ:
+            values = [json.dumps(f.get(k), sort_keys=True) for f in flat.values()]
+            counts = sorted((values.count(v) for v in set(values)), reverse=True)
+            top = max(dict.fromkeys(values), key=values.count)
+            # a common value only where one value clearly is (ties: every set-up says its own)
+            common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
+        labels = {}
+        for sd in group:
+            f = flat[sd.key]
+            labels[sd.key] = ", ".join(_show(k, f.get(k), paper_grid) for k in differ
+                                       if json.dumps(f.get(k), sort_keys=True) != common[k]
+                                       and f.get(k) is not None) or "baseline"
+        for sd in group:
+            if list(labels.values()).count(labels[sd.key]) > 1:
+                labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
+            sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
