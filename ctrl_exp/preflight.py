@@ -644,7 +644,7 @@ def _optuna_job(a: Args, parsed: list, base) -> list[str]:
 
     from .search import sweeper_job
 
-    hydra_lines, task = [], []
+    hydra_lines, task, params = [], [], {}
     for o in parsed:
         key = o.key_or_group.lstrip("+~")
         if key.startswith(("hydra.", "hydra/")):
@@ -655,9 +655,17 @@ def _optuna_job(a: Args, parsed: list, base) -> list[str]:
                     f"({key.removeprefix('hydra.sweeper.params.')}={value}), or quoted in hydra.sweeper.params: "
                     f"\"{o.input_line.split('=', 1)[0]}='{value}'\""))
             hydra_lines.append(o.input_line)
+            if key.startswith("hydra.sweeper.params."):  # left out of the base composition: as Hydra applies it
+                name = key.removeprefix("hydra.sweeper.params.")
+                if not o.input_line.startswith("+") and name not in (base.hydra.sweeper.get("params") or {}):
+                    raise ConfigError(key, o.input_line.split("=", 1)[1], "", message=(
+                        f"{o.input_line} is not allowed: hydra.sweeper.params has no {name} to override; add it "
+                        f"with a plus: +{o.input_line}"))
+                params[name] = str(o.value())
         else:
             task.append(o.input_line)
     settings = OmegaConf.to_container(base.hydra.sweeper, resolve=True)
+    settings["params"] = {**(settings.get("params") or {}), **params}
     return hydra_lines + sweeper_job(task, settings)
 
 

@@ -29,6 +29,9 @@ from . import spec, store
 from .errors import ConfigError, check, integer, seed
 
 OBJECTIVES = {"E_t": "minimize", "goal_share": "maximize"}
+# settings that change the numbers but not the set-up an objective is about: its seed, its sizes, how it is measured
+NOT_SEARCHED = ("seed", "episodes", "steps", "robustness.setups", "robustness.seed", "robustness.perturbation",
+                "metrics.eta_fraction", "metrics.n_minus")
 SAMPLERS = ("tpe", "random", "nsga2")
 
 
@@ -222,8 +225,9 @@ def check_space(c: dict, search: Search) -> None:
         check(not isinstance(node, dict | list), name, d.written, f"a key with one value ({d.key} is a "
               f"{'section' if isinstance(node, dict) else 'list'}: search one of its items)")
         setting = spec.find(_spec_key(d.key))
-        check(setting is not None and setting.identity != spec.RUN, name, d.written, "a setting that changes the "
-              "set-up's numbers (seeds, sizes and run flags are not searched)")
+        check(setting is not None and setting.identity != spec.RUN and setting.key not in NOT_SEARCHED, name,
+              d.written, "a setting of the set-up's learner, tutor, reward or plant (seeds, sizes, the robustness "
+              "design and run flags are not searched: they change what the objectives measure)")
         why = unread(c, d.key)
         check(why is None, name, d.written, f"a key this set-up reads (it needs {why})")
         for v in d.extremes():
@@ -243,8 +247,11 @@ def _spec_key(key: str) -> str:
 
 
 def name_of(base_key: str, search: Search) -> str:
-    """The search's record name: its set-up's key and what it searches (another space or seed: another record)."""
-    text = json.dumps(search.described(), sort_keys=True)
+    """The search's record name: its set-up's key and what it searches (another space, sampler or seed: another
+    record). Not its trials or fresh sessions: the sampler asks the same first trials whatever their number, so a
+    search run again with more trials extends the same search, and its record replaces the shorter one's."""
+    described = {k: v for k, v in search.described().items() if k not in ("trials", "confirm")}
+    text = json.dumps(described, sort_keys=True)
     return f"{base_key}-{hashlib.sha256(text.encode()).hexdigest()[:10]}"
 
 

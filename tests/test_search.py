@@ -148,7 +148,9 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     (["+search.space.omega=0.1"], "expected interval(a, b), tag(log, interval(a, b))"),
     (["+search.space.gain='interval(1, 2)'"], "expected a key of the set-up's config (gain is not one"),
     (["+search.space.tutor.k='interval(1, 2)'"], "expected a key with one value (tutor.k is a list: search one of"),
-    (["+search.space.sessions='range(2, 5)'"], "expected a setting that changes the set-up's numbers"),
+    (["+search.space.sessions='range(2, 5)'"], "expected a setting of the set-up's learner, tutor, reward or plant"),
+    (["+search.space.seed='range(0, 5)'"], "expected a setting of the set-up's learner, tutor, reward or plant"),
+    (["+search.space.episodes='range(100, 300)'"], "(seeds, sizes, the robustness design and run flags are not"),
     (["agent=ctql"], "search.space.omega='tag(log, interval(0.001, 0.2))' is not allowed: expected a key this set-up "
                      "reads (it needs agent=pctql"),
     (["+search.sampler_options.bogus=1"], "search.sampler_options={\"bogus\": 1} is not allowed: Optuna's TPESampler "
@@ -259,3 +261,25 @@ def test_hydra_sweeper_optuna_refuses_in_one_line_before_anything_runs(tmp_path,
     err = capsys.readouterr().err
     assert exc.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "s").exists()
+
+
+def test_hydra_sweeper_params_quoted_on_the_command_line_are_the_search_space_checked_and_run(tmp_path):
+    from .helpers import cli
+
+    base = [a for a in SMALL if not a.startswith(("search.", "+search."))]
+    bad = cli(["-m", "hydra/sweeper=optuna", "+hydra.sweeper.params.omega='interval(0.5, 1.2)'",
+               "hydra.sweeper.n_trials=2", *base, f"results_dir={tmp_path}/bad", f"hydra.sweep.dir={tmp_path}/m"],
+              cwd=tmp_path)
+    assert bad.returncode == 2 and "omega=1.2 is inside it" in bad.stderr, bad.stderr[-2000:]
+    assert not (tmp_path / "bad").exists()
+    plus = cli(["-m", "hydra/sweeper=optuna", "hydra.sweeper.params.omega='interval(0.01, 0.1)'",
+                "hydra.sweeper.n_trials=2", *base, f"results_dir={tmp_path}/p", f"hydra.sweep.dir={tmp_path}/m1"],
+               cwd=tmp_path)
+    assert plus.returncode == 2 and len(plus.stderr.strip().splitlines()) == 1, plus.stderr[-2000:]
+    assert "add it with a plus: +hydra.sweeper.params.omega=" in plus.stderr
+    res = cli(["-m", "hydra/sweeper=optuna", "+hydra.sweeper.params.omega='interval(0.01, 0.1)'",
+               "hydra.sweeper.n_trials=2", "hydra.sweeper.confirm=0", *base, f"results_dir={tmp_path}/s",
+               f"hydra.sweep.dir={tmp_path}/m2"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    record, _ = _record(tmp_path / "s")
+    assert record["settings"]["space"] == {"omega": "interval(0.01, 0.1)"} and len(record["trials"]) == 2

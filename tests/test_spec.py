@@ -77,7 +77,7 @@ OTHER = {"tutor.k": "[6.0,2.0]", "tutor.poles": "[0.97,0.7]", "tutor.q": "[[2.0,
          "metrics.n_minus": "301", "robustness.setups": "7", "seed": "1",
          "robustness.seed": "3", "episodes": "7", "sessions": "3", "cell": None, "grid": None,
          "discretization.<state>": None, "learner.hidden": "[32,32]",
-         "sequential.metrics": "[J_avg]", "search.space": "{omega: 'interval(0.01, 0.1)'}",
+         "sequential.metrics": "[J_avg]", "search.space": ("{omega: 'interval(0.01, 0.1)'}", "search.trials=2"),
          "search.objectives": "[E_t,goal_share]", "search.sampler": "random",
          "search.sampler_options": "{n_startup_trials: 3}",
          "search.trials": ("2", "+search.space.omega='interval(0.01, 0.1)'")}
