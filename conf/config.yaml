@@ -42,7 +42,7 @@ sequential:           # sessions=auto: looks after every batch, O'Brien-Fleming-
 
 search:               # an Optuna search instead of a grid (docs/search.md): trials > 0 searches search.space
   trials: 0             # trials, each a set-up of its own in the store; 0: no search
-  space: {}             # config key: range, e.g. +search.space.omega='tag(log, interval(0.001, 0.2))'
+  space: {}             # config key: range, e.g. ++search.space.omega='tag(log, interval(0.001, 0.2))'
   objectives: [E_t]     # E_t (minimised; a censored session counts E + 1), goal_share (maximised); two: a Pareto front
   sampler: tpe          # tpe, random, nsga2 (Optuna's, seeded with search.seed)
   sampler_options: {}   # further arguments of the sampler, e.g. +search.sampler_options.n_startup_trials=5

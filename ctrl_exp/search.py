@@ -150,11 +150,11 @@ def settings(c: dict) -> Search | None:
     check(trials <= 10_000, "search.trials", trials, "an integer in [0, 10000]")
     space = q.get("space")
     check(isinstance(space, dict), "search.space", space, "a mapping of config keys to ranges, e.g. "
-          "+search.space.omega='tag(log, interval(0.001, 0.2))'")
+          "++search.space.omega='tag(log, interval(0.001, 0.2))'")
     check(trials > 0 or not space, "search.trials", trials, "an integer >= 1 with search.space set (the search's "
           "trials; with hydra/sweeper=optuna, hydra.sweeper.n_trials): a space without trials searches nothing")
     check(bool(space) or trials == 0, "search.space", space, "at least one range with search.trials > 0, e.g. "
-          "+search.space.omega='tag(log, interval(0.001, 0.2))'")
+          "++search.space.omega='tag(log, interval(0.001, 0.2))'")
     dims = tuple(_dimension(k, v) for k, v in _flat(space))
     objectives = q.get("objectives")
     check(isinstance(objectives, list) and 1 <= len(objectives) <= 2 and len(set(objectives)) == len(objectives)
