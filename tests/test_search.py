@@ -135,8 +135,17 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     assert page.count("goal_share on fresh sessions [95% CI]") == 1 and "All 5 trials" in page
     others = len({t["key"] for t in record["trials"]} - set(record["best"]))
     # the other figures draw the search's best set-ups and the baseline, not every trial
-    left_out = f"The figures leave out the {others} trials of the searches that are not their best"
+    left_out = f"The tables and figures leave out the {others} trials of the searches that are not their best"
     assert (left_out in page) == (others > 0)
+    import pandas as pd
+
+    summary = pd.read_csv(tmp_path / "r" / "s" / "summary.csv")  # every set-up, the trials too
+    assert {t["key"] for t in record["trials"]} <= set(summary.key)
+    tables = page.split('id="tables"')[1].split('id="figures"')[0]
+    setups = page.split('id="setups"')[1].split('id="tables"')[0]
+    for t in record["trials"]:
+        label = f"ω={t['params']['omega']:g}"
+        assert (label in tables) == (label in setups) == (t["key"] in record["best"]), t
 
 
 @pytest.mark.parametrize("args, needle", [

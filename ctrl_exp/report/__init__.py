@@ -270,10 +270,11 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
             src = f(shown, setups, summary, effects)
             pictures.append((caption, src)) if src is not None else inapplicable.append(n)
     left_out = []  # what the figures option leaves out (the default report draws every figure that applies)
-    if trial_keys and not curves:
-        left_out.append(f"The figures leave out the {len(trial_keys & {sd.key for sd in setups})} trials of the "
-                        "searches that are not their best (each search has its own figure, in the Searches "
-                        "section); curves=[...] selects set-ups to draw.")
+    if trial_keys:
+        n = len(trial_keys & {sd.key for sd in setups})
+        left_out.append(f"The tables{' and figures' if not curves else ''} leave out the {n} trials of the searches "
+                        f"that are not their best (the Searches section lists them all; {name}/summary.csv has every "
+                        "set-up)" + ("; curves=[...] selects set-ups to draw." if not curves else "."))
     if figures is not None:
         left_out += [f"Not drawn (the figures option): {', '.join(n for n in FIGURE_NAMES if n not in drawn)}."
                      ] if len(drawn) < len(FIGURE_NAMES) else []
@@ -282,19 +283,23 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         if curves and not {"curves", "tutor_used"} & set(drawn):
             left_out.append("curves= has no effect here: it selects the set-ups of the learning-curve figures "
                             "(curves, tutor_used), and neither is drawn.")
+    # the tables too list each search's best set-ups and the others, not every trial (the searches' section has them
+    # all; summary.csv every set-up)
+    listed = [sd for sd in setups if sd.key not in trial_keys]
     headline = []
-    for reward in fg.rewards(setups):
+    for reward in fg.rewards(listed):
         part = summary[summary.reward == reward]
         metrics_ = [m for m in METRICS if m.headline and m.column in set(part.metric)]
         rows = []
-        for sd in (x for x in setups if x.reward == reward):
+        for sd in (x for x in listed if x.reward == reward):
             cells = part[part.key == sd.key].set_index("metric")
             rows.append({"label": sd.label, "cells": [cells.loc[m.column].to_dict() for m in metrics_]})
         headline.append({"reward": reward, "metrics": metrics_, "rows": rows})
     tables = []
-    for reward in fg.rewards(setups):
+    for reward in fg.rewards(listed):
         for m in METRICS:
-            part = summary[(summary.reward == reward) & (summary.metric == m.column)]
+            part = summary[(summary.reward == reward) & (summary.metric == m.column)
+                           & summary.key.isin([sd.key for sd in listed])]
             if len(part):
                 tables.append({"reward": reward, "metric": m, "rows": part.to_dict("records")})
     versions = setups[0].meta["versions"]
@@ -303,7 +308,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                 for sd in setups}
     html = env().get_template("report.html").render(
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
-        setups=_setup_rows(setups), plants=_plants(setups), versions=versions, mixed_versions=mixed,
+        setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
         sequential=_sequential_rows(results_dir, setups), searches=searches,
