@@ -289,9 +289,7 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
         return Outcome(NA, text, p, n, f"{name}: {why}")
     significant = p < stats.ALPHA if decision is None else decision["decision"] == "rejected"
     power = ""
-    if decision is not None:
-        pass  # the sequential design planned its own power (docs/sequential.md)
-    elif not significant:
+    if decision is None and not significant:  # (a sequential design planned its own power: docs/sequential.md)
         need, why_not = stats.welch_power_n(x, y, POWER, stats.ALPHA)
         power = f"{name} {need}" if why_not is None else f"{name} n/a ({why_not})"
     x_higher = np.nanmean(x) > np.nanmean(y)

@@ -50,6 +50,12 @@ class Options:
     search: object = None  # search.trials > 0: its search.Search
 
     @property
+    def adaptive(self) -> bool:
+        """A search or sessions=auto: what the job computes is known only as its trials are told and its looks
+        decided, so nothing can queue its sessions ahead (the preflight, the cores launcher)."""
+        return self.search is not None or self.sequential is not None
+
+    @property
     def robustness(self) -> dict:
         return {"setups": self.robustness_setups, "seed": self.robustness_seed, "perturbation": self.perturbation}
 

@@ -8,19 +8,10 @@ import functools
 import json
 
 from . import store
+from .spec import dotted
 
 SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
 
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        else:
-            out[key] = v
-    return out
 
 
 def _show(key: str, value, paper_grid: dict) -> str:
@@ -83,7 +74,7 @@ def unique(setups: list) -> None:
     for group in groups.values():
         if len(group) < 2:
             continue
-        flat = {sd.key: _flat(sd.meta["identity"]) for sd in group}
+        flat = {sd.key: dotted(sd.meta["identity"]) for sd in group}
         keys = sorted({k for f in flat.values() for k in f})
         differ = [k for k in keys if k != "store_version"
                   and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]

@@ -479,11 +479,10 @@ class Validator:
 
     def __call__(self, cfg, overrides: list[str]) -> None:
         from .config import build_setup, key_of, options, reaches, setup_configs  # the engine, with a job to check
+        from .search import check_one_set_up
 
         configs = setup_configs(cfg, overrides)
-        trials = (configs[0].get("search") or {}).get("trials")
-        check(not (trials and len(configs) > 1), "search.trials", trials, "0 in a job of several set-ups (a grid): a "
-              "search varies one set-up; pick one with cell=<index>, or leave the grid out")
+        check_one_set_up(configs)  # before the first set-up's checks, which would name a key a grid cell lacks
         options(configs[0])
         self.grid = self.grid or cfg.get("grid") is not None
         for o in overrides:
@@ -598,7 +597,7 @@ def warm_pool(workers: tuple[int, bool], cfg, overrides: list[str], n_jobs: int)
         first = draft(cfg, overrides)
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; start_pool and the job say what is wrong)
         return
-    if first.opts.search is not None or first.opts.sequential is not None:  # known only as it goes
+    if first.opts.adaptive:
         return
     n = workers_for([first], *workers, copies=n_jobs)
     loads = warm_up([first], n, copies=n_jobs)
@@ -624,8 +623,8 @@ def start_pool(workers: tuple[int, bool], jobs: list[tuple], copies: int = 1) ->
             p = plan(cfg, overrides)
         except Exception:  # noqa: BLE001 (the launcher plans it again and the job raises what it raises)
             continue
-        if p.opts.search is None and p.opts.sequential is None:  # a search's trials and sessions=auto's looks are
-            plans.append(p)  # known only as the job goes: it queues each
+        if not p.opts.adaptive:  # an adaptive job queues its own as it goes
+            plans.append(p)
     if sessions_to_compute(plans) == 0:  # all stored: no worker needed
         return
     n = workers_for(plans, *workers, copies=copies)

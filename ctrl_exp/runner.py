@@ -321,12 +321,12 @@ def _labels(p: Plan) -> dict[str, str]:
     tells them apart, as the report says it (labels.unique: "CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)")."""
     from types import SimpleNamespace
 
-    metas = {k: store.read_meta(p.results_dir / k) for k in p.setups}
-    seen = [(m["label"], m.get("reward")) for m in metas.values()]
+    seen = [(s.label, s.reward.name) for s in p.setups.values()]  # the labels meta.json stores
     if len(set(seen)) == len(seen):
         return {}
     from .labels import unique
 
+    metas = {k: store.read_meta(p.results_dir / k) for k in p.setups}
     shown = [SimpleNamespace(key=k, meta=m, reward=m.get("reward"), label=m["label"]) for k, m in metas.items()]
     unique(shown)
     return {s.key: s.label for s in shown}

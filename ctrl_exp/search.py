@@ -155,7 +155,7 @@ def settings(c: dict) -> Search | None:
           "trials; with hydra/sweeper=optuna, hydra.sweeper.n_trials): a space without trials searches nothing")
     check(bool(space) or trials == 0, "search.space", space, "at least one range with search.trials > 0, e.g. "
           "++search.space.omega='tag(log, interval(0.001, 0.2))'")
-    dims = tuple(_dimension(k, v) for k, v in _flat(space))
+    dims = tuple(_dimension(k, v) for k, v in spec.dotted(space).items())
     objectives = q.get("objectives")
     check(isinstance(objectives, list) and 1 <= len(objectives) <= 2 and len(set(objectives)) == len(objectives)
           and all(o in OBJECTIVES for o in objectives), "search.objectives", objectives,
@@ -182,27 +182,27 @@ def settings(c: dict) -> Search | None:
     return s
 
 
-def _flat(space: dict, prefix: str = "") -> list[tuple[str, object]]:
-    """search.space's leaves by dotted key ({tutor: {k: {0: ...}}} and {"tutor.k.0": ...} alike)."""
-    out = []
-    for k, v in space.items():
-        key = f"{prefix}{k}"
-        out.extend(_flat(v, key + ".") if isinstance(v, dict) else [(key, v)])
-    return out
+def check_one_set_up(configs: list[dict]) -> None:
+    """A search varies one set-up: a job of several (a grid) with search.trials > 0 is one line."""
+    trials = (configs[0].get("search") or {}).get("trials")
+    check(not (trials and len(configs) > 1), "search.trials", trials, "0 in a job of several set-ups (a grid): a "
+          "search varies one set-up; pick one with cell=<index>, or leave the grid out")
+
+
+def _step(node, part: str):
+    """One part of a dotted key into a config node: a section's key, or a list's index (tutor.k.0)."""
+    return node[int(part)] if isinstance(node, list) else node[part]
 
 
 def with_values(c: dict, values: dict) -> dict:
     """Config c with the searched keys set (tutor.k.0: the first item of tutor.k's list)."""
     out = copy.deepcopy(c)
     for key, v in values.items():
-        node, parts = out, key.split(".")
-        for part in parts[:-1]:
-            node = node[int(part)] if isinstance(node, list) else node[part]
-        last = parts[-1]
-        if isinstance(node, list):
-            node[int(last)] = v
-        else:
-            node[last] = v
+        *path, last = key.split(".")
+        node = out
+        for part in path:
+            node = _step(node, part)
+        node[int(last) if isinstance(node, list) else last] = v
     return out
 
 
@@ -214,10 +214,10 @@ def check_space(c: dict, search: Search) -> None:
     build_setup(c)  # the set-up's own mistakes first, as themselves
     for d in search.space:
         name = f"search.space.{d.key}"
-        node, parts = c, d.key.split(".")
+        node = c
         try:
-            for part in parts:
-                node = node[int(part)] if isinstance(node, list) else node[part]
+            for part in d.key.split("."):
+                node = _step(node, part)
         except (KeyError, IndexError, ValueError, TypeError):
             raise ConfigError(name, d.written, "", message=(
                 f"{name}={d.written} is not allowed: expected a key of the set-up's config ({d.key} is not one; "
@@ -301,8 +301,7 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
     from .stats import bootstrap_ci
 
     search: Search = p.opts.search
-    check(len(configs) == 1, "search.trials", search.trials, "0 in a job of several set-ups (a grid): a search "
-          "varies one set-up; pick one with cell=<index>, or leave the grid out")
+    check_one_set_up(configs)
     c = configs[0]
     n, total = p.opts.sessions, search.trials
     base_key = next(k for k in p.setups if k not in p.baselines)
@@ -406,19 +405,14 @@ def sweeper_job(arguments: list[str], sweeper: dict) -> list[str]:
             plain.append(o.input_line)
     for key, value in (sweeper.get("params") or {}).items():
         space.setdefault(key, str(value))
+    from .pipeline import value as written  # a value as Hydra's override grammar reads it back
+
     job = list(plain)
     for name, setting in _SWEEPER_KEYS.items():
         value = sweeper.get(name)
         if value is not None:
             job = [line for line in job if line.split("=", 1)[0].lstrip("+~") != f"search.{setting}"]
-            job.append(f"search.{setting}={_override_value(value)}")
+            job.append(f"search.{setting}={written(value)}")
     for key, value in space.items():
-        quoted = value.replace("\\", "\\\\").replace("'", "\\'")
-        job.append(f"++search.space.{key}='{quoted}'")
+        job.append(f"++search.space.{key}={written(value)}")
     return job
-
-
-def _override_value(v) -> str:
-    if isinstance(v, list):
-        return "[" + ",".join(map(str, v)) + "]"
-    return str(v)

@@ -252,6 +252,18 @@ def _dqn_settings() -> list[Setting]:
     ]
 
 
+def dotted(d: dict, prefix: str = "") -> dict:
+    """A nested mapping's leaves by dotted key ({tutor: {k: [..]}} -> {"tutor.k": [..]}); a list is a leaf."""
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(dotted(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
 def find(key: str) -> Setting | None:
     """The declared setting of a dotted key, or None."""
     return next((s for s in settings() if s.key == key), None)

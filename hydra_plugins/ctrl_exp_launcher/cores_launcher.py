@@ -94,6 +94,6 @@ def _plan(cfg: DictConfig):
         if interpolates(cfg, "${hydra"):  # resolved only in the job, where Hydra's node is the job's
             return None
         p = plan(without_hydra(cfg), list(cfg.hydra.overrides.task))
-        return None if p.opts.search is not None or p.opts.sequential is not None else p
+        return None if p.opts.adaptive else p
     except Exception:  # noqa: BLE001 (only an optimisation is skipped; the job itself raises what it raises)
         return None
