@@ -14,6 +14,29 @@ def cli(args, cwd, module="ctrl_exp", timeout=240, **kw):
                           timeout=timeout, env=env, **kw)
 
 
+def in_process(entry, args, cwd, monkeypatch, prog="ctrl-exp") -> subprocess.CompletedProcess:
+    """A command line's entry point (ctrl_exp.__main__.cli, ctrl_exp.report.main) called in this process with args,
+    in cwd: its exit status and what it printed, as ``cli`` gives them. For refusals, which end before anything
+    runs: a process start costs the suite about a second each; each command keeps one test in its own process."""
+    import contextlib
+    import io
+    import signal
+
+    monkeypatch.setattr(sys, "argv", [prog, *args])
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "0")
+    out, err, code = io.StringIO(), io.StringIO(), 0
+    handler = signal.getsignal(signal.SIGTERM)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            entry()
+    except SystemExit as stop:
+        code = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)
+    finally:
+        signal.signal(signal.SIGTERM, handler)
+    return subprocess.CompletedProcess([prog, *args], code, out.getvalue(), err.getvalue())
+
+
 def store_digest(results_dir) -> dict:
     """Every file's hash by its path in its set-up folder (session parts included), meta.json included: what changes
     from run to run (timings, host, workers, git commit) is in the store's hidden .provenance/ folder, left out like

@@ -12,7 +12,7 @@ import scipy.stats
 
 from ctrl_exp import report, stats
 
-from .helpers import TINY, cli, part_table, synthetic_store
+from .helpers import TINY, cli, in_process, part_table, synthetic_store
 
 rng = np.random.default_rng(42)
 S, E = 6, 40
@@ -165,10 +165,10 @@ def test_curves_selection_limits_the_learning_curves(synthetic, tmp_path):
     (["select=[]"], "error: select=[] is not allowed: expected null (every set-up), a glob pattern or a list of glob "
                     "patterns on set-up folder names; none selects no set-up, which makes no report"),
 ])
-def test_report_bad_input(synthetic, args, message, tmp_path):
+def test_report_bad_input(synthetic, args, message, tmp_path, monkeypatch):
     store = synthetic[0]
     base = [] if any(a.startswith("results_dir=") for a in args) else [f"results_dir={store}"]
-    res = cli([*base, f"report_dir={tmp_path}", *args], cwd=tmp_path, module="ctrl_exp.report")
+    res = in_process(report.main, [*base, f"report_dir={tmp_path}", *args], tmp_path, monkeypatch, "ctrl-exp-report")
     assert res.returncode == 2 and res.stderr.startswith(message), res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
@@ -259,7 +259,16 @@ def test_figures_option_draws_those_alone_and_the_page_says_which_are_not(synthe
     ("figures=curves,learning", "error: figures=curves,learning is a sweep (several values), which runs only as a "
                                 "multirun (-m); for a list write figures=[a,b]"),
 ])
-def test_report_config_mistakes_are_one_line(synthetic, arg, message, tmp_path):
-    res = cli([f"results_dir={synthetic[0]}", f"report_dir={tmp_path}/r", arg], cwd=tmp_path, module="ctrl_exp.report")
+def test_report_config_mistakes_are_one_line(synthetic, arg, message, tmp_path, monkeypatch):
+    res = in_process(report.main, [f"results_dir={synthetic[0]}", f"report_dir={tmp_path}/r", arg], tmp_path,
+                     monkeypatch, "ctrl-exp-report")
     assert res.returncode == 2 and res.stderr.startswith(message), res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_report_bad_input_in_its_own_process_is_one_line_and_exit_2(synthetic, tmp_path):
+    """The refusals above, called in the test's process, end as the command does: here the command itself."""
+    res = cli([f"results_dir={synthetic[0]}", f"report_dir={tmp_path}/r", "name=../evil"], cwd=tmp_path,
+              module="ctrl_exp.report")
+    assert res.returncode == 2 and res.stderr.startswith("error: name='../evil' is not allowed"), res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and res.stdout == "" and not (tmp_path / "r").exists()

@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from ctrl_exp.agents import Reward, Setup, train
 from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
 
-from .helpers import TINY, cli, part_table, store_digest
+from .helpers import TINY, cli, in_process, part_table, store_digest
 
 
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml")))
@@ -232,13 +232,24 @@ def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
                                                             "allowed: expected actions within the cartpole's bound "
                                                             "[-10, 10]"),
 ])
-def test_bad_input_one_line_nonzero_exit(args, message, tmp_path):
-    res = cli([*args, f"hydra.sweep.dir={tmp_path}/sweep", *(["results_dir=" + str(tmp_path / "s")]
-              if not any(a.startswith("results_dir") for a in args) else [])], cwd=tmp_path, timeout=60)
+def test_bad_input_one_line_nonzero_exit(args, message, tmp_path, monkeypatch):
+    from ctrl_exp.__main__ import cli as entry
+
+    res = in_process(entry, [*args, f"hydra.sweep.dir={tmp_path}/sweep", *(["results_dir=" + str(tmp_path / "s")]
+                     if not any(a.startswith("results_dir") for a in args) else [])], tmp_path, monkeypatch)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [res.stderr.strip()] and res.stderr.startswith(message), res.stderr
     assert "Traceback" not in res.stderr + res.stdout
     assert not (tmp_path / "s").exists() or not any(p for p in (tmp_path / "s").iterdir() if p.name[0] != ".")
+
+
+def test_bad_input_in_its_own_process_is_one_line_and_exit_2(tmp_path):
+    """The refusals above, called in the test's process, end as the command does: here the command itself."""
+    res = cli(["-m", "omega=0.01,0.99", f"hydra.sweep.dir={tmp_path}/sweep", f"results_dir={tmp_path}/s"],
+              cwd=tmp_path, timeout=60)
+    expected = "error: omega=0.99 is not allowed: expected a number in [0, 1 - eps_c] = [0, 0.97]\n"
+    assert res.returncode == 2 and res.stderr == expected, res.stderr
+    assert res.stdout == "" and not (tmp_path / "s").exists()
 
 
 def test_corrupt_parquet_is_one_line_and_store_untouched(smoke_store, tmp_path):

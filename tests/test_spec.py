@@ -5,12 +5,12 @@ import dataclasses
 import math
 
 import pytest
-from hydra import compose, initialize_config_dir
+from hydra import initialize_config_dir
 from omegaconf import OmegaConf
 
 from ctrl_exp import spec, store
 from ctrl_exp.agents import Reward
-from ctrl_exp.config import CONF_DIR, SECTIONS, build_setup, options
+from ctrl_exp.config import CONF_DIR, SECTIONS, build_setup, cached_compose, options
 from ctrl_exp.errors import ConfigError
 from ctrl_exp.preflight import check_sizes
 
@@ -20,8 +20,10 @@ SETTINGS = spec.settings()
 
 
 def _config(*overrides) -> dict:
+    """The composed config. cached_compose is Hydra's compose (tests/test_hydra_composition.py holds it to it) at a
+    fiftieth of its cost: these tests compose a few hundred configs."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        c = OmegaConf.to_container(compose(config_name="config", overrides=list(overrides)), resolve=True)
+        c = OmegaConf.to_container(cached_compose("config", list(overrides)), resolve=True)
     c.pop("hydra", None)
     return c
 
