@@ -119,13 +119,23 @@ class Verdict:
     """verdict: HOLDS, FAILS or NA; statistic: the numbers that decide it; p: the p-value of the
     deciding comparison (the first that fails, else the weakest that holds; NaN when the claim has
     none); n: the fewest sessions with a value in any group compared; note: why n/a, censored or
-    missing values, power."""
+    missing values, power; p_of: for a claim over several comparisons, the one whose p is shown."""
 
     verdict: str
     statistic: str = ""
     p: float = math.nan
     n: int | None = None
     note: str = ""
+    p_of: str = ""
+
+
+@dataclass(frozen=True)
+class Test:
+    """A kind of test the claims use: its short name (the claims table's link into the report's glossary) and
+    what it computes, said once for every claim that uses it."""
+
+    name: str
+    text: str
 
 
 @dataclass(frozen=True)
@@ -134,30 +144,40 @@ class Claim:
     where: str  # section / figure of the paper
     claim: str  # what the paper says, paraphrased
     statistic: str  # what is computed
-    test: str  # how it is decided
+    kind: str  # the kind of test (a key of TESTS)
+    rule: str  # when it holds, in terms of that test
     check: Callable[[ClaimInputs], Verdict]
+
+    @property
+    def test(self) -> str:
+        """The whole description: the kind of test, then the claim's rule."""
+        return f"{TESTS[self.kind].text}; {self.rule}"
 
 
 CLAIMS: list[Claim] = []
+COLUMNS = ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind", "rule", "note"]
 
 
-def claim(id: str, where: str, text: str, statistic: str, test: str):
-    """Register a check function as a claim."""
+def claim(id: str, where: str, text: str, statistic: str, kind: str, rule: str):
+    """Register a check function as a claim, decided by a test of `kind` (TESTS) with `rule`."""
     def register(fn: Callable[[ClaimInputs], Verdict]):
         assert all(c.id != id for c in CLAIMS), id
-        CLAIMS.append(Claim(id, where, text, statistic, test, fn))
+        assert kind in TESTS, kind
+        CLAIMS.append(Claim(id, where, text, statistic, kind, rule, fn))
         return fn
     return register
 
 
 def check_all(inputs: ClaimInputs, claims: Iterable[Claim] | None = None) -> pd.DataFrame:
-    """One row per claim: id, where, claim, verdict, statistic, p, n, test, note."""
+    """One row per claim: id, where, claim, verdict, statistic, p, p_of (which comparison's p, for a claim over
+    several), n, test (the whole description), test_kind (a key of TESTS), rule, note."""
     rows = []
     for c in (CLAIMS if claims is None else claims):
         v = c.check(inputs)
         rows.append({"id": c.id, "where": c.where, "claim": c.claim, "verdict": v.verdict,
-                     "statistic": v.statistic, "p": v.p, "n": v.n, "test": c.test, "note": v.note})
-    out = pd.DataFrame(rows, columns=["id", "where", "claim", "verdict", "statistic", "p", "n", "test", "note"])
+                     "statistic": v.statistic, "p": v.p, "p_of": v.p_of, "n": v.n, "test": c.test,
+                     "test_kind": c.kind, "rule": c.rule, "note": v.note})
+    out = pd.DataFrame(rows, columns=COLUMNS)
     out["p"] = out["p"].astype(float)
     out["n"] = out["n"].astype("Int64")
     return out
@@ -247,6 +267,7 @@ class Outcome(NamedTuple):
     n: int
     note: str
     power: str = ""  # for a comparison that is not significant: sessions per group for 80% power
+    name: str = ""  # which comparison (the set-up's short name)
 
 
 def _decided(inp: ClaimInputs, rows: pd.DataFrame, base: pd.DataFrame, column: str) -> dict | None:
@@ -286,7 +307,7 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
         text += (f"; sessions=auto: {what} at look {decision['look']} of {decision['looks']} "
                  f"({decision['sessions']} sessions)")
     if why and decision is None:
-        return Outcome(NA, text, p, n, f"{name}: {why}")
+        return Outcome(NA, text, p, n, f"{name}: {why}", name=name)
     significant = p < stats.ALPHA if decision is None else decision["decision"] == "rejected"
     power = ""
     if decision is None and not significant:  # (a sequential design planned its own power: docs/sequential.md)
@@ -308,8 +329,8 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
         if not stands:
             return Outcome(NA, text, p, n, f"{name}: {censored[0]} censored sessions vs {censored[1]} for {base}: "
                            "leaving them out favours " + (name if favours_x else base) + ", so the test on the "
-                           "other sessions cannot decide", power)
-    return Outcome(verdict, text, p, n, note, power)
+                           "other sessions cannot decide", power, name)
+    return Outcome(verdict, text, p, n, note, power, name)
 
 
 def _combine(outcomes: list[Outcome], extra_notes: Iterable[str] = ()) -> Verdict:
@@ -330,8 +351,10 @@ def _combine(outcomes: list[Outcome], extra_notes: Iterable[str] = ()) -> Verdic
     if power:
         notes.append(f"sessions per group a Welch test needs for {POWER:.0%} power at the observed difference: "
                      + ", ".join(power))
-    return Verdict(verdict, "; ".join(o.text for o in outcomes), decider.p if decider.verdict != NA else math.nan,
-                   min(o.n for o in outcomes), "; ".join(notes))
+    shown = decider.verdict != NA
+    return Verdict(verdict, "; ".join(o.text for o in outcomes), decider.p if shown else math.nan,
+                   min(o.n for o in outcomes), "; ".join(notes),
+                   decider.name if shown and len(outcomes) > 1 else "")
 
 
 def _censored(rows_by: dict[tuple, pd.DataFrame], column: str) -> list[str]:
@@ -374,6 +397,27 @@ def _against_ql(inp: ClaimInputs, column: str, reward: str, who: list[tuple], ex
 WELCH = "Welch's t-test (unequal variances), two-sided, p < 0.05"
 E_T_NOTE = (" on per-session E_t (censored sessions left out; when the set-up and QL have different numbers of "
             "them, a result that leaving them out could have produced is n/a)")
+LOWEST_TEST = ("ranking of the means over sessions whose greedy policy reaches the goal (descriptive, no test): the "
+               "named set-up's Welch p against the runner-up (or, when it is not first, against the first) is in "
+               "the note")
+PAIRED = ("paired t-test over sessions (scipy.stats.ttest_rel, two-sided, p < 0.05) of each session's mean "
+          "e_g / x_max over the perturbed set-ups that reach the goal against its nominal e_g / x_max "
+          "(sessions without both left out)")
+TESTS = {
+    "welch": Test("Welch", WELCH + " (scipy.stats.ttest_ind, equal_var=False) of the set-up's per-session values "
+                  "against QL's; sessions without a value are left out. For a claim over several set-ups, each is "
+                  "compared with QL and the p shown is the deciding one's: the first that fails, else the weakest "
+                  "that holds"),
+    "welch_e_t": Test("Welch on E_t", WELCH + E_T_NOTE),
+    "signed_rank": Test("signed-rank", "Wilcoxon signed-rank test over sessions (scipy.stats.wilcoxon, two-sided, "
+                        f"p < 0.05); n/a with fewer than {MIN_SIGNED_RANK} sessions with a change (it cannot reach "
+                        "p < 0.05)"),
+    "ranking": Test("ranking", "ranking of means over sessions (descriptive, no test); ties (means within a relative "
+                    "1e-9) share a rank"),
+    "lowest": Test("lowest mean", LOWEST_TEST),
+    "paired_t": Test("paired t", PAIRED),
+    "rollout": Test("rollout", "a deterministic greedy rollout (no exploration, no learning): no statistics"),
+}
 OTHER_OMEGAS = tuple(o for o in PAPER_OMEGAS if o != 0.05)
 ALL_PCTQL = [("pctql", o) for o in PAPER_OMEGAS]
 
@@ -382,7 +426,7 @@ ALL_PCTQL = [("pctql", o) for o in PAPER_OMEGAS]
 @claim("distance.E_t.ctql", "Sec. 7 (distance reward), Fig. 3(a)",
        "With the distance reward, CTQL reaches the terminal episode E_t sooner than QL, by a statistically "
        "significant margin.",
-       "mean ± sd of E_t over sessions, CTQL and QL", WELCH + E_T_NOTE + "; holds when significant and CTQL lower")
+       "mean ± sd of E_t over sessions, CTQL and QL", "welch_e_t", "holds when significant and CTQL lower")
 @_na
 def distance_et_ctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "E_t", "distance", [("ctql", None)], "lower")
@@ -392,7 +436,7 @@ def distance_et_ctql(inp: ClaimInputs) -> Verdict:
        "With the distance reward, pCTQL with ω = 0.05 reaches E_t sooner than QL, by a statistically "
        "significant margin.",
        "mean ± sd of E_t over sessions, pCTQL ω=0.05 and QL",
-       WELCH + E_T_NOTE + "; holds when significant and pCTQL lower")
+       "welch_e_t", "holds when significant and pCTQL lower")
 @_na
 def distance_et_pctql_005(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "E_t", "distance", [("pctql", 0.05)], "lower")
@@ -401,7 +445,7 @@ def distance_et_pctql_005(inp: ClaimInputs) -> Verdict:
 @claim("distance.E_t.pctql_other", "Sec. 7 (distance reward), Fig. 3(a)",
        "With the distance reward, pCTQL with the other ω (0.001, 0.005, 0.01, 0.1) is on par with QL in E_t.",
        "mean ± sd of E_t over sessions, each of those pCTQL and QL",
-       WELCH + E_T_NOTE + "; holds when no comparison is significant (sessions needed for 80% power in the note)")
+       "welch_e_t", "holds when no comparison is significant (sessions needed for 80% power in the note)")
 @_na
 def distance_et_pctql_other(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "E_t", "distance", [("pctql", o) for o in OTHER_OMEGAS], "par")
@@ -409,7 +453,7 @@ def distance_et_pctql_other(inp: ClaimInputs) -> Verdict:
 
 @claim("distance.J_avg.ctql", "Sec. 7 (distance reward), Fig. 2(a), Fig. 3(b)",
        "With the distance reward, CTQL earns a higher average reward J_avg than QL.",
-       "mean ± sd of J_avg over sessions, CTQL and QL", WELCH + "; holds when significant and CTQL higher")
+       "mean ± sd of J_avg over sessions, CTQL and QL", "welch", "holds when significant and CTQL higher")
 @_na
 def distance_javg_ctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "J_avg", "distance", [("ctql", None)], "higher")
@@ -418,7 +462,7 @@ def distance_javg_ctql(inp: ClaimInputs) -> Verdict:
 @claim("distance.J_avg.pctql", "Sec. 7 (distance reward), Fig. 2(a), Fig. 3(b)",
        "With the distance reward, pCTQL earns a higher average reward J_avg than QL.",
        "mean ± sd of J_avg over sessions, pCTQL with each ω in {0.001, 0.005, 0.01, 0.05, 0.1} and QL",
-       WELCH + "; holds when every ω is significantly higher")
+       "welch", "holds when every ω is significantly higher")
 @_na
 def distance_javg_pctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "J_avg", "distance", ALL_PCTQL, "higher")
@@ -439,8 +483,7 @@ def _first_last(ep: pd.DataFrame, share: float = TREND_SHARE) -> tuple[np.ndarra
        "With the distance reward, CTQL uses the control tutor most at the beginning of learning and "
        "progressively less as episodes go by.",
        "per session, the mean share of steps that used the tutor in the first and in the last 10% of the episodes",
-       "Wilcoxon signed-rank test over sessions (scipy.stats.wilcoxon, two-sided) of first minus last; holds "
-       "when p < 0.05 and the median difference is positive; n/a with fewer than 6 sessions (it cannot reach p < 0.05)")
+       "signed_rank", "of first minus last; holds when p < 0.05 and the median difference is positive")
 @_na
 def distance_tutor_share_ctql(inp: ClaimInputs) -> Verdict:
     rows = _rows(inp, "ctql", "distance")
@@ -492,7 +535,7 @@ def _mean(rows: pd.DataFrame, column: str) -> float:
        "With the distance reward, ω = 0.01 gives pCTQL its best performance overall.",
        "rank of each pCTQL ω in {0.001, 0.005, 0.01, 0.05, 0.1} by mean E_t (lower better), mean J_avg and mean "
        "J_avg,t (higher better); the mean of the three ranks",
-       "ranking of means (descriptive, no test); holds when ω = 0.01 has the best (smallest) mean rank, ties included")
+       "ranking", "holds when ω = 0.01 has the best (smallest) mean rank, ties included")
 @_na
 def distance_best_omega(inp: ClaimInputs) -> Verdict:
     rows = _need(inp, [("pctql", "distance", o) for o in PAPER_OMEGAS])
@@ -515,7 +558,7 @@ def distance_best_omega(inp: ClaimInputs) -> Verdict:
 @claim("gym.E_t.pctql_0.01", "Sec. 7 (gym reward), Fig. 3(d)",
        "With the gym reward, pCTQL with ω = 0.01 is comparable to QL in learning time E_t.",
        "mean ± sd of E_t over sessions, pCTQL ω=0.01 and QL",
-       WELCH + E_T_NOTE + "; holds when not significant (sessions needed for 80% power in the note)")
+       "welch_e_t", "holds when not significant (sessions needed for 80% power in the note)")
 @_na
 def gym_et_pctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "E_t", "gym", [("pctql", 0.01)], "par")
@@ -523,7 +566,8 @@ def gym_et_pctql(inp: ClaimInputs) -> Verdict:
 
 @claim("gym.J_avg.pctql_0.01", "Sec. 7 (gym reward), Fig. 3(e)",
        "With the gym reward, pCTQL with ω = 0.01 earns a larger average reward J_avg than QL.",
-       "mean ± sd of J_avg over sessions, pCTQL ω=0.01 and QL", WELCH + "; holds when significant and pCTQL higher")
+       "mean ± sd of J_avg over sessions, pCTQL ω=0.01 and QL", "welch",
+       "holds when significant and pCTQL higher")
 @_na
 def gym_javg_pctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "J_avg", "gym", [("pctql", 0.01)], "higher")
@@ -533,7 +577,7 @@ def gym_javg_pctql(inp: ClaimInputs) -> Verdict:
        "With the gym reward, pCTQL with ω = 0.01 earns a larger average reward after the terminal episode, "
        "J_avg,t, than QL.",
        "mean ± sd of J_avg,t over sessions, pCTQL ω=0.01 and QL",
-       WELCH + " on sessions with an E_t; holds when significant and pCTQL higher")
+       "welch", "on sessions with an E_t; holds when significant and pCTQL higher")
 @_na
 def gym_javgt_pctql(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "J_avg_t", "gym", [("pctql", 0.01)], "higher")
@@ -546,7 +590,7 @@ NO_GOAL = "the greedy policy does not reach the goal"
 @claim("distance.k_g.nominal", "Sec. 8 (nominal conditions), Fig. 4(a)",
        "With the distance reward, the settling times k_g of CTQL and pCTQL do not differ significantly from QL's.",
        "mean ± sd of the nominal k_g over sessions, CTQL, pCTQL with each ω and QL",
-       WELCH + " on sessions whose greedy policy reaches the goal; holds when no comparison is significant")
+       "welch", "on sessions whose greedy policy reaches the goal; holds when no comparison is significant")
 @_na
 def distance_kg(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "k_g", "distance", [("ctql", None)] + ALL_PCTQL, "par", NO_GOAL)
@@ -555,7 +599,7 @@ def distance_kg(inp: ClaimInputs) -> Verdict:
 @claim("gym.k_g.nominal", "Sec. 8 (nominal conditions), Fig. 4(c)",
        "With the gym reward, the settling times k_g of pCTQL do not differ significantly from QL's.",
        "mean ± sd of the nominal k_g over sessions, pCTQL with each ω and QL",
-       WELCH + " on sessions whose greedy policy reaches the goal; holds when no comparison is significant")
+       "welch", "on sessions whose greedy policy reaches the goal; holds when no comparison is significant")
 @_na
 def gym_kg(inp: ClaimInputs) -> Verdict:
     return _against_ql(inp, "k_g", "gym", ALL_PCTQL, "par", NO_GOAL)
@@ -588,14 +632,10 @@ def _lowest(inp: ClaimInputs, reward: str, column: str, who: list[tuple], expect
     return Verdict(HOLDS if holds else FAILS, text, math.nan, n, "; ".join(notes))
 
 
-LOWEST_TEST = ("ranking of the means over sessions whose greedy policy reaches the goal (descriptive, no test); "
-               "holds when the named set-up's mean is the lowest, ties included (its Welch p against the "
-               "runner-up in the note)")
-
-
 @claim("distance.e_g.lowest", "Sec. 8 (nominal conditions), Fig. 4(b)",
        "With the distance reward, CTQL achieves the lowest steady-state error e_g.",
-       "mean nominal e_g (e_g / x_max) over sessions, QL, CTQL and pCTQL with each ω", LOWEST_TEST)
+       "mean nominal e_g (e_g / x_max) over sessions, QL, CTQL and pCTQL with each ω", "lowest",
+       "holds when CTQL's mean is the lowest, ties included")
 @_na
 def distance_eg_lowest(inp: ClaimInputs) -> Verdict:
     return _lowest(inp, "distance", "e_g", [("ql", None), ("ctql", None)] + ALL_PCTQL, ("ctql", None))
@@ -603,7 +643,8 @@ def distance_eg_lowest(inp: ClaimInputs) -> Verdict:
 
 @claim("gym.e_g.lowest", "Sec. 8 (nominal conditions), Fig. 4(d)",
        "With the gym reward, pCTQL with ω = 0.01 achieves the lowest steady-state error e_g.",
-       "mean nominal e_g (e_g / x_max) over sessions, QL and pCTQL with each ω", LOWEST_TEST)
+       "mean nominal e_g (e_g / x_max) over sessions, QL and pCTQL with each ω", "lowest",
+       "holds when pCTQL ω=0.01's mean is the lowest, ties included")
 @_na
 def gym_eg_lowest(inp: ClaimInputs) -> Verdict:
     return _lowest(inp, "gym", "e_g", [("ql", None)] + ALL_PCTQL, ("pctql", 0.01))
@@ -624,7 +665,7 @@ def _need_robustness(rows_by: dict[tuple, pd.DataFrame]) -> None:
        "algorithms.",
        "per session, the mean k_g over the perturbed set-ups that reach the goal; mean ± sd over sessions, "
        "CTQL, pCTQL with each ω and QL",
-       WELCH + "; holds when no set-up differs significantly from QL")
+       "welch", "holds when no set-up differs significantly from QL")
 @_na
 def distance_rob_kg(inp: ClaimInputs) -> Verdict:
     who = [("ctql", None)] + ALL_PCTQL
@@ -636,16 +677,11 @@ def distance_rob_kg(inp: ClaimInputs) -> Verdict:
        "With the gym reward, the settling times over the 1000 perturbed set-ups are similar for all the algorithms.",
        "per session, the mean k_g over the perturbed set-ups that reach the goal; mean ± sd over sessions, "
        "pCTQL with each ω and QL",
-       WELCH + "; holds when no set-up differs significantly from QL")
+       "welch", "holds when no set-up differs significantly from QL")
 @_na
 def gym_rob_kg(inp: ClaimInputs) -> Verdict:
     _need_robustness(_need(inp, [("ql", "gym", None)] + [(a, "gym", o) for a, o in ALL_PCTQL]))
     return _against_ql(inp, "rob_k_g", "gym", ALL_PCTQL, "par", NO_ROB)
-
-
-PAIRED = ("paired t-test over sessions (scipy.stats.ttest_rel, two-sided, p < 0.05) of each session's mean "
-          "e_g / x_max over the perturbed set-ups that reach the goal against its nominal e_g / x_max "
-          "(sessions without both left out)")
 
 
 def _paired_outcome(name: str, rows: pd.DataFrame, expect: str) -> Outcome:
@@ -653,20 +689,20 @@ def _paired_outcome(name: str, rows: pd.DataFrame, expect: str) -> Outcome:
     r = stats.paired(_values(rows, "rob_e_g"), _values(rows, "e_g"), test="t")
     text = f"{name} perturbed − nominal {_num(r.mean_diff)} (mean over {r.n} sessions), p {stats.p_text(r.p)}"
     if r.reason:
-        return Outcome(NA, text, r.p, r.n, f"{name}: {r.reason}")
+        return Outcome(NA, text, r.p, r.n, f"{name}: {r.reason}", name=name)
     significant = r.p < stats.ALPHA
     if expect == "par":
-        return Outcome(FAILS if significant else HOLDS, text, r.p, r.n, "")
+        return Outcome(FAILS if significant else HOLDS, text, r.p, r.n, "", name=name)
     ok = significant and r.mean_diff > 0
     note = f"{name}: significant, but smaller under perturbation" if significant and not ok else ""
-    return Outcome(HOLDS if ok else FAILS, text, r.p, r.n, note)
+    return Outcome(HOLDS if ok else FAILS, text, r.p, r.n, note, name=name)
 
 
 @claim("distance.rob_e_g.centred", "Sec. 8 (perturbed conditions; results not shown in the paper)",
        "With the distance reward, every algorithm's steady-state error under perturbation stays centred on the "
        "one it obtains under nominal conditions.",
        "per session, perturbed minus nominal e_g / x_max; its mean over sessions, for QL, CTQL and pCTQL with "
-       "each ω", PAIRED + "; holds when no algorithm's difference is significant")
+       "each ω", "paired_t", "holds when no algorithm's difference is significant")
 @_na
 def distance_rob_eg(inp: ClaimInputs) -> Verdict:
     who = [("ql", None), ("ctql", None)] + ALL_PCTQL
@@ -679,7 +715,7 @@ def distance_rob_eg(inp: ClaimInputs) -> Verdict:
        "With the gym reward, pCTQL's steady-state error is larger under perturbation than under nominal "
        "conditions, whereas QL's keeps the same mean.",
        "per session, perturbed minus nominal e_g / x_max; its mean over sessions, for QL and pCTQL with each ω",
-       PAIRED + "; holds when every pCTQL's difference is significant and positive and QL's is not significant")
+       "paired_t", "holds when every pCTQL's difference is significant and positive and QL's is not significant")
 @_na
 def gym_rob_eg(inp: ClaimInputs) -> Verdict:
     rows = _need(inp, [("ql", "gym", None)] + [(a, "gym", o) for a, o in ALL_PCTQL])
@@ -729,8 +765,8 @@ def tutor_rollout(plant: Pendulum, k, actions=None, x0=(math.pi, 0.0), steps: in
        "[π, 0].",
        "a greedy rollout of the tutor alone (the grid torque nearest to −Kx, no exploration) of 400 steps from "
        "[π, 0] on the set-ups' plant: its settling step k_g and its smallest ||x_k|| after step 300",
-       "deterministic rollout; holds when the goal condition (||x_k|| <= 0.05 x_max for every k from some "
-       "k_bar <= 300 on) is not met")
+       "rollout", "holds when the goal condition (||x_k|| <= 0.05 x_max for every k from some k_bar <= 300 on) is "
+       "not met")
 def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
     if inp.plant is None or inp.tutor_k is None:
         why = [inp.problems[p] for p in ("plant", "tutor") if p in inp.problems]

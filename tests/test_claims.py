@@ -142,7 +142,10 @@ def test_welch_claims_report_the_decisive_p_and_the_numbers():
     ql = f[(f.agent == "ql") & (f.reward == "distance")].E_t
     p005 = scipy.stats.ttest_ind(f[f.key == key_of(P("distance", 0.005))].E_t, ql, equal_var=False).pvalue
     assert v.verdict == HOLDS and 0.05 < p005 < 0.9 and v.p == pytest.approx(p005)
+    assert v.p_of == "pCTQL ω=0.005"  # the row says whose p it shows
     assert "80% power" in v.note and "pCTQL ω=0.005" in v.note
+    # a claim of one comparison names none; a claim that fails shows the failing comparison's p and names it
+    assert verdict("distance.E_t.ctql", ClaimInputs(f)).p_of == ""
 
 
 def test_significant_the_wrong_way_is_said():
@@ -205,7 +208,7 @@ def test_rob_e_g_paired_test_is_scipys_ttest_rel():
     v = verdict("gym.rob_e_g.pctql_larger", ClaimInputs(f))
     rows = f[f.key == key_of(P("gym", 0.01))]
     p = scipy.stats.ttest_rel(rows.rob_e_g, rows.e_g).pvalue
-    assert p > 0.05 and v.verdict == FAILS and v.p == pytest.approx(p)
+    assert p > 0.05 and v.verdict == FAILS and v.p == pytest.approx(p) and v.p_of == "pCTQL ω=0.01"
 
 
 def test_best_omega_ties_hold_and_ranks_are_reported():
@@ -289,7 +292,12 @@ def test_tutor_rollout_follows_the_plant_by_hand():
 # ---- the table ------------------------------------------------------------------------------------------
 def test_check_all_one_row_per_claim():
     t = check_all(ClaimInputs(frame(), plant=Pendulum(), tutor_k=(5.83, 1.83)))
-    assert list(t.columns) == ["id", "where", "claim", "verdict", "statistic", "p", "n", "test", "note"]
+    assert list(t.columns) == ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind",
+                               "rule", "note"]
+    # each row's test is its kind's description (said once, in the report's glossary) and the claim's rule
+    for c in claims.CLAIMS:
+        assert c.kind in claims.TESTS and c.test == f"{claims.TESTS[c.kind].text}; {c.rule}" and c.rule
+    assert set(t.test_kind) == set(claims.TESTS)  # every kind of test is used by a claim
     assert list(t.id) == [c.id for c in claims.CLAIMS] and t.id.is_unique
     assert set(t.verdict) <= {HOLDS, FAILS, NA} and t["where"].str.match(r"Sec\. \d").all()
     assert t.p.dtype == float and str(t.n.dtype) == "Int64"

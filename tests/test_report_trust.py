@@ -4,6 +4,7 @@ apart, tests computed whenever they can be, and the same bytes from the same sto
 import json
 import logging
 import os
+import re
 import shutil
 
 import numpy as np
@@ -199,6 +200,15 @@ def test_claims_section_and_index_side_by_side(mixed, tmp_path):
     claims = pd.read_csv(tmp_path / "gym_int" / "claims.csv", keep_default_na=False)
     assert len(claims) >= 15 and set(claims.verdict) <= {"holds", "does not hold", "n/a"}
     assert (claims.integrator == "semi_implicit").all()
+    # each row links its kind of test, described once in the glossary (the row keeps only its rule)
+    import markupsafe
+
+    from ctrl_exp import claims as cl
+    links = re.findall(r'<a href="#test-([a-z_]+)">', html)
+    assert len(links) == len(claims) and set(links) == set(claims.test_kind)
+    for kind in set(links):
+        assert html.count(f'id="test-{kind}"') == 1
+        assert html.count(str(markupsafe.escape(cl.TESTS[kind].text))) == 1, kind
     # a second report of the other integrator: the index sets their verdicts side by side
     other = tmp_path / "euler_int"
     other.mkdir()

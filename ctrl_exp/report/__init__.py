@@ -310,7 +310,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
-        headline=headline, tables=tables, claims=claims, baseline=baseline_word(setups),
+        headline=headline, tables=tables, claims=claims, claim_tests=cl.TESTS, baseline=baseline_word(setups),
         sequential=_sequential_rows(results_dir, setups), searches=searches,
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
