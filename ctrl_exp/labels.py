@@ -50,12 +50,17 @@ def _tutor_options(plant: str) -> dict[str, str]:
     return {k: names[0] for k, names in found.items() if len(names) == 1}
 
 
+def tutor_name(sd) -> str | None:
+    """The conf/tutor option whose tutor a set-up stores (None: untutored, or a tutor of the user's own)."""
+    tutor = sd.meta["identity"].get("tutor")
+    return _tutor_options(sd.meta.get("plant", "pendulum")).get(_tutor_key(tutor)) if tutor else None
+
+
 def _tutor_names(group: list) -> dict[str, str] | None:
     """Each set-up's tutor by its conf/tutor option name, where every one of the group is one of them (else None)."""
     names = {}
     for sd in group:
-        tutor = sd.meta["identity"].get("tutor")
-        name = _tutor_options(sd.meta.get("plant", "pendulum")).get(_tutor_key(tutor)) if tutor else None
+        name = tutor_name(sd)
         if name is None:
             return None
         names[sd.key] = name

@@ -22,6 +22,8 @@ def in_process(entry, args, cwd, monkeypatch, prog="ctrl-exp") -> subprocess.Com
     import io
     import signal
 
+    # Hydra's job logging would reconfigure this process's loggers, pytest's own among them: left to the process tests
+    args = [*args, "hydra/job_logging=none", "hydra/hydra_logging=none"]
     monkeypatch.setattr(sys, "argv", [prog, *args])
     monkeypatch.chdir(cwd)
     monkeypatch.setenv("HYDRA_FULL_ERROR", "0")

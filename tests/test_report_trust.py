@@ -53,7 +53,7 @@ def test_labels_and_colours_tell_set_ups_apart(mixed, mixed_page):
     assert len(set(labels)) == len(labels)
     assert {"CTQL (E=40)", "CTQL (E=60)"} <= {sd.label for sd in setups}
     colours = report.fg.colors(setups)
-    assert len(set(colours.values())) == len(setups)
+    assert len(set(colours.values())) == len({sd.label for sd in setups})  # one per set-up name (tests/test_figures)
     _, html = mixed_page
     assert "differ in sizes" in html and "CTQL (E=60)" in html
 
@@ -186,9 +186,9 @@ def test_point_figure_has_units_and_fitted_axis(mixed):
     summary = report.summarise(setups, per)
     captured = {"fig": _figure(report.fg.points, setups, summary, ["J_avg"])}
     gym_ax = captured["fig"].axes[1]
-    lo, hi = gym_ax.get_ylim()
+    lo, hi = gym_ax.get_xlim()  # the metric across, one row per set-up
     assert hi < 0 and lo < -100  # fitted to J_avg ~ -100, not from 0
-    assert "reward per episode" in gym_ax.get_ylabel()
+    assert "reward per episode" in gym_ax.get_xlabel()
     assert not gym_ax.patches  # no bars
     plt.close("all")
 

@@ -13,7 +13,8 @@ import pandas as pd
 
 from .. import metrics, stats
 from ..agents import NAMES
-from .load import SetupData
+from ..labels import tutor_name
+from .load import SetupData, plant_of
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,8 @@ def tutor_description(sd: SetupData) -> str:
         wrong = [f"{n} = {b:g}" for n, b in zip("mlg", t.get("model", [])) if b != plant[n]]
         text += f", pumping {'bang-bang' if not t.get('pump_gain') else 'gain ' + format(t['pump_gain'], 'g')}"
         text += f", believes {', '.join(wrong)}" if wrong else ""
-    return text
+    name = tutor_name(sd)  # the conf/tutor option, where it is one
+    return f"{name} ({text})" if name else text
 
 
 def tutor_competence(setups: list[SetupData]) -> pd.DataFrame:
@@ -223,7 +225,8 @@ def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence
             scheme = {"ctql": names[1], "pctql": f"{names[2]} ω={omega:g}" if omega is not None else names[2]}.get(
                 sd.meta["agent"], sd.meta["agent"])
             rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "scheme": scheme,
-                         "reward": sd.reward, "integrator": c.integrator, "tutor": c.tutor, "competence": c.competence,
+                         "reward": sd.reward, "plant": plant_of(sd).name, "integrator": c.integrator, "tutor": c.tutor,
+                         "competence": c.competence,
                          "nominal_goal": c.nominal_goal, "metric": col, "diff": diff, "ci_low": lo, "ci_high": hi,
                          "n": len(xc), "n_ql": len(yc), "censored": int(np.isnan(x).sum()),
                          "censored_ql": int(np.isnan(y).sum()), "note": why or ""})

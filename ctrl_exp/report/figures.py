@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import io
+import re
 
 import numpy as np
 import pandas as pd
@@ -16,7 +17,11 @@ from .analysis import METRIC
 from .load import REWARD_ORDER
 
 WINDOW = 100  # trailing moving average of the learning curves
+MAX_CURVES = 8  # curves in one axes; beyond, small multiples (by learner, scheme and tutor)
 LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 7, "frameon": False}
+LAYOUT = "constrained"  # matplotlib keeps titles, labels and legends apart (a suptitle over a panel's title, ...)
+SIGNIFICANT = "filled: Welch p < 0.05 against the untutored baseline; hollow: not"
+INTEGRATORS = {"semi_implicit": "Gym's semi-implicit Euler", "euler": "forward Euler"}
 
 
 def png(fig) -> str:
@@ -28,37 +33,85 @@ def png(fig) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
+def family(label: str) -> str:
+    """A set-up's label without its omega: the learner, scheme and tutor (one hue on the page)."""
+    return re.sub(r" ω=\S+", "", label)
+
+
+def _omega(label: str) -> float:
+    m = re.search(r" ω=(\S+)", label)
+    try:
+        return float(m.group(1)) if m else -1.0
+    except ValueError:
+        return -1.0
+
+
 def colors(setups) -> dict:
-    """One colour per set-up (never shared), the same in every panel and figure."""
+    """One colour per set-up, the same in every panel and figure of the page and for its label in every reward:
+    a hue per family (learner, scheme and tutor: QL, CTQL, pCTQL, CT-SARSA, ...), never shared by two families;
+    within a family, shades from light (the smallest omega) to dark."""
+    import colorsys
+
     import seaborn as sns
-    n = len(setups)
-    palette = sns.color_palette("tab10", 10) if n <= 10 else sns.color_palette("tab20", 20) if n <= 20 \
-        else sns.color_palette("husl", n)
-    return {sd.key: palette[i] for i, sd in enumerate(setups)}
+    labels = list(dict.fromkeys(sd.label for sd in setups))
+    families = list(dict.fromkeys(family(lb) for lb in labels))
+    hues = sns.color_palette("tab10", 10) if len(families) <= 10 else sns.color_palette("husl", len(families))
+    by_label = {}
+    for f, hue in zip(families, hues):
+        members = sorted((lb for lb in labels if family(lb) == f), key=_omega)
+        h, light, sat = colorsys.rgb_to_hls(*hue)
+        for i, lb in enumerate(members):
+            shade = light if len(members) == 1 else 0.75 - 0.45 * i / (len(members) - 1)
+            by_label[lb] = colorsys.hls_to_rgb(h, shade, sat)
+    return {sd.key: by_label[sd.label] for sd in setups}
 
 
 def rewards(setups) -> list[str]:
     return sorted({sd.reward for sd in setups}, key=lambda r: REWARD_ORDER.get(r, 9))
 
 
+def _panels(setups) -> list[list]:
+    """At most MAX_CURVES set-ups per axes: a family stays in one axes where it fits."""
+    groups = [[sd for sd in setups if family(sd.label) == f] for f in dict.fromkeys(family(sd.label) for sd in setups)]
+    panels, current = [], []
+    for group in groups:
+        for i in range(0, len(group), MAX_CURVES):
+            chunk = group[i:i + MAX_CURVES]
+            if current and len(current) + len(chunk) > MAX_CURVES:
+                panels.append(current)
+                current = []
+            current += chunk
+    return panels + ([current] if current else [])
+
+
 def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> str:
     import matplotlib.pyplot as plt
     rw = rewards(setups)
     col = colors(all_setups)
-    fig, axes = plt.subplots(1, len(rw), figsize=(7.5 * len(rw), 3.8), squeeze=False)
-    for ax, reward in zip(axes[0], rw):
-        mine = [s for s in setups if s.reward == reward]
+    panels = {reward: _panels([s for s in setups if s.reward == reward]) for reward in rw}
+    wide = max(len(p) for p in panels.values())
+    if wide == 1:  # one axes per reward, side by side
+        shape, cells = (1, len(rw)), [(reward, 0, 0, i) for i, reward in enumerate(rw)]
+    else:  # a row per reward, its panels side by side
+        shape, cells = (len(rw), wide), [(reward, c, r, c) for r, reward in enumerate(rw) for c in range(wide)]
+    fig, axes = plt.subplots(*shape, figsize=(7.5 * shape[1], 3.8 * shape[0]), squeeze=False, layout=LAYOUT)
+    for reward, i, r, c in cells:
+        ax = axes[r][c]
+        if i >= len(panels[reward]):
+            ax.set_axis_off()
+            continue
+        mine = panels[reward][i]
         for sd in mine:
-            wide = sd.episodes.pivot(index="episode", columns="session", values=column) * scale
-            mean = wide.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
-            spread = wide.std(axis=1, ddof=1).fillna(0).rolling(WINDOW, min_periods=1).mean()
+            table = sd.episodes.pivot(index="episode", columns="session", values=column) * scale
+            mean = table.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
+            spread = table.std(axis=1, ddof=1).fillna(0).rolling(WINDOW, min_periods=1).mean()
             ax.plot(mean.index, mean, color=col[sd.key], lw=1.2, label=sd.label)
             lo, hi = mean - spread, mean + spread
             if column == "tutor_fraction":  # a share (times scale) cannot leave [0, scale]
                 lo, hi = lo.clip(0, scale), hi.clip(0, scale)
             ax.fill_between(mean.index, lo, hi, color=col[sd.key], alpha=0.15, lw=0)
         lengths = sorted({sd.meta["episodes"] for sd in mine})
-        title = f"reward: {reward}"
+        title = f"reward: {reward}" + (f" ({i + 1} of {len(panels[reward])})" if len(panels[reward]) > 1 else "")
         if len(lengths) > 1:
             title += f"  (warning: set-ups of different lengths E = {', '.join(map(str, lengths))})"
         ax.set_title(title, fontsize=9, color="#8a4b00" if len(lengths) > 1 else "black")
@@ -67,18 +120,27 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
         ax.legend(**LEGEND)
     fig.suptitle(f"{ylabel}: moving average over {WINDOW} episodes of the mean over sessions, ± 1 sd across "
                  "sessions", fontsize=10)
-    fig.tight_layout()
     return png(fig)
 
 
+def _rows_axis(ax, labels: list[str], show: bool) -> None:
+    """Set-ups down the y axis, the first at the top."""
+    ax.set_yticks(range(len(labels)))
+    ax.set_yticklabels(labels if show else [], fontsize=8)
+    ax.set_ylim(len(labels) - 0.5, -0.5)
+
+
 def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
-    """Mean over sessions with its 95% bootstrap interval, on an axis fitted to the data (metrics can be
-    negative: bars from 0 would hide every difference); QL's mean as a dashed line."""
+    """Mean over sessions with its 95% bootstrap interval, one row per set-up (names never overlap), on an axis
+    fitted to the data (metrics can be negative: bars from 0 would hide every difference); the baseline's mean as a
+    dashed line; filled where Welch's test finds a difference."""
     import matplotlib.pyplot as plt
+    from matplotlib.transforms import blended_transform_factory
     rw = rewards(setups)
     col = colors(setups)
-    fig, axes = plt.subplots(len(rw), len(columns), figsize=(4.6 * len(columns), 3.6 * len(rw)),
-                             squeeze=False)
+    n = max(len([sd for sd in setups if sd.reward == reward]) for reward in rw)
+    fig, axes = plt.subplots(len(rw), len(columns), figsize=(3.6 * len(columns) + 1.8, (0.26 * n + 1.3) * len(rw)),
+                             squeeze=False, layout=LAYOUT)
     for r, reward in enumerate(rw):
         for c, metric in enumerate(columns):
             ax = axes[r][c]
@@ -90,39 +152,33 @@ def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
                         transform=ax.transAxes, fontsize=8, color="#8a4b00")
                 ax.set_axis_off()
                 continue
-            xs = np.arange(len(part))
-            for x, row in part.iterrows():
+            side = blended_transform_factory(ax.transAxes, ax.transData)
+            for y, row in part.iterrows():
                 if np.isnan(row["mean"]):
+                    ax.text(0.02, y, "no value", transform=side, va="center", fontsize=7, color="#8a4b00")
                     continue
                 lo = row["ci_low"] if not np.isnan(row["ci_low"]) else row["mean"]
                 hi = row["ci_high"] if not np.isnan(row["ci_high"]) else row["mean"]
-                ax.errorbar([x], [row["mean"]], yerr=[[row["mean"] - lo], [hi - row["mean"]]], fmt="o",
-                            color=col[row["key"]], capsize=3, ms=5)
+                colour = col[row["key"]]
+                ax.errorbar([row["mean"]], [y], xerr=[[row["mean"] - lo], [hi - row["mean"]]], fmt="o",
+                            color=colour, mfc=colour if row["significant"] else "white", capsize=3, ms=5)
+                if row["n_value"] < row["n"]:
+                    ax.text(1.0, y, f" {row['n_value']}/{row['n']}", transform=side, va="center", fontsize=7,
+                            color="#8a4b00")
                 if row["comparison"] == "baseline":
-                    ax.axhline(row["mean"], color="#999", ls="--", lw=0.8, zorder=0)
-            ticks = []
-            for _, row in part.iterrows():
-                t = row["label"]
-                if np.isnan(row["mean"]):
-                    t += " (no value)"
-                elif row["n_value"] < row["n"]:
-                    t += f" ({row['n_value']}/{row['n']})"
-                ticks.append(t)
-            ax.set_xticks(xs)
-            ax.set_xticklabels(ticks, rotation=40, ha="right", fontsize=8)
-            for tick, sig in zip(ax.get_xticklabels(), part.significant):
-                if sig:
-                    tick.set_fontweight("bold")
-            ax.set_xlim(-0.6, len(part) - 0.4)
-            ax.set_ylabel(f"{m.label} [{m.unit}]" if m.unit else m.label, fontsize=8)
-            ax.margins(y=0.15)
-    fig.suptitle("mean over sessions with its 95% bootstrap interval; dashed: the untutored baseline; bold label: "
-                 "Welch p < 0.05 against it; (k/n): only k of n sessions have a value", fontsize=10)
-    fig.tight_layout()
+                    ax.axvline(row["mean"], color="#999", ls="--", lw=0.8, zorder=0)
+            _rows_axis(ax, list(part.label), c == 0)
+            ax.tick_params(axis="x", labelsize=7)
+            ax.set_xlabel(f"{m.label} [{m.unit}]" if m.unit else m.label, fontsize=8)
+            ax.margins(x=0.15)
+    fig.suptitle("mean over sessions with its 95% bootstrap interval; dashed: the untutored baseline; " + SIGNIFICANT
+                 + "; k/n at the right: only k of n sessions have a value", fontsize=9)
     return png(fig)
 
 
 def robustness(setups) -> str | None:
+    """Per reward: the share of (set-up, session) pairs reaching the goal, and k_g and e_g where they do, one row per
+    set-up (names never overlap)."""
     import matplotlib.pyplot as plt
     frames = []
     for sd in setups:
@@ -134,32 +190,33 @@ def robustness(setups) -> str | None:
     df = pd.concat(frames)
     rw = rewards(setups)
     col = colors(setups)
-    fig, axes = plt.subplots(len(rw), 3, figsize=(15, 3.8 * len(rw)), squeeze=False)
+    n = max(len([sd for sd in setups if sd.reward == reward]) for reward in rw)
+    fig, axes = plt.subplots(len(rw), 3, figsize=(14, (0.26 * n + 1.3) * len(rw)), squeeze=False, layout=LAYOUT)
     for r, reward in enumerate(rw):
         part = df[df.reward == reward]
         mine = [sd for sd in setups if sd.reward == reward]
         labels = [sd.label for sd in mine]
         share = part.groupby("key", sort=False).goal.mean().reindex([sd.key for sd in mine]) * 100
         ax = axes[r][0]
-        ax.bar(range(len(share)), share.values, color=[col[sd.key] for sd in mine])
-        ax.set_xticks(range(len(share)))
-        ax.set_xticklabels(labels, rotation=40, ha="right", fontsize=8)
-        ax.set_ylim(0, 100)
-        ax.set_ylabel("(set-up, session) pairs reaching the goal [%]", fontsize=8)
+        ax.barh(range(len(share)), share.values, color=[col[sd.key] for sd in mine])
+        _rows_axis(ax, labels, True)
+        ax.set_xlim(0, 100)
+        ax.set_xlabel("(set-up, session) pairs reaching the goal [%]", fontsize=8)
         ax.set_title(f"robustness: goal reached ({reward})", fontsize=9)
-        for ax, column, name in ((axes[r][1], "k_g", "k_g [steps]"), (axes[r][2], "e_g_over_xmax", "e_g / x_max")):
+        for ax, column, name in ((axes[r][1], "k_g", "k_g [steps]"),
+                                 (axes[r][2], "e_g_over_xmax", "e_g / x_max [fraction of x_max]")):
             data = [part[(part.key == sd.key) & part.goal][column].dropna().to_numpy(dtype=float) for sd in mine]
+            ax.set_title(f"{name.split(' [')[0]} where the goal is reached ({reward})", fontsize=9)
             if not any(len(d) for d in data):
                 ax.text(0.5, 0.5, "no robustness set-up reaches the goal", ha="center", va="center",
                         transform=ax.transAxes, fontsize=8, color="#8a4b00")
                 ax.set_axis_off()
                 continue
             shown = [d if len(d) else np.array([np.nan]) for d in data]
-            ax.boxplot(shown, tick_labels=labels, showfliers=False)
-            ax.tick_params(axis="x", rotation=40, labelsize=8)
-            ax.set_ylabel(name, fontsize=8)
-            ax.set_title(f"robustness: {name} where the goal is reached ({reward})", fontsize=9)
-    fig.tight_layout()
+            ax.boxplot(shown, positions=range(len(shown)), orientation="horizontal", showfliers=False, widths=0.6)
+            _rows_axis(ax, labels, False)
+            ax.tick_params(axis="x", labelsize=7)
+            ax.set_xlabel(name, fontsize=8)
     return png(fig)
 
 
@@ -172,8 +229,9 @@ def trajectories(setups, state: list[str] | None = None) -> str:
     labels = {k: v for p in plants for k, v in p.labels.items()}  # the plants' names and units
     columns = list(dict.fromkeys([*(state or [n for p in plants for n in p.state]), "u"]))
     col = colors(setups)
-    fig, axes = plt.subplots(len(setups), len(columns), figsize=(4.2 * len(columns), 1.35 * len(setups) + 0.8),
-                             squeeze=False, sharex=True)
+    from matplotlib.ticker import MaxNLocator
+    fig, axes = plt.subplots(len(setups), len(columns), figsize=(4.2 * len(columns), 1.5 * len(setups) + 1.0),
+                             squeeze=False, sharex=True, layout=LAYOUT)
     for r, sd in enumerate(setups):
         tr = sd.trajectories[sd.trajectories.session == 0]
         for c, name in enumerate(columns):
@@ -181,13 +239,13 @@ def trajectories(setups, state: list[str] | None = None) -> str:
             if name in tr:  # a plant without this state variable: the panel stays empty
                 ax.plot(tr.k, tr[name], color=col[sd.key], lw=1)
             ax.tick_params(labelsize=7)
+            ax.yaxis.set_major_locator(MaxNLocator(3))
             if r == 0:
                 ax.set_title(labels.get(name, name), fontsize=9)
         axes[r][0].set_ylabel(f"{sd.label}\n({sd.reward})", fontsize=7, rotation=0, ha="right", va="center")
     for c in range(len(columns)):
         axes[-1][c].set_xlabel("step k")
     fig.suptitle("nominal greedy rollout of session 0's learned policy", fontsize=10)
-    fig.tight_layout()
     return png(fig)
 
 
@@ -199,13 +257,20 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
     if effects.empty or effects.tutor.nunique() < 2:
         return None
     metrics_ = list(dict.fromkeys(effects.metric))
-    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.5 * len(metrics_), 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(metrics_), figsize=(6.5 * len(metrics_), 4.4), squeeze=False, layout=LAYOUT)
     schemes = list(dict.fromkeys(sorted(effects.scheme)))
     palette = dict(zip(schemes, sns.color_palette("tab10", max(3, len(schemes)))))
     tutors = list(dict.fromkeys(effects.tutor))
     marks = dict(zip(tutors, "osD^vP*X"))
     for ax, metric in zip(axes[0], metrics_):
         part = effects[effects.metric == metric]
+        m = METRIC[metric]
+        if part["diff"].isna().all():  # e.g. every session censored: no E_t to compare
+            ax.text(0.5, 0.5, f"no set-up and baseline both have values\n({m.missing or 'n/a'})", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8, color="#8a4b00")
+            ax.set_title(f"{m.label}: set-up minus its baseline", fontsize=9)
+            ax.set_axis_off()
+            continue
         for r in part.itertuples():
             if np.isnan(r.diff):
                 continue
@@ -217,17 +282,18 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
             ax.errorbar([x], [r.diff], yerr=[[lo], [hi]], fmt=marks[r.tutor], color=colour, capsize=2, ms=6,
                         mfc=colour if r.integrator == "semi_implicit" else "white", alpha=0.9)
         ax.axhline(0, color="#999", lw=0.8, ls="--")
-        m = METRIC[metric]
         ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
         ax.set_ylabel(f"{m.label} minus baseline [{m.unit}]")
         ax.set_title(f"{m.label}: set-up minus its baseline ({m.better} is better), 95% bootstrap interval",
                      fontsize=9)
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
     handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=t) for t, mk in marks.items()]
-    handles += [plt.Line2D([], [], color="#555", marker="o", ls="", label="Gym's integrator (filled)"),
-                plt.Line2D([], [], color="#555", marker="o", mfc="white", ls="", label="forward Euler (hollow)")]
+    for (plant, integrator), _ in effects.groupby(["plant", "integrator"], sort=True):  # the marker fill, as drawn
+        filled = integrator == "semi_implicit"
+        handles.append(plt.Line2D([], [], color="#555", marker="o", mfc="#555" if filled else "white", ls="",
+                                  label=f"{plant}: {INTEGRATORS.get(integrator, integrator)} "
+                                        f"({'filled' if filled else 'hollow'})"))
     axes[0][-1].legend(handles=handles, **LEGEND)
-    fig.tight_layout()
     return png(fig)
 
 
@@ -240,7 +306,7 @@ def effects_forest(effects: pd.DataFrame) -> str | None:
     metrics_ = list(dict.fromkeys(effects.metric))
     labels = list(dict.fromkeys(f"{r.label} ({r.reward})" for r in effects.itertuples()))
     fig, axes = plt.subplots(1, len(metrics_), figsize=(6.2 * len(metrics_), 0.32 * len(labels) + 1.6),
-                             squeeze=False, sharey=True)
+                             squeeze=False, sharey=True, layout=LAYOUT)
     for ax, metric in zip(axes[0], metrics_):
         part = effects[effects.metric == metric]
         for r in part.itertuples():
@@ -261,7 +327,6 @@ def effects_forest(effects: pd.DataFrame) -> str | None:
         ax.invert_yaxis()
     fig.suptitle("set-up minus its untutored baseline of the same configuration: mean difference over sessions, 95% "
                  "stratified bootstrap interval (blue: the interval excludes 0)", fontsize=9)
-    fig.tight_layout()
     return png(fig)
 
 
@@ -273,7 +338,7 @@ def search(record: dict) -> str:
     trials, objectives, best = record["trials"], list(record["settings"]["objectives"]), set(record["best"])
     on_front = [t["key"] in best for t in trials]
     if len(objectives) == 2:
-        fig, ax = plt.subplots(figsize=(5.2, 3.6))
+        fig, ax = plt.subplots(figsize=(5.2, 3.6), layout=LAYOUT)
         x = np.array([t["values"]["E_t"] for t in trials])
         y = np.array([t["values"]["goal_share"] for t in trials])
         front = np.array(on_front)
@@ -286,7 +351,7 @@ def search(record: dict) -> str:
     else:
         o = objectives[0]
         keys = list(record["settings"]["space"])
-        fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
+        fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False, layout=LAYOUT)
         for ax, k in zip(axes[0], keys):
             v = [t["params"][k] for t in trials]
             numeric = all(isinstance(a, int | float) and not isinstance(a, bool) for a in v)

@@ -1,0 +1,175 @@
+"""The report's figures as drawn, on a paper grid and on the cart-pole's 16 set-ups (tiny sizes, real runs): no two
+texts overlap (matplotlib's rendered bounding boxes), at most 8 curves share an axes, one colour per set-up on the
+whole page with a hue per learner and scheme, units on the value axes, and a panel without values says why."""
+
+import colorsys
+import itertools
+
+import matplotlib
+import matplotlib.text
+import pandas as pd
+import pytest
+
+from ctrl_exp import report
+from ctrl_exp.report import figures as fg
+
+from .helpers import TINY
+
+matplotlib.use("Agg")
+
+
+def _run(store, *overrides):
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    args = [*overrides, *TINY, f"results_dir={store}"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        run(compose(config_name="config", overrides=args), overrides=args)
+    return store
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("figures")
+    return {"paper": _run(tmp / "paper", "experiment=paper"), "cartpole": _run(tmp / "cartpole", "experiment=cartpole")}
+
+
+@pytest.fixture(scope="module")
+def figures(stores):
+    """Every figure of both studies, drawn once for the module's tests."""
+    import matplotlib.pyplot as plt
+
+    yield {study: _drawn(store) for study, store in stores.items()}
+    plt.close("all")
+
+
+def _inputs(store):
+    setups, _ = report.load(store)
+    per = pd.concat([report.session_metrics(sd) for sd in setups], ignore_index=True)
+    competence = report.tutor_competence(setups)
+    effects = report.tutor_effects(setups, per, competence) if len(competence) else pd.DataFrame()
+    return setups, report.summarise(setups, per), effects
+
+
+def _drawn(store) -> dict:
+    """Each figure of the report as the matplotlib figure it draws (not only its PNG), by name."""
+    setups, summary, effects = _inputs(store)
+    out, orig = {}, fg.png
+    try:
+        for name, _, draw in report.FIGURES:
+            fg.png = lambda fig, name=name: out.setdefault(name, fig) and "data:"
+            draw(setups, setups, summary, effects)
+    finally:
+        fg.png = orig
+    return out
+
+
+def drawn_texts(fig) -> list:
+    """(text artist, its rendered box) of every text the figure draws; tick labels only of the ticks inside the
+    view (matplotlib keeps labels of the others, undrawn)."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ticks, shown = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            pad = (hi - lo) * 1e-9
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                for label in (tick.label1, tick.label2):
+                    ticks.add(id(label))
+                    if (ax.get_visible() and ax.axison and label.get_visible() and label.get_text().strip()
+                            and lo - pad <= tick.get_loc() <= hi + pad):
+                        shown.append(label)
+    for t in fig.findobj(matplotlib.text.Text):
+        if id(t) not in ticks and t.get_visible() and t.get_text().strip() and (t.axes is None
+                                                                                 or t.axes.get_visible()):
+            shown.append(t)
+    return [(t, t.get_window_extent(renderer)) for t in shown]
+
+
+def overlapping(fig, tolerance=0.5) -> list[tuple[str, str]]:
+    out = []
+    for (a, box_a), (b, box_b) in itertools.combinations(drawn_texts(fig), 2):
+        if (min(box_a.x1, box_b.x1) - max(box_a.x0, box_b.x0) > tolerance
+                and min(box_a.y1, box_b.y1) - max(box_a.y0, box_b.y0) > tolerance):
+            out.append((a.get_text(), b.get_text()))
+    return out
+
+
+def test_the_overlap_check_sees_text_drawn_over_text():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.text(0.5, 0.5, "first label")
+    ax.text(0.52, 0.5, "second label")
+    assert overlapping(fig) == [("first label", "second label")]
+    fig, ax = plt.subplots()
+    ax.set_xticks(range(12))
+    ax.set_xticklabels([f"a long set-up name {i}" for i in range(12)])  # piled on each other
+    assert len(overlapping(fig)) >= 10
+    plt.close("all")
+
+
+@pytest.mark.parametrize("study", ["paper", "cartpole"])
+def test_no_two_texts_of_any_figure_overlap(figures, study):
+    figures = figures[study]
+    assert {"curves", "learning", "control", "robustness", "trajectories", "tutor_effects"} <= set(figures)
+    if study == "cartpole":
+        assert "tutor_study" in figures  # two tutors
+    for name, fig in figures.items():
+        assert overlapping(fig) == [], name
+
+
+def test_at_most_eight_curves_share_an_axes_and_every_set_up_is_drawn_once(stores, figures):
+    setups, _ = report.load(stores["cartpole"])
+    assert len(setups) == 16
+    fig = figures["cartpole"]["curves"]
+    drawn = [line.get_label() for ax in fig.axes for line in ax.get_lines()]
+    assert max(len(ax.get_lines()) for ax in fig.axes) <= fg.MAX_CURVES
+    assert sorted(drawn) == sorted(sd.label for sd in setups)
+    # a family (learner, scheme and tutor) is never split across axes when it fits in one
+    for ax in fig.axes:
+        assert ax.get_legend() is None or ax.get_legend().get_bbox_to_anchor().x0 > ax.get_window_extent().x1 - 1
+
+
+def test_one_colour_per_set_up_on_the_page_a_hue_per_family(stores, figures):
+    setups, _ = report.load(stores["paper"])
+    colours = fg.colors(setups)
+    by_label = {}
+    for sd in setups:  # QL distance and QL gym: one set-up name, one colour
+        assert by_label.setdefault(sd.label, colours[sd.key]) == colours[sd.key]
+    assert len(set(by_label.values())) == len(by_label)
+    hue = {fg.family(label): colorsys.rgb_to_hls(*c)[0] for label, c in by_label.items()}
+    assert set(hue) == {"QL", "CTQL", "pCTQL"} and len({round(h, 3) for h in hue.values()}) == 3
+    # pCTQL's omegas: shades of one hue, lighter for a smaller omega
+    shades = [colorsys.rgb_to_hls(*by_label[f"pCTQL ω={w:g}"]) for w in (0.001, 0.005, 0.01, 0.05, 0.1)]
+    assert len({round(h, 3) for h, _, _ in shades}) == 1
+    assert [s[1] for s in shades] == sorted((s[1] for s in shades), reverse=True)
+    # the figures draw a set-up in the page's colour
+    for ax in figures["paper"]["curves"].axes:
+        for line in ax.get_lines():
+            assert matplotlib.colors.to_rgb(line.get_color()) == pytest.approx(by_label[line.get_label()])
+
+
+def test_value_axes_have_units_and_an_empty_panel_says_why(figures):
+    figures = figures["cartpole"]
+    for name in ("curves", "tutor_used"):
+        assert all("[" in ax.get_ylabel() for ax in figures[name].axes if ax.axison), name
+    for name in ("learning", "control", "robustness"):
+        assert all("[" in ax.get_xlabel() for ax in figures[name].axes if ax.axison), name
+    # a panel turned off (no session has a value) holds the reason
+    off = [ax for name in ("learning", "control") for ax in figures[name].axes if not ax.axison]
+    assert off and all(any(t.get_text().startswith(("no session has a value", "no set-up"))
+                           for t in ax.texts) for ax in off)
+
+
+def test_the_tutor_studys_markers_say_what_they_mark(figures):
+    fig = figures["cartpole"]["tutor_study"]
+    legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    # the cart-pole's one integrator, named for it, and its tutors by their conf/tutor option
+    assert [t for t in legend if "Euler" in t] == ["cartpole: forward Euler (hollow)"]
+    assert any(t.startswith("cartpole_lqr (") for t in legend)
+    assert any(t.startswith("cartpole_pole_only (") for t in legend)
+    assert any("SARSA" in t for t in legend)  # the schemes of every learner, not CTQL/pCTQL only
