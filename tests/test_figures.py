@@ -173,3 +173,68 @@ def test_the_tutor_studys_markers_say_what_they_mark(figures):
     assert any(t.startswith("cartpole_lqr (") for t in legend)
     assert any(t.startswith("cartpole_pole_only (") for t in legend)
     assert any("SARSA" in t for t in legend)  # the schemes of every learner, not CTQL/pCTQL only
+
+
+def test_a_store_of_both_plants_states_each_plants_x_max_and_eta(stores, tmp_path):
+    import shutil
+
+    both = tmp_path / "both"
+    shutil.copytree(stores["paper"], both)
+    for d in stores["cartpole"].iterdir():
+        if not d.name.startswith("."):
+            shutil.copytree(d, both / d.name)
+    html = report.build(both, tmp_path / "r", name="both", figures=[]).read_text()
+    setups, _ = report.load(both)
+    intro = html.split('<h2 id="claims">')[0]
+    for plant in ("pendulum", "cartpole"):
+        meta = next(sd.meta for sd in setups if sd.meta.get("plant", "pendulum") == plant)
+        stated = f"{plant} (N = {meta['steps']}): x_max = {report.fmt(meta['x_max'], 5)}, &eta; = " \
+                 f"{report.fmt(meta['eta'], 4)}"
+        assert stated in intro, stated
+
+
+def _chromium():
+    import shutil
+
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(_chromium() is None, reason="Debian's chromium is not installed (.ci/run installs it)")
+def test_the_paper_cartpole_and_used_by_pages_load_every_image_and_the_paper_page_is_short(stores, tmp_path):
+    """In headless Chromium at 1400 px: every image of each page loads, no console message is an error, and the
+    paper grid's page (folded full statistics) is under 10,000 px tall."""
+    import re
+    import subprocess
+
+    from .test_report import CHROMIUM_FLAGS
+
+    used_by = _run(tmp_path / "used_by",  # the README's used-by grid, agent=ctql,pctql omega=0.001,0.01, in one job
+                   "grid=[{agent: ctql},{agent: pctql, omega: 0.001},{agent: pctql, omega: 0.01}]")
+    # the paper page whole (its height is measured), the others with the figures of most text (a build draws them all)
+    pages = {name: report.build(store, tmp_path / "reports", name=name, figures=figures)
+             for name, store, figures in (("paper", stores["paper"], None),
+                                          ("cartpole", stores["cartpole"], ["curves", "tutor_study", "robustness"]),
+                                          ("used_by", used_by, ["learning", "tutor_effects"]))}
+    for name, page in pages.items():
+        html = page.read_text()
+        if name == "used_by":  # its untutored baseline came with it: J_avg of each tutored set-up tested against QL
+            summary = pd.read_csv(page.parent / name / "summary.csv")
+            tested = summary[(summary.metric == "J_avg") & (summary.comparison != "baseline")]
+            assert len(tested) == 3 and tested.p_welch.notna().all() and "against Q-learning (QL)" not in html
+            assert "compared with Q-learning (QL)" in html
+        probe = page.with_name(f"probe-{name}.html")
+        probe.write_text(html.replace(
+            "</body>", "<script>window.addEventListener('load', () => { const i = [...document.images]; "
+            "document.title = 'images ' + i.filter(x => x.complete && x.naturalWidth > 0).length + '/' + i.length"
+            " + ' height ' + document.documentElement.scrollHeight; });</script></body>"))
+        flags = [*CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / ('profile-' + name)}", "--window-size=1400,1000",
+                 "--enable-logging=stderr", "--v=0"]
+        run = subprocess.run(["chromium", *flags, "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()],
+                             capture_output=True, text=True, timeout=120, check=False)
+        title = re.search(r"<title>images (\d+)/(\d+) height (\d+)</title>", run.stdout)
+        assert title, (name, run.stdout[:300])
+        loaded, total, height = map(int, title.groups())
+        assert total == html.count("<img ") >= 2 and loaded == total, (name, loaded, total)
+        assert not [line for line in run.stderr.splitlines() if "CONSOLE" in line and "rror" in line], name
+        if name == "paper":
+            assert height < 10_000, height

@@ -48,6 +48,19 @@ FIGURES = [
     ("trajectories", "Nominal trajectories", lambda shown, s, summ, eff: fg.trajectories(s)),
 ]
 FIGURE_NAMES = [f[0] for f in FIGURES]
+FOLDED = {"trajectories"}  # a row per set-up: folded under its caption (a click shows it), the page stays short
+
+
+def _norms(setups) -> list[dict]:
+    """The goal's scales as the set-ups store them, one entry per distinct (plant, x_max, eta, n_minus, N): a store
+    of both plants (or of several episode lengths) states each, never the first set-up's for all."""
+    seen = {}
+    for sd in setups:
+        m = sd.meta
+        entry = {"plant": plant_of(sd).name, "x_max": m["x_max"], "eta": m["eta"],
+                 "n_minus": m["identity"]["n_minus"], "steps": m["steps"]}
+        seen.setdefault(json.dumps(entry, sort_keys=True), {**entry, "setups": []})["setups"].append(sd.label)
+    return list(seen.values())
 
 
 def _plants(setups) -> list[str]:
@@ -200,6 +213,19 @@ PAPER_GRID = {("ql", "distance", None), ("ctql", "distance", None), ("ql", "gym"
               *{("pctql", r, w) for r in ("distance", "gym") for w in cl.PAPER_OMEGAS}}
 
 
+FOLD = 160  # characters: a longer statistic or note shows its first part, the whole folded under it
+
+
+def _folded(row: dict) -> dict:
+    """A claims row with short forms of its statistic (the deciding comparison's, where the claim has several) and
+    its note (its first part), shown on the page above the whole text folded in <details>."""
+    parts = str(row["statistic"]).split("; ")
+    first = next((t for t in parts if row["p_of"] and t.startswith(row["p_of"] + " ")), parts[0])
+    notes = str(row["note"]).split("; ")
+    return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
+            "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else ""}
+
+
 def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
     """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
     out, frames = [], []
@@ -215,7 +241,7 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
         table.insert(2, "sizes", group[0].sizes)
         frames.append(table)
         out.append({"integrator": integrator, "sizes": group[0].sizes, "present": len(have & PAPER_GRID),
-                    "total": len(PAPER_GRID), "rows": table.to_dict("records")})
+                    "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")]})
     return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
 
 
@@ -269,7 +295,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     for n, caption, f in FIGURES:
         if n in drawn:
             src = f(shown, setups, summary, effects)
-            pictures.append((caption, src)) if src is not None else inapplicable.append(n)
+            pictures.append((caption, src, n in FOLDED)) if src is not None else inapplicable.append(n)
     left_out = []  # what the figures option leaves out (the default report draws every figure that applies)
     if trial_keys:
         n = len(trial_keys & {sd.key for sd in setups})
@@ -315,8 +341,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         sequential=_sequential_rows(results_dir, setups), searches=searches,
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,
-        x_max=setups[0].meta["x_max"], eta=setups[0].meta["eta"],
-        n_minus=setups[0].meta["identity"]["n_minus"], steps=setups[0].meta["steps"],
+        norms=_norms(setups),
         # the package version, not the git commit: a commit cannot name itself in the store it hashes (DVC)
         code=sorted({str(sd.meta["versions"].get("ctrl-exp", "unknown")) for sd in setups}))
     prepare_dir(report_dir)
