@@ -423,3 +423,30 @@ def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_p
 
     assert [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in lines] == [
         "CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL"], lines
+
+
+def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_claims(tmp_path):
+    import re
+
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    from .helpers import TINY
+
+    store = tmp_path / "s"
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for tutor in ("paper", "lqr"):
+            args = ["agent=ctql", f"tutor={tutor}", *TINY, f"results_dir={store}"]
+            run(compose(config_name="config", overrides=args), overrides=args)
+    mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
+    commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
+    assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]
+    assert "several set-ups of CTQL (distance)" in mixed
+    for command in commands:  # each, as written, reports one tutor with its baseline: no claim is n/a for two tutors
+        select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
+        name = re.search(r"name=(\S+)", command).group(1)
+        assert str(store) in command and len(select) == 2
+        page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
+        assert "several set-ups of CTQL" not in page and "different tutors" not in page

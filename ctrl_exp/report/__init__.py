@@ -226,7 +226,24 @@ def _folded(row: dict) -> dict:
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else ""}
 
 
-def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
+def _one_tutor_each(group, results_dir) -> list[str]:
+    """For a group of set-ups of several tutors (the claims need one): a report command per tutor, selecting its
+    set-ups and the untutored ones by their folder names."""
+    from ..labels import tutor_name
+
+    tutored = [sd for sd in group if sd.meta["agent"] != "ql"]
+    by = {}
+    for sd in tutored:
+        by.setdefault(tutor_name(sd) or json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
+    if len(by) < 2:
+        return []
+    plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]
+    return [f"python -m ctrl_exp.report results_dir={results_dir} name={Path(str(results_dir)).name}-tutor{i + 1} "
+            f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # tutor={name}" if name[0] != "{" else "")
+            for i, (name, mine) in enumerate(by.items())]
+
+
+def claim_tables(setups, per_session, results_dir=".") -> tuple[list[dict], pd.DataFrame]:
     """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
     out, frames = [], []
     for i, group in enumerate(cl.comparable_groups(setups)):
@@ -241,7 +258,8 @@ def claim_tables(setups, per_session) -> tuple[list[dict], pd.DataFrame]:
         table.insert(2, "sizes", group[0].sizes)
         frames.append(table)
         out.append({"integrator": integrator, "sizes": group[0].sizes, "present": len(have & PAPER_GRID),
-                    "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")]})
+                    "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")],
+                    "apart": _one_tutor_each(group, results_dir)})
     return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
 
 
@@ -288,7 +306,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
     elif trial_keys:  # dozens of trials in one axes say nothing: their own figure is the search's
         shown = [sd for sd in setups if sd.key not in trial_keys]
-    claims, claims_frame = claim_tables(setups, per_session)
+    claims, claims_frame = claim_tables(setups, per_session, results_dir)
     competence = tutor_competence(setups)
     effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
     pictures, inapplicable = [], []
