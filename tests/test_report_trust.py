@@ -444,6 +444,10 @@ def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_cla
     commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]
     assert "several set-ups of CTQL (distance)" in mixed
+    # what was run: the tutors by option name beside their gains, QL with none
+    run_rows = mixed.split('id="setups"')[1].split("</table>")[0]
+    assert run_rows.count('<td class="l">none (untutored)</td>') == 1
+    assert '<td class="l">paper (K = [' in run_rows and '<td class="l">lqr (K = [' in run_rows
     for command in commands:  # each, as written, reports one tutor with its baseline: no claim is n/a for two tutors
         select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
         name = re.search(r"name=(\S+)", command).group(1)

@@ -78,13 +78,20 @@ def _plants(setups) -> list[str]:
 
 
 def _setup_rows(setups):
+    """What was run, a row per set-up; an untutored set-up lists no tutor (its stored K is never read)."""
+    from ..labels import tutor_name
+
     rows = []
     for sd in setups:
         m = sd.meta
+        tutored = m["agent"] != "ql"
+        gains = "K = [" + ", ".join(f"{v:.4g}" for v in m["tutor_k"]) + "]"
+        name = tutor_name(sd) if tutored else None
         rows.append({"label": sd.label, "reward": sd.reward, "key": sd.key, "sessions": m["sessions"],
                      "episodes": m["episodes"], "steps": m["steps"], "seed": m["seed"],
-                     "integrator": m["integrator"], "k": ", ".join(f"{v:.4g}" for v in m["tutor_k"]),
-                     "beta": fmt(m["beta"], 4) if m["beta"] is not None else "n/a (state rule)",
+                     "integrator": m["integrator"],
+                     "k": (f"{name} ({gains})" if name else gains) if tutored else "none (untutored)",
+                     "beta": ("n/a (state rule)" if m["beta"] is None else fmt(m["beta"], 4)) if tutored else "",
                      "robustness": m["robustness_setups"]})
     return rows
 
