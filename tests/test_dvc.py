@@ -141,7 +141,9 @@ def test_exports_are_the_report_s_numbers_and_the_same_bytes_twice(learned, tmp_
                                        "J_avg_t": rows.loc["J_avg_t", "mean"], "censored": 1, "sessions": 3})
     assert metrics["ql-distance"]["E_t"] == 40.0
     curves = pd.read_csv(files[1])
-    assert list(curves.columns) == ["reward", "setup", "episode", "J"]
+    assert list(curves.columns) == ["reward", "setup", "label", "episode", "J"]
+    labels = {sd.key.rsplit("-", 1)[0]: sd.label for sd in report.load(learned)[0]}
+    assert all(curves.label == curves.setup.map(labels))  # the page's name of each set-up
     ql = curves[curves.setup == "ql-distance"]
     assert len(ql) <= exports.CURVE_POINTS + 2 and ql.episode.iloc[0] == 1 and ql.episode.iloc[-1] == 1200
     setups, _ = report.load(learned)
@@ -149,7 +151,8 @@ def test_exports_are_the_report_s_numbers_and_the_same_bytes_twice(learned, tmp_
     expected = sd.episodes.groupby("episode").J.mean().rolling(100, min_periods=1).mean()
     assert np.allclose(ql.J, expected.loc[ql.episode].to_numpy(), rtol=1e-5)  # as the figure's curve
     table = pd.read_csv(files[2])
-    assert list(table.columns) == ["reward", "setup", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
+    assert list(table.columns) == ["reward", "setup", "label", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
+    assert all(table.label == table.setup.map(labels))
     assert len(table) == 9 and set(table.metric) == {"E_t", "J_avg", "J_avg_t"}
     assert table[(table.setup == "ql-gym") & (table.metric == "E_t")].n_value.item() == 2
 

@@ -151,7 +151,8 @@ def test_the_preflights_pool_is_the_launchers_and_each_set_up_is_queued_once(tmp
     assert out.returncode == 0, out.stderr
     events = json.loads((tmp_path / "events.json").read_text())
     assert {e: events.count(e) for e in ("pool", "queue", "take")} == {"pool": 1, "queue": setups, "take": setups}
-    if "${now" not in " ".join(args):  # a results_dir of its time is new in every command
+    if args in ([], ["seed=1,2"]):  # the rerun of a stored multirun queues nothing (n_jobs and a store per job
+        # change nothing there: one process start saved each)
         again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=240, env=env)  # all stored
         assert again.returncode == 0, again.stderr
         assert "queue" not in json.loads((tmp_path / "events.json").read_text())

@@ -5,15 +5,16 @@ Beside ``<report_dir>/<name>.html`` (frames in, files out; each written whole th
 - ``<name>.metrics.json``: per set-up, the mean over sessions of E_t, J_avg and J_avg,t (as in the report's
   summary: censored sessions have no E_t or J_avg,t and are counted, never averaged), the number of
   censored sessions and of sessions. ``dvc metrics show`` / ``dvc metrics diff`` / ``dvc exp show`` read it.
-- ``<name>.curves.csv``: the learning curves, tidy (reward, setup, episode, J): the trailing moving average
+- ``<name>.curves.csv``: the learning curves, tidy (reward, setup, label, episode, J): the trailing moving average
   over ``figures.WINDOW`` episodes of the mean J_e over sessions, as in the report's figure, thinned to at
   most ``CURVE_POINTS`` episodes per set-up. ``dvc plots`` draws it with ``.dvc/plots/ctrl_exp_curves.json``.
-- ``<name>.setups.csv``: E_t, J_avg and J_avg,t per set-up, tidy (reward, setup, metric, mean, ci_low,
+- ``<name>.setups.csv``: E_t, J_avg and J_avg,t per set-up, tidy (reward, setup, label, metric, mean, ci_low,
   ci_high, n_value, n), from the summary; drawn with ``.dvc/plots/ctrl_exp_setups.json``.
 
 A set-up is named by its store folder without the hash (``pctql-distance-w0.01``), so that the same set-up
 of two revisions or experiments (other sizes: another hash) lines up in ``dvc metrics diff``; two set-ups of
-one report that share that name keep their whole folder name.
+one report that share that name keep their whole folder name. The CSV files also carry the page's label of each
+set-up ("CTQL (tutor=cartpole_lqr)", "pCTQL ω=0.01"), as the report names it.
 
 The bytes are a function of the frames: no time, host or path is written.
 """
@@ -74,8 +75,8 @@ def curves(setups, column: str = "J", points: int = CURVE_POINTS) -> pd.DataFram
         episodes = mean.index.to_numpy()
         step = max(1, math.ceil(len(episodes) / points))
         keep = (episodes % step == 0) | (episodes == episodes[0]) | (episodes == episodes[-1])
-        frames.append(pd.DataFrame({"reward": sd.reward, "setup": name[sd.key], "episode": episodes[keep],
-                                    column: mean.to_numpy()[keep]}))
+        frames.append(pd.DataFrame({"reward": sd.reward, "setup": name[sd.key], "label": sd.label,
+                                    "episode": episodes[keep], column: mean.to_numpy()[keep]}))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -85,9 +86,11 @@ def setup_metrics(setups, summary: pd.DataFrame) -> pd.DataFrame:
     order = {sd.key: i for i, sd in enumerate(setups)}
     part = summary[summary.metric.isin(HEADLINE) & summary.key.isin(order)].copy()
     part["setup"] = part.key.map(name)
+    part["label"] = part.key.map({sd.key: sd.label for sd in setups})
     part["_order"] = part.key.map(order) * len(HEADLINE) + part.metric.map(HEADLINE.index)
     part = part.sort_values("_order")
-    return part[["reward", "setup", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]].reset_index(drop=True)
+    return part[["reward", "setup", "label", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
+                ].reset_index(drop=True)
 
 
 def paths(report_dir, name: str) -> list[Path]:
