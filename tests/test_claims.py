@@ -6,6 +6,7 @@ the same symmetric values in a set-up-specific order. Two set-ups with the same 
 same mean and variance (Welch p = 1); a centre moved by several spreads is significant (p << 0.05)."""
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -354,3 +355,62 @@ def test_robustness_pairs_by_design_row_and_by_session():
     np.testing.assert_array_equal(y, [11, 37.5])
     r = stats.paired(*claims.robustness_pairs(a, b, "k_g", by="setup"))
     assert r.n == 2 and r.mean_diff == pytest.approx(((20 - 21) + (30 - 44)) / 2)
+
+
+# ---- what a ranking and a paired claim say, against pandas and scipy ------------------------------------------------
+def _names_in(text: str) -> list[str]:
+    return re.findall(r"(QL|CTQL|pCTQL ω=[\d.]+) (?:[\d.e-]+|n/a)", text.split("lowest first: ")[1])
+
+
+@pytest.mark.parametrize("centres, holds", [
+    ({(*CTQL_D, "e_g"): 0.003, (*P("distance", 0.01), "e_g"): 0.0035, (*QL_D, "e_g"): 0.0045}, True),
+    ({(*CTQL_D, "e_g"): 0.0035, (*P("distance", 0.05), "e_g"): 0.003, (*QL_D, "e_g"): 0.0045}, False),
+])
+def test_the_lowest_claim_ranks_every_mean_and_tests_the_nearest_rival(centres, holds):
+    import scipy.stats
+
+    f = frame(centres=centres)
+    f.loc[(f.key == key_of(P("distance", 0.1))) & (f.session < S - 2), "e_g"] = math.nan  # 2 of S with a value
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    assert v.verdict == (HOLDS if holds else FAILS) and v.n == 2 and math.isnan(v.p)
+    who = [QL_D, CTQL_D] + [P("distance", o) for o in OMEGAS]
+    means = {w: f[f.key == key_of(w)].e_g.mean() for w in who}  # pandas skips NaN
+    order = sorted(who, key=lambda w: means[w])
+    name = {QL_D: "QL", CTQL_D: "CTQL", **{P("distance", o): f"pCTQL ω={o:g}" for o in OMEGAS}}
+    assert v.statistic.startswith("mean e_g / x_max, lowest first: ")
+    assert _names_in(v.statistic) == [name[w] for w in order]
+    rival = order[1] if holds else order[0]
+    p = scipy.stats.ttest_ind(f[f.key == key_of(CTQL_D)].e_g, f[f.key == key_of(rival)].e_g.dropna(),
+                              equal_var=False).pvalue
+    against = "the runner-up" if holds else "the lowest"
+    assert v.note.startswith(f"CTQL vs {against}, {name[rival]}: Welch p {stats.p_text(p)}")
+    assert "pCTQL ω=0.1: 8/10 sessions without a value" in v.note
+
+
+def test_a_claim_on_the_lowest_mean_that_no_session_of_it_has_is_na():
+    f = frame()
+    f.loc[f.key == key_of(CTQL_D), "e_g"] = math.nan
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    assert v.verdict == NA and v.note == "CTQL: no session with a value (the greedy policy does not reach the goal)"
+    assert _names_in(v.statistic)[-1] == "CTQL"  # ranked last, its mean n/a
+    assert v.statistic.endswith("CTQL n/a")
+
+
+def test_the_paired_claim_says_each_difference_and_p_as_scipy_computes_them():
+    import scipy.stats
+
+    shift = {P("gym", o): 0.001 for o in OMEGAS} | {P("gym", 0.05): -0.001}
+    f = frame(rob_shift=shift)
+    v = verdict("gym.rob_e_g.pctql_larger", ClaimInputs(f))
+    parts = v.statistic.split("; ")
+    assert len(parts) == 1 + len(OMEGAS)
+    for part, w in zip(parts, [QL_G] + [P("gym", o) for o in OMEGAS]):
+        rows = f[f.key == key_of(w)]
+        d = rows.rob_e_g - rows.e_g
+        p = scipy.stats.ttest_rel(rows.rob_e_g, rows.e_g).pvalue
+        who = "QL" if w == QL_G else f"pCTQL ω={w[2]:g}"
+        assert part == f"{who} perturbed − nominal {claims._num(d.mean())} (mean over {S} sessions), p " \
+                       f"{stats.p_text(p)}", part
+    # omega 0.05 is significant the other way: it fails the claim, says so and decides its p
+    assert v.verdict == FAILS and v.p_of == "pCTQL ω=0.05"
+    assert "pCTQL ω=0.05: significant, but smaller under perturbation" in v.note
