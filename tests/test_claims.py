@@ -414,3 +414,27 @@ def test_the_paired_claim_says_each_difference_and_p_as_scipy_computes_them():
     # omega 0.05 is significant the other way: it fails the claim, says so and decides its p
     assert v.verdict == FAILS and v.p_of == "pCTQL ω=0.05"
     assert "pCTQL ω=0.05: significant, but smaller under perturbation" in v.note
+
+
+def test_a_tie_for_the_lowest_mean_holds_and_names_who_ties():
+    f = frame(centres={(*CTQL_D, "e_g"): 0.003, (*P("distance", 0.05), "e_g"): 0.003})
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    assert v.verdict == HOLDS and v.note.endswith("; tied with pCTQL ω=0.05"), v.note
+    alone = verdict("distance.e_g.lowest", ClaimInputs(frame(centres={(*CTQL_D, "e_g"): 0.003})))
+    assert alone.verdict == HOLDS and "tied" not in alone.note
+
+
+def test_a_paired_comparison_without_two_pairs_is_na_and_says_whose():
+    import scipy.stats
+
+    f = frame()
+    f.loc[(f.key == key_of(P("distance", 0.01))) & (f.session > 0), "rob_e_g"] = math.nan  # one pair left
+    v = verdict("distance.rob_e_g.centred", ClaimInputs(f))
+    r = stats.paired(f[f.key == key_of(P("distance", 0.01))].rob_e_g.to_numpy(float),
+                     f[f.key == key_of(P("distance", 0.01))].e_g.to_numpy(float), test="t")
+    assert r.reason and v.verdict == NA and v.n == 1 and math.isnan(v.p) and v.p_of == ""
+    assert f"pCTQL ω=0.01: {r.reason}" in v.note.split("; ")
+    rows = f[f.key == key_of(QL_D)]
+    p = scipy.stats.ttest_rel(rows.rob_e_g, rows.e_g).pvalue
+    assert v.statistic.startswith(f"QL perturbed − nominal {claims._num((rows.rob_e_g - rows.e_g).mean())} (mean over "
+                                  f"{S} sessions), p {stats.p_text(p)}")
