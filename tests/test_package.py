@@ -141,3 +141,14 @@ def test_docs_sections_cited_exist():
     own = [(name, m.group(1)) for name, page in pages.items()
            for m in re.finditer(r"\]\(#([\w-]+)\)", page.read_text())]
     assert own and not [(n, a) for n, a in own if a not in anchors[n]]  # links within a page
+
+
+def test_the_guides_configuration_table_names_every_option_of_each_group():
+    """A config group's row in docs/guide.md lists every option conf/ has (a new tutor or preset is not left out)."""
+    guide = (ROOT / "docs" / "guide.md").read_text()
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `(\w+)` \|(.*)$", guide, re.M)}
+    for group in ("agent", "env", "learner", "reward", "tutor", "experiment"):
+        options = {p.stem for p in (ROOT / "conf" / group).glob("*.yaml")}
+        assert group in rows, group
+        named = set(re.findall(r"`(\w+)`", rows[group]))
+        assert options <= named, (group, sorted(options - named))
