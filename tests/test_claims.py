@@ -438,3 +438,66 @@ def test_a_paired_comparison_without_two_pairs_is_na_and_says_whose():
     p = scipy.stats.ttest_rel(rows.rob_e_g, rows.e_g).pvalue
     assert v.statistic.startswith(f"QL perturbed − nominal {claims._num((rows.rob_e_g - rows.e_g).mean())} (mean over "
                                   f"{S} sessions), p {stats.p_text(p)}")
+
+
+def _sd(key, agent, plant=None, actions=(-2.0, 0.0, 2.0), k=(5.83, 1.83), sequential=None):
+    """A set-up as the report hands it to the claims: key, meta (its identity's plant and grid, agent, tutor_k),
+    its tables and its sessions=auto record."""
+    from types import SimpleNamespace
+
+    plant = plant or {"m": 1.0, "l": 1.0, "g": 10.0, "dt": 0.05, "max_speed": 8.0, "max_torque": 2.0,
+                      "integrator": "semi_implicit"}
+    meta = {"agent": agent, "tutor_k": list(k), "identity": {"plant": plant, "grid": {"actions": list(actions)}}}
+    return SimpleNamespace(key=key, meta=meta, episodes=pd.DataFrame({"key": [key]}), control=pd.DataFrame(),
+                           sequential=sequential)
+
+
+def test_claim_inputs_from_set_ups_name_what_makes_a_group_not_one():
+    rows = pd.DataFrame({"key": ["a", "b", "c", "zz"], "E_t": [1.0, 2.0, 3.0, 4.0]})
+    record = {"baseline": "a", "metrics": {}}
+    one = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", sequential=record), _sd("c", "pctql")], rows)
+    assert list(one.sessions.key) == ["a", "b", "c"] and list(one.sessions.index) == [0, 1, 2]
+    assert list(one.sessions.columns) == ["key", "E_t"]  # the rows of its set-ups alone, renumbered, nothing added
+    assert one.problems == {} and one.tutor_k == (5.83, 1.83) and one.plant == Pendulum()
+    assert one.actions.dtype == float and list(one.actions) == [-2.0, 0.0, 2.0]
+    assert set(one.episodes) == set(one.control) == {"a", "b", "c"} and one.sequential == {"b": record}
+    # two plants, two torque grids, two tutors, no tutored set-up: each said, the claims that need it n/a
+    two_plants = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", plant={**_sd("x", "ql").meta["identity"]
+                                                                                  ["plant"], "m": 1.5})], rows)
+    assert two_plants.plant is None and two_plants.problems == {
+        "plant": "the set-ups have 2 different plants: pass one comparable group"}
+    two_grids = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", actions=(-1.0, 1.0))], rows)
+    assert two_grids.actions is None and two_grids.problems == {
+        "plant": "the set-ups have 2 different torque grids: pass one comparable group"}
+    two_tutors = ClaimInputs.from_setups([_sd("a", "ql", k=(0, 0)), _sd("b", "ctql"), _sd("c", "pctql", k=(1, 2))],
+                                         rows)
+    assert two_tutors.tutor_k is None and two_tutors.problems == {
+        "tutor": "the set-ups have 2 different tutors [(1, 2), (5.83, 1.83)]"}  # QL's stored K is never read
+    untutored = ClaimInputs.from_setups([_sd("a", "ql")], rows)
+    assert untutored.problems == {"tutor": "no CTQL or pCTQL set-up, so no tutor gain K"}
+    v = verdict("tutor.no_swing_up", two_tutors)
+    assert v.verdict == NA and v.note == "the set-ups have 2 different tutors [(1, 2), (5.83, 1.83)]"
+
+
+def test_a_claim_on_a_decided_comparison_uses_the_sequential_decision_not_a_fixed_sample_test():
+    cl = claims
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(0, 1, 12), rng.normal(3, 1, 12)  # clearly lower by a fixed-sample Welch test
+    assert cl._welch_outcome("pCTQL", x, y, "lower").verdict == cl.HOLDS
+    futile = {"decision": "futile", "look": 2, "looks": 4, "sessions": 12}
+    out = cl._welch_outcome("pCTQL", x, y, "lower", decision=futile)
+    assert out.verdict == cl.FAILS and "sessions=auto: futile (futility bound) at look 2 of 4 (12 sessions)" in out.text
+    same = rng.normal(0, 1, 12)
+    rejected = {"decision": "rejected", "look": 1, "looks": 4, "sessions": 12}
+    assert cl._welch_outcome("pCTQL", x, same, "lower").verdict == cl.FAILS
+    assert cl._welch_outcome("pCTQL", x - 5, same, "lower", decision=rejected).verdict == cl.HOLDS
+    # the decision is the one on these two set-ups and exactly these sessions, or none
+    rows = pd.DataFrame({"key": ["t"] * 12, "session": range(12)})
+    base = pd.DataFrame({"key": ["b"] * 15, "session": range(15)})
+    earlier = {"decision": "rejected", "look": 1, "looks": 4, "sessions": 8}  # decided before the set-up's last look
+    inp = cl.ClaimInputs(sessions=pd.DataFrame(), sequential={"t": {"baseline": "b", "metrics": {
+        "E_t": rejected, "J_avg": earlier}}})
+    assert cl._decided(inp, rows, base, "E_t") == rejected and cl._decided(inp, rows, base, "J_avg") == earlier
+    assert cl._decided(inp, rows, base, "J_avg_t") is None
+    assert cl._decided(inp, rows, base.assign(key="other"), "E_t") is None
+    assert cl._decided(inp, rows.iloc[:10], base, "E_t") is None

@@ -196,30 +196,3 @@ def test_a_multirun_of_sessions_auto_without_a_tutored_job_is_one_line(tmp_path,
     err = capsys.readouterr().err
     assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
     assert "sessions=auto is not allowed here: expected a command with a tutored set-up" in err
-
-
-def test_a_claim_on_a_decided_comparison_uses_the_sequential_decision_not_a_fixed_sample_test():
-    import pandas as pd
-
-    from ctrl_exp import claims as cl
-
-    rng = np.random.default_rng(0)
-    x, y = rng.normal(0, 1, 12), rng.normal(3, 1, 12)  # clearly lower by a fixed-sample Welch test
-    assert cl._welch_outcome("pCTQL", x, y, "lower").verdict == cl.HOLDS
-    futile = {"decision": "futile", "look": 2, "looks": 4, "sessions": 12}
-    out = cl._welch_outcome("pCTQL", x, y, "lower", decision=futile)
-    assert out.verdict == cl.FAILS and "sessions=auto: futile (futility bound) at look 2 of 4 (12 sessions)" in out.text
-    same = rng.normal(0, 1, 12)
-    rejected = {"decision": "rejected", "look": 1, "looks": 4, "sessions": 12}
-    assert cl._welch_outcome("pCTQL", x, same, "lower").verdict == cl.FAILS
-    assert cl._welch_outcome("pCTQL", x - 5, same, "lower", decision=rejected).verdict == cl.HOLDS
-    # the decision is the one on these two set-ups and exactly these sessions, or none
-    rows = pd.DataFrame({"key": ["t"] * 12, "session": range(12)})
-    base = pd.DataFrame({"key": ["b"] * 15, "session": range(15)})
-    earlier = {"decision": "rejected", "look": 1, "looks": 4, "sessions": 8}  # decided before the set-up's last look
-    inp = cl.ClaimInputs(sessions=pd.DataFrame(), sequential={"t": {"baseline": "b", "metrics": {
-        "E_t": rejected, "J_avg": earlier}}})
-    assert cl._decided(inp, rows, base, "E_t") == rejected and cl._decided(inp, rows, base, "J_avg") == earlier
-    assert cl._decided(inp, rows, base, "J_avg_t") is None
-    assert cl._decided(inp, rows, base.assign(key="other"), "E_t") is None
-    assert cl._decided(inp, rows.iloc[:10], base, "E_t") is None
