@@ -501,3 +501,47 @@ def test_a_claim_on_a_decided_comparison_uses_the_sequential_decision_not_a_fixe
     assert cl._decided(inp, rows, base, "J_avg_t") is None
     assert cl._decided(inp, rows, base.assign(key="other"), "E_t") is None
     assert cl._decided(inp, rows.iloc[:10], base, "E_t") is None
+
+
+def test_a_welch_comparison_says_its_numbers_its_direction_and_the_sessions_its_power_needs():
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(10, 1, 8), rng.normal(10.4, 1, 8)  # not significant
+    p = stats.welch(x, y)[0]
+    text = f"pCTQL {claims._ms(x)} vs QL {claims._ms(y)}, p {stats.p_text(p)}"
+    need = stats.welch_power_n(x, y, claims.POWER, stats.ALPHA)[0]
+    for expect, verdict_ in (("par", HOLDS), ("lower", FAILS), ("higher", FAILS)):
+        o = claims._welch_outcome("pCTQL", x, y, expect)
+        assert (o.verdict, o.text, o.note, o.name, o.n) == (verdict_, text, "", "pCTQL", 8) and o.p == p
+        assert o.power == f"pCTQL {need}" and isinstance(need, int) and need > 8
+    lower, higher = y - 3, y + 3  # significant either way
+    right = claims._welch_outcome("CTQL", lower, y, "lower")
+    assert right.verdict == HOLDS and right.note == "" and right.power == ""
+    wrong = claims._welch_outcome("CTQL", higher, y, "lower")
+    assert wrong.verdict == FAILS and wrong.note == "CTQL: significant in the other direction"
+    assert claims._welch_outcome("CTQL", higher, y, "par").verdict == FAILS
+    # no variance in either group: no test, n/a with the reason, no power to state
+    flat = claims._welch_outcome("CTQL", np.ones(4), np.ones(4), "par")
+    assert (flat.verdict, flat.note, flat.power, flat.name) == (NA, "CTQL: no variance in either group", "", "CTQL")
+    assert math.isnan(flat.p) and flat.text == "CTQL 1 ± 0 vs QL 1 ± 0, p n/a"
+    # a sessions=auto decision: named in the text, as decided
+    for decision, said in (("rejected", "different (efficacy bound)"), ("futile", "futile (futility bound)"),
+                           ("maximum", "not rejected at the maximum"), ("other", "other")):
+        o = claims._welch_outcome("CTQL", x, y, "lower", decision={"decision": decision, "look": 2, "looks": 3,
+                                                                   "sessions": 8})
+        assert o.text == f"{text.replace('pCTQL', 'CTQL')}; sessions=auto: {said} at look 2 of 3 (8 sessions)"
+        assert o.power == ""  # a sequential design planned its own power
+
+
+def test_censored_sessions_that_could_make_the_result_are_na_and_say_which_way_they_lean():
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(500, 50, 10), rng.normal(1000, 50, 10)  # x significantly lower
+    x[:3] = np.nan  # three of x censored: leaving them out favours x, the result x lower could come from it
+    p = stats.welch(x, y)[0]
+    o = claims._welch_outcome("CTQL", x, y, "lower", censored=(3, 0))
+    assert o.verdict == NA and o.p == p and o.name == "CTQL" and o.n == 7
+    assert o.note == ("CTQL: 3 censored sessions vs 0 for QL: leaving them out favours CTQL, so the test on the other "
+                      "sessions cannot decide")
+    # the same counts the other way (QL censored): the bias works against the result, which stands
+    stands = claims._welch_outcome("CTQL", rng.normal(500, 50, 10), np.r_[np.full(3, np.nan), y[3:]], "lower",
+                                   censored=(0, 3))
+    assert stands.verdict == HOLDS and stands.note == ""
