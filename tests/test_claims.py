@@ -545,3 +545,110 @@ def test_censored_sessions_that_could_make_the_result_are_na_and_say_which_way_t
     stands = claims._welch_outcome("CTQL", rng.normal(500, 50, 10), np.r_[np.full(3, np.nan), y[3:]], "lower",
                                    censored=(0, 3))
     assert stands.verdict == HOLDS and stands.note == ""
+
+
+def test_the_claims_table_holds_each_verdict_as_checked():
+    f = frame(centres={(*CTQL_D, "E_t"): 500, (*P("distance", 0.005), "E_t"): 1050})
+    inp = ClaimInputs(f, plant=Pendulum(), tutor_k=(5.83, 1.83))
+    table = check_all(inp).set_index("id")
+    for c in claims.CLAIMS:
+        v = c.check(inp)
+        row = table.loc[c.id]
+        assert (row.verdict, row.statistic, row.p_of, row.note, row.test_kind, row.rule, row.test) == (
+            v.verdict, v.statistic, v.p_of, v.note, c.kind, c.rule, c.test), c.id
+        assert (math.isnan(row.p) and math.isnan(v.p)) or row.p == v.p, c.id
+        assert (row.n is pd.NA and v.n is None) or row.n == v.n, c.id
+    assert list(check_all(inp, claims.CLAIMS[:2]).id) == [c.id for c in claims.CLAIMS[:2]]  # the claims asked for
+
+
+def test_a_comparable_group_shares_all_but_agent_tutor_omega_reward_and_threshold():
+    from types import SimpleNamespace
+
+    def sd(**identity):
+        base = {"seed": 0, "episodes": 100, "plant": {"m": 1.0, "l": 1.0}}
+        return SimpleNamespace(meta={"identity": {**base, **identity}})
+
+    one = [sd(agent="ql", reward="distance"), sd(agent="ctql", tutor={"k": [1, 2]}, reward="gym"),
+           sd(agent="pctql", omega=0.01, state_threshold=0.0), sd(plant={"l": 1.0, "m": 1.0})]  # key order too
+    assert [len(g) for g in claims.comparable_groups(one)] == [4]
+    other = [sd(agent="ql"), sd(agent="ql", seed=1), sd(agent="ql", episodes=50), sd(agent="ql")]
+    groups = claims.comparable_groups(other)
+    assert [len(g) for g in groups] == [2, 1, 1] and groups[0] == [other[0], other[3]]
+
+
+def test_a_claim_against_ql_takes_the_sequential_decision_and_says_what_sessions_lack():
+    f = frame(centres={(*CTQL_D, "E_t"): 500})
+    record = {key_of(CTQL_D): {"baseline": key_of(QL_D), "metrics": {
+        "E_t": {"decision": "futile", "look": 2, "looks": 3, "sessions": S}}}}
+    v = verdict("distance.E_t.ctql", ClaimInputs(f, sequential=record))
+    assert v.verdict == FAILS and "sessions=auto: futile (futility bound) at look 2 of 3" in v.statistic
+    assert verdict("distance.E_t.ctql", ClaimInputs(f)).verdict == HOLDS  # without it: Welch's fixed-sample test
+    # k_g: the sessions whose greedy policy does not reach the goal, counted per set-up
+    g = frame()
+    g.loc[(g.key == key_of(CTQL_D)) & (g.session < 3), "k_g"] = math.nan
+    v = verdict("distance.k_g.nominal", ClaimInputs(g))
+    assert "CTQL: 3/10 sessions without a value (the greedy policy does not reach the goal)" in v.note.split("; ")
+    # J_avg,t: a censored session has none, said as censored
+    h = frame(censor={P("gym", 0.01): 2})
+    v = verdict("gym.J_avg_t.pctql_0.01", ClaimInputs(h))
+    assert "pCTQL ω=0.01: 2/10 sessions censored (no E_t within E episodes), left out of the test" in v.note
+
+
+def test_a_claim_that_holds_over_several_comparisons_shows_the_weakest():
+    import scipy.stats
+
+    centres = {(*P("distance", o), "J_avg"): 1100 - 200 * i * 0.05 for i, o in enumerate(OMEGAS)}
+    f = frame(centres=centres)  # every omega significantly higher, the last the least
+    v = verdict("distance.J_avg.pctql", ClaimInputs(f))
+    ql = f[(f.agent == "ql") & (f.reward == "distance")].J_avg
+    ps = {o: scipy.stats.ttest_ind(f[f.key == key_of(P("distance", o))].J_avg, ql, equal_var=False).pvalue
+          for o in OMEGAS}
+    weakest = max(ps, key=ps.get)
+    assert v.verdict == HOLDS and max(ps.values()) < 0.05
+    assert v.p == pytest.approx(ps[weakest]) and v.p_of == f"pCTQL ω={weakest:g}"
+
+
+def test_robustness_pairs_align_design_rows_in_number_order_and_keep_only_shared_ones():
+    def control(rows, shift):
+        out = [{"session": 0, "setup": "nominal", "k_g": 1.0, "e_g_over_xmax": 0.1, "goal": True}]
+        out += [{"session": 0, "setup": str(i), "k_g": float(i) + shift, "e_g_over_xmax": 0.0, "goal": True}
+                for i in rows]
+        return pd.DataFrame(out)
+
+    a, b = control(range(12), 0.5), control([1, 2, 10, 11, 3], 0.25)  # b has no row 0, 4-9: those are not pairs
+    x, y = claims.robustness_pairs(a, b)  # by design row, the default
+    assert x.dtype == y.dtype == float
+    np.testing.assert_array_equal(x, [1.5, 2.5, 3.5, 10.5, 11.5])  # 1, 2, 3, 10, 11: as numbers, not as text
+    np.testing.assert_array_equal(y, [1.25, 2.25, 3.25, 10.25, 11.25])
+
+
+def test_numbers_are_written_with_three_digits_or_whole_from_999_5_on():
+    assert [claims._num(v) for v in (0.012345, 12.345, 999.4, 999.5, 1234.25, -2345.75, 250.0, math.nan, None)] == [
+        "0.0123", "12.3", "999", "1000", "1234", "-2346", "250", "n/a", "n/a"]
+
+
+def test_a_set_up_is_found_by_its_omega_to_nine_digits_and_two_of_one_name_are_named():
+    f = frame()
+    near = f.key == key_of(P("gym", 0.01))
+    v = verdict("gym.J_avg.pctql_0.01", ClaimInputs(f.assign(omega=np.where(near, 0.01 * (1 + 1e-6), f.omega))))
+    assert v.verdict == NA and v.note == "needs pCTQL ω=0.01 (gym)"  # 1e-6 apart: another omega
+    assert verdict("gym.J_avg.pctql_0.01", ClaimInputs(f.assign(omega=np.where(near, 0.01 * (1 + 1e-12), f.omega)))
+                   ).verdict != NA
+    twice = pd.concat([f, f[near].assign(key="pctql-gym-w0.01-other")], ignore_index=True)
+    v = verdict("gym.J_avg.pctql_0.01", ClaimInputs(twice))
+    assert v.verdict == NA and v.note == (f"several set-ups of pCTQL ω=0.01 (gym) ({key_of(P('gym', 0.01))}, "
+                                          "pctql-gym-w0.01-other): pass one comparable group at a time")
+
+
+def test_ranks_are_competition_ranks_with_ties_and_nan_last():
+    means = {"a": 1.0, "b": 2.0, "c": math.nan, "d": 1.0 * (1 + 1e-12)}
+    assert claims._rank(means, "lower") == {"a": 1, "b": 3, "c": 4, "d": 1}
+    assert claims._rank(means, "higher") == {"a": 2, "b": 1, "c": 4, "d": 2}
+
+
+def test_the_tutor_share_trend_reads_a_tenth_of_the_episodes_and_at_least_one():
+    ep = pd.DataFrame({"session": [0] * 5 + [1] * 5, "episode": list(range(1, 6)) * 2,
+                       "tutor_fraction": [0.9, 0.1, 0.1, 0.1, 0.2, 0.8, 0.1, 0.1, 0.1, 0.3]})
+    first, last = claims._first_last(ep)
+    np.testing.assert_array_equal(first, [0.9, 0.8])  # five episodes: one each end
+    np.testing.assert_array_equal(last, [0.2, 0.3])
