@@ -39,6 +39,18 @@ def in_process(entry, args, cwd, monkeypatch, prog="ctrl-exp") -> subprocess.Com
     return subprocess.CompletedProcess([prog, *args], code, out.getvalue(), err.getvalue())
 
 
+def run_in_process(args) -> None:
+    """What the command line runs after its preflight, for one job of these overrides, in this process (the kernel
+    compiled once for all the tests of a worker)."""
+    from hydra import compose, initialize_config_dir
+
+    from ctrl_exp.config import CONF_DIR
+    from ctrl_exp.runner import run
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        run(compose(config_name="config", overrides=list(args)), overrides=list(args))
+
+
 def store_digest(results_dir) -> dict:
     """Every file's hash by its path in its set-up folder (session parts included), meta.json included: what changes
     from run to run (timings, host, workers, git commit) is in the store's hidden .provenance/ folder, left out like

@@ -13,20 +13,14 @@ import pytest
 from ctrl_exp import report
 from ctrl_exp.report import figures as fg
 
-from .helpers import TINY
+from .helpers import TINY, run_in_process
+from .test_report import CHROMIUM_FLAGS, _chromium
 
 matplotlib.use("Agg")
 
 
 def _run(store, *overrides):
-    from hydra import compose, initialize_config_dir
-
-    from ctrl_exp.config import CONF_DIR
-    from ctrl_exp.runner import run
-
-    args = [*overrides, *TINY, f"results_dir={store}"]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        run(compose(config_name="config", overrides=args), overrides=args)
+    run_in_process([*overrides, *TINY, f"results_dir={store}"])
     return store
 
 
@@ -193,20 +187,12 @@ def test_a_store_of_both_plants_states_each_plants_x_max_and_eta(stores, tmp_pat
         assert stated in intro, stated
 
 
-def _chromium():
-    import shutil
-
-    return shutil.which("chromium") or shutil.which("chromium-browser")
-
-
 @pytest.mark.skipif(_chromium() is None, reason="Debian's chromium is not installed (.ci/run installs it)")
 def test_the_paper_cartpole_and_used_by_pages_load_every_image_and_the_paper_page_is_short(stores, tmp_path):
     """In headless Chromium at 1400 px: every image of each page loads, no console message is an error, and the
     paper grid's page (folded full statistics) is under 10,000 px tall."""
     import re
     import subprocess
-
-    from .test_report import CHROMIUM_FLAGS
 
     used_by = _run(tmp_path / "used_by",  # the README's used-by grid, agent=ctql,pctql omega=0.001,0.01, in one job
                    "grid=[{agent: ctql},{agent: pctql, omega: 0.001},{agent: pctql, omega: 0.01}]")
@@ -229,7 +215,7 @@ def test_the_paper_cartpole_and_used_by_pages_load_every_image_and_the_paper_pag
             " + ' height ' + document.documentElement.scrollHeight; });</script></body>"))
         flags = [*CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / ('profile-' + name)}", "--window-size=1400,1000",
                  "--enable-logging=stderr", "--v=0"]
-        run = subprocess.run(["chromium", *flags, "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()],
+        run = subprocess.run([_chromium(), *flags, "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()],
                              capture_output=True, text=True, timeout=120, check=False)
         title = re.search(r"<title>images (\d+)/(\d+) height (\d+)</title>", run.stdout)
         assert title, (name, run.stdout[:300])

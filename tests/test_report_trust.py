@@ -384,21 +384,15 @@ def test_a_fully_censored_metric_says_censored_and_a_mean_sd_cell_does_not_wrap(
     ("pendulum", ["paper", "lqr"], ["tutor.k=[5.0,1.5]"]),  # a gain of the user's own: no option name fits
 ])
 def test_set_ups_that_differ_in_their_tutor_are_labelled_by_its_option_name(tmp_path, env, tutors, others):
-    from hydra import compose, initialize_config_dir
-
-    from ctrl_exp.config import CONF_DIR
     from ctrl_exp.report.load import load
-    from ctrl_exp.runner import run
 
-    from .helpers import TINY
+    from .helpers import TINY, run_in_process
 
     store = tmp_path / "s"
     runs = [[f"tutor={t}"] for t in tutors] + [[f"tutor={tutors[0]}", o] for o in others]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        for extra in runs:
-            args = [f"env={env}", "agent=ctql", *TINY, "metrics.n_minus=10", "baseline=false",
-                    f"results_dir={store}", *extra]
-            run(compose(config_name="config", overrides=args), overrides=args)
+    for extra in runs:
+        run_in_process([f"env={env}", "agent=ctql", *TINY, "metrics.n_minus=10", "baseline=false",
+                        f"results_dir={store}", *extra])
     labels = sorted(sd.label for sd in load(store)[0])
     if others:  # the gains tell them apart where one is no option's
         assert all("k=[" in label for label in labels) and not any("tutor=" in label for label in labels), labels
@@ -407,39 +401,21 @@ def test_set_ups_that_differ_in_their_tutor_are_labelled_by_its_option_name(tmp_
 
 
 def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_path, capsys):
-    from hydra import compose, initialize_config_dir
+    from .helpers import TINY, run_in_process
 
-    from ctrl_exp.config import CONF_DIR
-    from ctrl_exp.runner import run
-
-    from .helpers import TINY
-
-    args = ["env=cartpole", "agent=ctql", "grid=[{tutor: cartpole_lqr},{tutor: cartpole_pole_only}]", *TINY,
-            "metrics.n_minus=10", f"results_dir={tmp_path}/s"]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        run(compose(config_name="config", overrides=args), overrides=args)
+    run_in_process(["env=cartpole", "agent=ctql", "grid=[{tutor: cartpole_lqr},{tutor: cartpole_pole_only}]", *TINY,
+                    "metrics.n_minus=10", f"results_dir={tmp_path}/s"])
     lines = capsys.readouterr().out.splitlines()
-    import re
-
     assert [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in lines] == [
         "CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL"], lines
 
 
 def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_claims(tmp_path):
-    import re
-
-    from hydra import compose, initialize_config_dir
-
-    from ctrl_exp.config import CONF_DIR
-    from ctrl_exp.runner import run
-
-    from .helpers import TINY
+    from .helpers import TINY, run_in_process
 
     store = tmp_path / "s"
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        for tutor in ("paper", "lqr"):
-            args = ["agent=ctql", f"tutor={tutor}", *TINY, f"results_dir={store}"]
-            run(compose(config_name="config", overrides=args), overrides=args)
+    for tutor in ("paper", "lqr"):
+        run_in_process(["agent=ctql", f"tutor={tutor}", *TINY, f"results_dir={store}"])
     mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
     commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]

@@ -21,6 +21,7 @@ from .. import claims as cl
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
 from ..grid import Grid
+from ..labels import tutor_name
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, baseline_word, learner_of, session_metrics, summarise, tutor_competence, tutor_effects
@@ -59,7 +60,7 @@ def _norms(setups) -> list[dict]:
         m = sd.meta
         entry = {"plant": plant_of(sd).name, "x_max": m["x_max"], "eta": m["eta"],
                  "n_minus": m["identity"]["n_minus"], "steps": m["steps"]}
-        seen.setdefault(json.dumps(entry, sort_keys=True), {**entry, "setups": []})["setups"].append(sd.label)
+        seen.setdefault(json.dumps(entry, sort_keys=True), entry)
     return list(seen.values())
 
 
@@ -79,8 +80,6 @@ def _plants(setups) -> list[str]:
 
 def _setup_rows(setups):
     """What was run, a row per set-up; an untutored set-up lists no tutor (its stored K is never read)."""
-    from ..labels import tutor_name
-
     rows = []
     for sd in setups:
         m = sd.meta
@@ -235,19 +234,22 @@ def _folded(row: dict) -> dict:
 
 def _one_tutor_each(group, results_dir) -> list[str]:
     """For a group of set-ups of several tutors (the claims need one): a report command per tutor, selecting its
-    set-ups and the untutored ones by their folder names."""
-    from ..labels import tutor_name
-
-    tutored = [sd for sd in group if sd.meta["agent"] != "ql"]
-    by = {}
-    for sd in tutored:
-        by.setdefault(tutor_name(sd) or json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
+    set-ups and the untutored ones by their folder names (with the tutor's conf/tutor option as a comment, where
+    it is one)."""
+    by = {}  # a tutor as stored -> its set-ups
+    for sd in group:
+        if sd.meta["agent"] != "ql":
+            by.setdefault(json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
     if len(by) < 2:
         return []
     plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]
-    return [f"python -m ctrl_exp.report results_dir={results_dir} name={Path(str(results_dir)).name}-tutor{i + 1} "
-            f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # tutor={name}" if name[0] != "{" else "")
-            for i, (name, mine) in enumerate(by.items())]
+    out = []
+    for i, mine in enumerate(by.values()):
+        name = tutor_name(mine[0])
+        out.append(f"python -m ctrl_exp.report results_dir={results_dir} name={Path(str(results_dir)).name}-tutor"
+                   f"{i + 1} select=[{','.join([sd.key for sd in mine] + plain)}]"
+                   + (f"  # tutor={name}" if name else ""))
+    return out
 
 
 def claim_tables(setups, per_session, results_dir=".") -> tuple[list[dict], pd.DataFrame]:

@@ -38,14 +38,6 @@ def family(label: str) -> str:
     return re.sub(r" ω=\S+", "", label)
 
 
-def _omega(label: str) -> float:
-    m = re.search(r" ω=(\S+)", label)
-    try:
-        return float(m.group(1)) if m else -1.0
-    except ValueError:
-        return -1.0
-
-
 def colors(setups) -> dict:
     """One colour per set-up, the same in every panel and figure of the page and for its label in every reward:
     a hue per family (learner, scheme and tutor: QL, CTQL, pCTQL, CT-SARSA, ...), never shared by two families;
@@ -53,12 +45,13 @@ def colors(setups) -> dict:
     import colorsys
 
     import seaborn as sns
-    labels = list(dict.fromkeys(sd.label for sd in setups))
+    omega = {sd.label: sd.meta.get("omega") or 0.0 for sd in setups}  # None but for pCTQL, whose label shows it
+    labels = list(omega)
     families = list(dict.fromkeys(family(lb) for lb in labels))
     hues = sns.color_palette("tab10", 10) if len(families) <= 10 else sns.color_palette("husl", len(families))
     by_label = {}
     for f, hue in zip(families, hues):
-        members = sorted((lb for lb in labels if family(lb) == f), key=_omega)
+        members = sorted((lb for lb in labels if family(lb) == f), key=omega.get)
         h, light, sat = colorsys.rgb_to_hls(*hue)
         for i, lb in enumerate(members):
             shade = light if len(members) == 1 else 0.75 - 0.45 * i / (len(members) - 1)
@@ -123,6 +116,17 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
     return png(fig)
 
 
+def _rows_height(setups, rw) -> float:
+    """Inches for a figure of one row of panels per reward, each listing that reward's set-ups down its y axis."""
+    n = max(len([sd for sd in setups if sd.reward == reward]) for reward in rw)
+    return (0.26 * n + 1.3) * len(rw)
+
+
+def _filled(integrator: str) -> bool:
+    """The tutor study's marker fill: filled for Gym's semi-implicit integrator, hollow for the others."""
+    return integrator == "semi_implicit"
+
+
 def _rows_axis(ax, labels: list[str], show: bool) -> None:
     """Set-ups down the y axis, the first at the top."""
     ax.set_yticks(range(len(labels)))
@@ -138,8 +142,7 @@ def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
     from matplotlib.transforms import blended_transform_factory
     rw = rewards(setups)
     col = colors(setups)
-    n = max(len([sd for sd in setups if sd.reward == reward]) for reward in rw)
-    fig, axes = plt.subplots(len(rw), len(columns), figsize=(3.6 * len(columns) + 1.8, (0.26 * n + 1.3) * len(rw)),
+    fig, axes = plt.subplots(len(rw), len(columns), figsize=(3.6 * len(columns) + 1.8, _rows_height(setups, rw)),
                              squeeze=False, layout=LAYOUT)
     for r, reward in enumerate(rw):
         for c, metric in enumerate(columns):
@@ -190,8 +193,7 @@ def robustness(setups) -> str | None:
     df = pd.concat(frames)
     rw = rewards(setups)
     col = colors(setups)
-    n = max(len([sd for sd in setups if sd.reward == reward]) for reward in rw)
-    fig, axes = plt.subplots(len(rw), 3, figsize=(14, (0.26 * n + 1.3) * len(rw)), squeeze=False, layout=LAYOUT)
+    fig, axes = plt.subplots(len(rw), 3, figsize=(14, _rows_height(setups, rw)), squeeze=False, layout=LAYOUT)
     for r, reward in enumerate(rw):
         part = df[df.reward == reward]
         mine = [sd for sd in setups if sd.reward == reward]
@@ -223,13 +225,13 @@ def robustness(setups) -> str | None:
 def trajectories(setups, state: list[str] | None = None) -> str:
     """Small multiples: one row per set-up, one column per state variable and the input."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from .load import plant_of
     plants = [plant_of(sd) for sd in setups]
     labels = {k: v for p in plants for k, v in p.labels.items()}  # the plants' names and units
     columns = list(dict.fromkeys([*(state or [n for p in plants for n in p.state]), "u"]))
     col = colors(setups)
-    from matplotlib.ticker import MaxNLocator
     fig, axes = plt.subplots(len(setups), len(columns), figsize=(4.2 * len(columns), 1.5 * len(setups) + 1.0),
                              squeeze=False, sharex=True, layout=LAYOUT)
     for r, sd in enumerate(setups):
@@ -280,7 +282,7 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
             # a small offset per scheme keeps points of one competence apart
             x = 100 * r.competence + (schemes.index(r.scheme) - (len(schemes) - 1) / 2) * 0.8
             ax.errorbar([x], [r.diff], yerr=[[lo], [hi]], fmt=marks[r.tutor], color=colour, capsize=2, ms=6,
-                        mfc=colour if r.integrator == "semi_implicit" else "white", alpha=0.9)
+                        mfc=colour if _filled(r.integrator) else "white", alpha=0.9)
         ax.axhline(0, color="#999", lw=0.8, ls="--")
         ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
         ax.set_ylabel(f"{m.label} minus baseline [{m.unit}]")
@@ -289,7 +291,7 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
     handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=t) for t, mk in marks.items()]
     for (plant, integrator), _ in effects.groupby(["plant", "integrator"], sort=True):  # the marker fill, as drawn
-        filled = integrator == "semi_implicit"
+        filled = _filled(integrator)
         handles.append(plt.Line2D([], [], color="#555", marker="o", mfc="#555" if filled else "white", ls="",
                                   label=f"{plant}: {INTEGRATORS.get(integrator, integrator)} "
                                         f"({'filled' if filled else 'hollow'})"))
