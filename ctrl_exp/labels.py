@@ -35,19 +35,53 @@ def _tutor_options(plant: str) -> dict[str, str]:
     """conf/tutor's options as a set-up of this plant stores them: what each puts in the identity -> its name (an
     option the plant refuses is left out; two options giving one tutor: neither is named)."""
     from . import CONF_DIR
-    from .config import build_setup, composer, setup_configs
 
     found: dict[str, list[str]] = {}
-    with composer() as compose:
-        for path in sorted((CONF_DIR / "tutor").glob("*.yaml")):
-            overrides = [f"env={plant}", f"tutor={path.stem}", "agent=ctql"]
-            try:
-                s = build_setup(setup_configs(compose(overrides), overrides)[0])
-            except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
-                continue
-            found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
-                             []).append(path.stem)
+    for path in sorted((CONF_DIR / "tutor").glob("*.yaml")):
+        try:
+            s = build_setup_of(plant, path)
+        except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
+            continue
+        found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
+                         []).append(path.stem)
     return {k: names[0] for k, names in found.items() if len(names) == 1}
+
+
+def option_config(plant: str, path):
+    """The config of ``env=<plant> tutor=<option> agent=ctql``: the plant's composed once (Hydra's compose), its
+    tutor node replaced by the option's file, which is what Hydra's composition of a group option without a
+    defaults list of its own gives (tests/test_report_trust.py holds the two equal for every option); an option
+    with a defaults list is composed by Hydra itself. One composition per plant instead of one per option (~0.3 s
+    each: the report named tutors in ~2.7 s)."""
+    from omegaconf import OmegaConf
+
+    from .config import composer, thawed
+
+    option = OmegaConf.load(path)
+    with composer() as compose:
+        if "defaults" in option:
+            return compose([f"env={plant}", f"tutor={path.stem}", "agent=ctql"])
+        cfg = thawed(_plant_config(plant, compose))
+    cfg.tutor = option
+    return cfg
+
+
+_PLANT_CONFIGS: dict[str, object] = {}
+
+
+def _plant_config(plant: str, compose):
+    from .config import frozen
+
+    if plant not in _PLANT_CONFIGS:
+        _PLANT_CONFIGS[plant] = frozen(compose([f"env={plant}", "agent=ctql"]))
+    return _PLANT_CONFIGS[plant]
+
+
+def build_setup_of(plant: str, path):
+    from .config import build_setup, setup_configs
+
+    overrides = [f"env={plant}", f"tutor={path.stem}", "agent=ctql"]
+    return build_setup(setup_configs(option_config(plant, path), overrides)[0])
 
 
 def tutor_name(sd) -> str | None:

@@ -289,3 +289,20 @@ def test_a_sweep_without_multirun_is_one_line_before_anything(tmp_path, sweep):
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
     assert out.stderr.startswith(f"error: {sweep} is a sweep (several values), which runs only as a multirun (-m)")
     assert not (tmp_path / "store").exists() and not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("plant", ["pendulum", "cartpole"])
+def test_a_tutor_options_config_for_its_name_is_hydras_composition_of_that_option(plant):
+    """labels.option_config (the plant's config composed once, its tutor node the option's file) is Hydra's compose
+    of env=<plant> tutor=<option> agent=ctql, for every option of conf/tutor: the report names tutors by it."""
+    from hydra import compose
+
+    from ctrl_exp import labels
+
+    paths = sorted((CONF_DIR / "tutor").glob("*.yaml"))
+    assert len(paths) >= 8
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for path in paths:
+            want = compose("config", [f"env={plant}", f"tutor={path.stem}", "agent=ctql"])
+            got = labels.option_config(plant, path)
+            assert OmegaConf.to_container(got, resolve=False) == OmegaConf.to_container(want, resolve=False), path
