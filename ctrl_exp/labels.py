@@ -7,7 +7,7 @@ from __future__ import annotations
 import functools
 import json
 
-from . import store
+from . import identity
 from .spec import dotted
 
 SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
@@ -42,7 +42,7 @@ def _tutor_options(plant: str) -> dict[str, str]:
             s = build_setup_of(plant, path)
         except Exception:  # noqa: BLE001 (a tutor of the other plant: not an option here)
             continue
-        found.setdefault(_tutor_key(store.identity(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
+        found.setdefault(_tutor_key(identity.of(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]),
                          []).append(path.stem)
     return {k: names[0] for k, names in found.items() if len(names) == 1}
 

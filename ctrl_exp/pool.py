@@ -23,7 +23,7 @@ _EARLY: SessionPool | None = None  # started by the command line's preflight for
 
 class SessionPool:
     """Calls queued per set-up, ``where`` = (results folder, set-up key): the key is a hash of everything the
-    numbers depend on (store.identity), so two set-ups with one key are one computation."""
+    numbers depend on (identity.of), so two set-ups with one key are one computation."""
 
     def __init__(self, workers: int, warm_up=None):
         # loky (joblib's process executor): workers that survive a crashed task and stop with the process

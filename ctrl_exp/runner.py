@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from . import interrupts, metrics, pool, store
+from . import identity, interrupts, metrics, pool, store
 from .agents import Setup
 from .config import Options, build_setup, options, setup_configs
 from .dqn import blocks
@@ -250,7 +250,7 @@ def draft(cfg, overrides: list[str] | None = None) -> Plan:
     configs = setup_configs(cfg, overrides)
     opts: Options = options(configs[0])
     setups = [build_setup(c) for c in configs]
-    keys = [store.key(s, store.identity(s, opts.seed, opts.robustness)) for s in setups]
+    keys = [identity.key(s, identity.of(s, opts.seed, opts.robustness)) for s in setups]
     c0 = configs[0]
     p = Plan(opts, Path(c0["results_dir"]), dict(zip(keys, setups)), bool(c0.get("force", False)),
              bool(c0.get("progress", True)), bool(c0.get("verify", False)))
@@ -367,7 +367,7 @@ def session_metrics(setup_dir: Path, n: int | list[int], episodes: int) -> list[
 def baseline_key(s: Setup, opts: Options) -> tuple[Setup, str]:
     """A tutored set-up's baseline (the same learner untutored) and its store key."""
     b = dataclasses.replace(s, agent="ql")
-    return b, store.key(b, store.identity(b, opts.seed, opts.robustness))
+    return b, identity.key(b, identity.of(b, opts.seed, opts.robustness))
 
 
 def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
@@ -483,7 +483,7 @@ def _run_setup(p: Plan, k: str, workers: int, sessions, job: int | None) -> Path
     outs = {s: outs[s] for s in need}
     meta = meta_for(setup, k, opts, list(outs.values()), start, workers)
     # config.yaml holds the set-up's identity: the same bytes whichever job computes it
-    config = store.identity(setup, opts.seed, opts.robustness)
+    config = identity.of(setup, opts.seed, opts.robustness)
     parts = {s: (part_tables(setup, o, design), o.q) for s, o in outs.items()}
     path = store.write_setup(p.results_dir, k, config, tutor_table(setup, design, tutor) if whole else {}, parts,
                              meta, replace=p.forced(k))
@@ -504,7 +504,7 @@ def meta_for(setup: Setup, k: str, opts: Options, outs: list[SessionOutput], sta
         "x_max": setup.plant.x_max, "eta": setup.eta, "plant": setup.plant.name,
         "integrator": setup.plant.integrator,
         "robustness_setups": opts.robustness_setups,
-        "identity": store.identity(setup, opts.seed, opts.robustness),
+        "identity": identity.of(setup, opts.seed, opts.robustness),
         "versions": dict(_versions(setup.learner == "dqn")),
         "provenance": {
             "git_commit": _git_commit(), "host": platform.node(),

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyarrow as pa
 
-from . import spec, store
+from . import identity, spec, store
 from .errors import ConfigError, check, integer, seed
 
 OBJECTIVES = {"E_t": "minimize", "goal_share": "maximize"}
@@ -315,7 +315,7 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
         trial = study.ask(distributions)
         values = dict(trial.params)
         setup = build_setup(with_values(c, values))
-        k = store.key(setup, store.identity(setup, p.opts.seed, p.opts.robustness))
+        k = identity.key(setup, identity.of(setup, p.opts.seed, p.opts.robustness))
         keys[k] = setup
         tp = dataclasses.replace(p, setups={k: setup, **(baselines if i == 0 else {})},
                                  baselines=set(baselines) if i == 0 else set(), force=p.force and k not in forced)

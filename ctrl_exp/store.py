@@ -2,7 +2,7 @@
 one part per session.
 
 ```
-<results_dir>/<key>/                 a set-up (its key: store.identity, which has no session count)
+<results_dir>/<key>/                 a set-up (its key: identity.of, which has no session count)
     config.yaml meta.json            what it is (the identity; the label and the versions)
     tutor.parquet                    the tutor alone (a tutored set-up; it has no session)
     manifest.json                    the files above: name, size, sha256
@@ -35,10 +35,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import yaml
 
-from .agents import Setup
 from .errors import ConfigError
 
-STORE_VERSION = 2  # 2: one part per session with manifests, no session count in the identity, floats as floats
 SESSIONS = "sessions"  # a set-up's folder of session parts
 MANIFEST = "manifest.json"
 PART_TABLES = ("episodes", "control", "trajectories")
@@ -51,50 +49,6 @@ class StoreError(ConfigError):
 
     def __init__(self, path, problem: str):
         super().__init__("results_dir", str(path), problem, message=f"results store: {path}: {problem}")
-
-
-def identity(setup: Setup, seed: int, robustness: dict) -> dict:
-    """Everything that changes a set-up's numbers, and nothing else (omega only for pCTQL, the tutor
-    only where it is used). Not the session count: session s is the same numbers in every set-up's store."""
-    d = {
-        "store_version": STORE_VERSION, "agent": setup.agent,
-        "reward": setup.reward.identity(setup.plant.gym_reward_weights),
-        "plant": setup.plant.identity(),  # the pendulum's has no name
-        "grid": setup.grid.named(),
-        "eps_rl": setup.eps_rl, "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
-        "episodes": setup.episodes, "steps": setup.steps, "eta_fraction": setup.eta_fraction,
-        "n_minus": setup.n_minus, "seed": seed,
-        "robustness": {**robustness, "perturbation": float(robustness["perturbation"])},
-    }
-    if setup.agent != "ql":
-        d["tutor"] = {"k": list(setup.k), "eps_c": setup.eps_c}
-        if setup.tutor != "linear":  # only the shaped tutors have these
-            d["tutor"].update(kind=setup.tutor, switch_angle=setup.switch_angle)
-            if setup.tutor == "energy":
-                d["tutor"].update(pump_gain=setup.pump_gain, model=list(setup.believed))
-    if setup.learner != "q":
-        d["learner"] = setup.learner
-    # the ablation's switches: in the identity only when not the default
-    if setup.agent != "ql" and setup.tutor_action != "nearest":
-        d["tutor"]["action"] = setup.tutor_action
-    if setup.agent == "ctql" and setup.state_threshold != 0.0:
-        d["state_threshold"] = setup.state_threshold
-    if setup.q_init != 0.0:
-        d["q_init"] = setup.q_init
-    if setup.learner == "dqn":  # a network: no state grid, no tabular step size or initial value
-        del d["alpha_scale"]
-        d["grid"] = {"actions": d["grid"]["actions"]}
-        d["dqn"] = setup.dqn.identity()
-    if setup.agent == "pctql":
-        d["omega"] = setup.omega
-    return d
-
-
-def key(setup: Setup, ident: dict) -> str:
-    digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
-    omega = f"-w{setup.omega:g}" if setup.agent == "pctql" else ""
-    learner = "" if setup.learner == "q" else f"-{setup.learner.replace('_', '')}"
-    return f"{setup.agent}{learner}-{setup.reward.name}{omega}-{digest}"
 
 
 def prepare(results_dir) -> Path:

@@ -79,7 +79,7 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
 
     import numpy as np
 
-    from ctrl_exp import store
+    from ctrl_exp import identity, store
     from ctrl_exp.agents import Reward, Setup
     from ctrl_exp.config import Options
     from ctrl_exp.runner import meta_for, part_tables, tutor_table
@@ -99,7 +99,7 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
                                       np.zeros(setup.grid.shape),
                                       (np.array([10 + s]), np.array([0.01 * (s + 1)]), np.array([True])),
                                       traj, 0.0))
-        k = store.key(setup, store.identity(setup, 0, opts.robustness))
+        k = identity.key(setup, identity.of(setup, 0, opts.robustness))
         design = np.empty((0, 4))
         store.write_setup(results_dir, k, {"agent": agent}, tutor_table(setup, design),
                           {o.session: (part_tables(setup, o, design), o.q) for o in outs},

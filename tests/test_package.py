@@ -39,7 +39,7 @@ def test_paper_robustness_design_is_pinned():
 
 # Small sessions of every agent and their greedy rollouts (nominal + 20 design rows), hashed; computed once on
 # Python 3.11 with constraints.txt. Equal on 3.12 and 3.13 (numpy 2.5.5, scipy 1.18.1, pyDOE3 1.6.2). A change
-# here is a change of the stored numbers: an engine change must then bump store.STORE_VERSION, an upgrade of
+# here is a change of the stored numbers: an engine change must then bump identity.STORE_VERSION, an upgrade of
 # numpy, numba/llvmlite or pyDOE is one that changes bits (docs/reproducibility.md).
 SMALL_SESSIONS_SHA256 = "2c67b104d7f3b361f0a10d4836c6af11fe20a76d08fa5cf48365f385deaeb5bd"
 

@@ -1,12 +1,12 @@
 """The store keys of the paper's set-ups, pinned: a change of identity is a deliberate, visible change (bump
-store.STORE_VERSION and say so in docs/store.md), never an accident. Each key is the hash of everything that changes
-the set-up's numbers (store.identity), so a wrong key either recomputes what is stored or, worse, serves a stored
+identity.STORE_VERSION and say so in docs/store.md), never an accident. Each key is the hash of everything that changes
+the set-up's numbers (identity.of), so a wrong key either recomputes what is stored or, worse, serves a stored
 result for another set-up."""
 
 import pytest
 from hydra import compose, initialize_config_dir
 
-from ctrl_exp import store
+from ctrl_exp import identity
 from ctrl_exp.config import CONF_DIR, build_setup, options, setup_configs
 
 # store version 2, computed by this commit's `dvc repro` (outputs/store/paper, outputs/store/paper_euler)
@@ -31,6 +31,6 @@ def test_the_paper_set_ups_have_their_pinned_store_keys(experiment):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         configs = setup_configs(compose(config_name="config", overrides=overrides), overrides)
     o = options(configs[0])
-    keys = sorted(store.key(s, store.identity(s, o.seed, o.robustness)) for s in map(build_setup, configs))
+    keys = sorted(identity.key(s, identity.of(s, o.seed, o.robustness)) for s in map(build_setup, configs))
     assert keys == PINNED[experiment]
-    assert store.STORE_VERSION == 2
+    assert identity.STORE_VERSION == 2

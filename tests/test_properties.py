@@ -16,7 +16,7 @@ import scipy.stats
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from ctrl_exp import metrics, stats, store
+from ctrl_exp import identity, metrics, stats
 from ctrl_exp.agents import Reward, Setup
 from ctrl_exp.grid import Grid, nearest_index, nearest_indices
 from ctrl_exp.plants import CartPole, Pendulum
@@ -142,11 +142,11 @@ def test_an_identity_is_unchanged_by_rewrites_that_keep_its_values(prize, mass, 
         cast = float if as_float else int
         setup = Setup(agent=agent, reward=Reward(reward, prize=cast(prize)), plant=Pendulum(m=cast(mass)),
                       q_init=-0.0 if as_float else 0, state_threshold=cast(0), k=(cast(6), cast(2)))
-        return store.identity(setup, 0, {"setups": 10, "seed": 2022, "perturbation": 0.05})
+        return identity.of(setup, 0, {"setups": 10, "seed": 2022, "perturbation": 0.05})
 
     a, b = ident(True), ident(False)
-    assert a == b and store.key(Setup(agent=agent), a) == store.key(Setup(agent=agent), b)
-    cart = store.identity(Setup(agent="ql", plant=CartPole(x0=0), reward=Reward(reward), k=(0.0,) * 4,
+    assert a == b and identity.key(Setup(agent=agent), a) == identity.key(Setup(agent=agent), b)
+    cart = identity.of(Setup(agent="ql", plant=CartPole(x0=0), reward=Reward(reward), k=(0.0,) * 4,
                                 grid=Grid.of(CartPole())),
                           0, {"setups": 1, "seed": 0, "perturbation": 0})
     assert cart["plant"]["x0"] == 0.0 and isinstance(cart["plant"]["x0"], float)
@@ -155,8 +155,8 @@ def test_an_identity_is_unchanged_by_rewrites_that_keep_its_values(prize, mass, 
 
 @given(st.floats(0.01, 100).filter(lambda v: v != 1.0))
 def test_every_number_changing_value_changes_the_identity(m):
-    base = store.identity(Setup(), 0, {"setups": 10, "seed": 0, "perturbation": 0.05})
-    assert store.identity(Setup(plant=Pendulum(m=m)), 0, {"setups": 10, "seed": 0, "perturbation": 0.05}) != base
+    base = identity.of(Setup(), 0, {"setups": 10, "seed": 0, "perturbation": 0.05})
+    assert identity.of(Setup(plant=Pendulum(m=m)), 0, {"setups": 10, "seed": 0, "perturbation": 0.05}) != base
 
 
 def test_boundaries_a_property_run_may_miss():

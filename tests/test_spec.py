@@ -8,7 +8,7 @@ import pytest
 from hydra import initialize_config_dir
 from omegaconf import OmegaConf
 
-from ctrl_exp import spec, store
+from ctrl_exp import identity, spec
 from ctrl_exp.agents import Reward
 from ctrl_exp.config import CONF_DIR, SECTIONS, build_setup, cached_compose, options
 from ctrl_exp.errors import ConfigError
@@ -31,7 +31,7 @@ def _config(*overrides) -> dict:
 def _identity(c: dict) -> dict:
     o = options(c)
     check_sizes(c, 1)
-    return store.identity(build_setup(c), o.seed, o.robustness)
+    return identity.of(build_setup(c), o.seed, o.robustness)
 
 
 def _leaves(d: dict, prefix="") -> set[str]:

@@ -8,7 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ctrl_exp import store
+from ctrl_exp import identity, store
 from ctrl_exp.config import CONF_DIR, build_setup, options
 
 from .helpers import TINY, cli, part_table, store_digest
@@ -52,7 +52,7 @@ def test_the_identity_has_no_session_count_and_one_form_per_number():
             c = OmegaConf.to_container(compose(config_name="config", overrides=list(overrides)), resolve=True)
         c.pop("hydra", None)
         o = options(c)
-        return store.identity(build_setup(c), o.seed, o.robustness)
+        return identity.of(build_setup(c), o.seed, o.robustness)
 
     base = ident()
     assert "sessions" not in json.dumps(base) and base == ident("sessions=3")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from ctrl_exp import store
+from ctrl_exp import identity, store
 from ctrl_exp.config import CONF_DIR, build_setup, setup_configs
 from ctrl_exp.preflight import preflight
 
@@ -42,8 +42,8 @@ def test_preset_cells_equal_the_single_set_up_commands():
     alone = _configs(["agent=ql", "reward=gym", "agent.eps_rl=0.2", "sessions=3", "episodes=1500",
                       "robustness.setups=100"])[0]
     cell = next(c for c in grid if c["agent"]["name"] == "ql" and c["reward"]["name"] == "gym")
-    assert store.identity(build_setup(cell), 0, cell["robustness"]) == \
-        store.identity(build_setup(alone), 0, alone["robustness"])
+    assert identity.of(build_setup(cell), 0, cell["robustness"]) == \
+        identity.of(build_setup(alone), 0, alone["robustness"])
 
 
 def _refused(args, capsys, config="config"):
@@ -165,7 +165,7 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
             base = _configs([f"agent={agent}", f"tutor={tutor}"])[0]
 
             def ident(c):
-                return store.identity(build_setup(c), 0, c["robustness"])
+                return identity.of(build_setup(c), 0, c["robustness"])
 
             before = ident(base)
             changes = [(f"tutor.{k}", ("tutor", k, v)) for k, v in foreign.items()] + [
@@ -307,7 +307,7 @@ def test_a_zeros_sign_makes_no_set_up_of_its_own():
         (c,) = _configs(extra)
         setup = build_setup(c)
         assert math.copysign(1, setup.omega) == 1 and math.copysign(1, setup.q_init) == 1
-        keys.add(store.key(setup, store.identity(setup, 0, c["robustness"])))
+        keys.add(identity.key(setup, identity.of(setup, 0, c["robustness"])))
     assert len(keys) == 1, keys
 
 
@@ -336,13 +336,13 @@ def test_unread_reward_weights_are_the_keys_the_store_identity_ignores():
         for reward in ("distance", "gym"):
             extra = ["tutor=cartpole_lqr", "metrics=cartpole"] if env == "cartpole" else []
             base = _configs([f"env={env}", f"reward={reward}", *extra])[0]
-            before = store.identity(build_setup(base), 0, base["robustness"])
+            before = identity.of(build_setup(base), 0, base["robustness"])
             for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
                 c = copy.deepcopy(base)
                 c["reward"][name] = 0.5
                 used = f"reward.{name}" not in unused_keys(c)
                 try:
-                    changed = store.identity(build_setup(c), 0, c["robustness"]) != before
+                    changed = identity.of(build_setup(c), 0, c["robustness"]) != before
                 except ConfigError:
                     assert not used, (env, reward, name)  # refused where it is not read: never silent
                     checked += 1

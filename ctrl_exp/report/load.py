@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import store
+from .. import identity, store
 from ..errors import ConfigError, check
 from ..labels import unique as unique_labels
 from ..store import StoreError
@@ -129,8 +129,8 @@ def load(results_dir, select=None, sessions=None) -> tuple[list[SetupData], list
             skipped.append((p.name, "a file, not a set-up folder"))
         elif not (p / "meta.json").is_file():
             skipped.append((p.name, "no meta.json: not a complete set-up (unfinished, or not written by ctrl-exp)"))
-        elif (v := _version(p)) is not None and v != store.STORE_VERSION:
-            skipped.append((p.name, f"written by store version {v}, not {store.STORE_VERSION}: its set-up is "
+        elif (v := _version(p)) is not None and v != identity.STORE_VERSION:
+            skipped.append((p.name, f"written by store version {v}, not {identity.STORE_VERSION}: its set-up is "
                                     "computed anew under a new key by the command that made it (docs/store.md)"))
         else:
             dirs.append(p)
