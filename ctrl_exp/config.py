@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from . import CONF_DIR, spec
+from . import CONF_DIR, hydra_compat, spec
 from .agents import REWARDS, Reward, Setup
 from .dqn import DQN, check_installed
 from .dqn import KEYS as DQN_KEYS
@@ -315,33 +315,42 @@ def cached_compose(config_name: str, overrides: list[str]) -> DictConfig:
     """Hydra's compose (Hydra initialised), as Hydra does it in two steps: the defaults list (the config groups'
     choices) is composed and merged, then the value overrides are applied in order to the merged config. The first
     step is the costly one (~0.15 s); here it is done once per distinct set of group overrides in a process and
-    copied, and the second step is Hydra's own (``ConfigLoaderImpl._apply_overrides_to_config``), so the config is
-    the one compose gives. Anything but plain value overrides of keys that are not config groups (groups, hydra.*,
+    copied, and the second step is Hydra's own (``hydra_compat.apply_overrides``), so the config is the one
+    compose gives. Anything but plain value overrides of keys that are not config groups (groups, hydra.*,
     packages, sweeps) is part of the first step's key, which keeps those cases exactly Hydra's; so is the newest
-    modification time of conf/'s files, so that a long-lived process (a notebook) sees an edited YAML."""
+    modification time of conf/'s files, so that a long-lived process (a notebook) sees an edited YAML. Without the
+    shortcut (another Hydra, or switched off): Hydra's compose of it all."""
     from hydra import compose
-    from hydra._internal.config_loader_impl import ConfigLoaderImpl
     from hydra.core.global_hydra import GlobalHydra
 
     loader = GlobalHydra.instance().hydra.config_loader
+    apply = hydra_compat.apply_overrides()
+    if apply is None:
+        return compose(config_name=config_name, overrides=list(overrides))
     parsed = parse_overrides(overrides)
+    plain = [_plain(o, loader) for o in parsed]
+    if None in plain:
+        return compose(config_name=config_name, overrides=list(overrides))
     # a value override of Hydra's own node (hydra.sweep.dir=...) leaves the app's config as it is, save the
     # search path: the preflight's jobs (which have them) and the app's (which do not) share their composition
-    groups = tuple(o.input_line for o in parsed if not _plain(o, loader) and not _hydra_value(o))
+    groups = tuple(o.input_line for o, p in zip(parsed, plain) if not p and not _hydra_value(o))
     key = (str(loader.get_search_path()), _conf_edited(), config_name, groups)
     if key not in _SKELETONS:
         _SKELETONS[key] = frozen(compose(config_name=config_name, overrides=list(groups)))
     cfg = thawed(_SKELETONS[key])
-    ConfigLoaderImpl._apply_overrides_to_config([o for o in parsed if _plain(o, loader)], cfg)
+    apply([o for o, p in zip(parsed, plain) if p], cfg)
     return cfg
 
 
-def _plain(o, loader) -> bool:
-    """A value override that the config groups' composition does not depend on (see cached_compose)."""
+def _plain(o, loader) -> bool | None:
+    """A value override that the config groups' composition does not depend on (see cached_compose); None: not
+    known (no shortcut)."""
     key = o.key_or_group
+    group = hydra_compat.is_group(loader, key)
+    if group is None:
+        return None
     return (o.package is None and not o.is_sweep_override() and not key.startswith("hydra")
-            and not isinstance(o.value(), dict) and not is_group_override(o.input_line)
-            and not loader.repository.group_exists(key))
+            and not isinstance(o.value(), dict) and not is_group_override(o.input_line) and not group)
 
 
 def _hydra_value(o) -> bool:
@@ -369,30 +378,36 @@ def sweep_configs(loader, master: DictConfig, job_overrides) -> list[DictConfig]
     """Hydra's ``load_sweep_config(master, overrides)`` for every job of a batch (~0.3 s each), composing once per
     distinct set of config-group choices: a job that differs from an earlier one only in the values of plain
     ``key=value`` overrides (``cell=0`` ... ``cell=12`` of a preset) is that job's config with its own values set
-    as Hydra sets them (``_apply_overrides_to_config``), its own task overrides and its own override_dirname.
-    tests/test_launcher.py checks every job's config equals Hydra's own, for sweeps of values, of groups and of
-    both. Hydra internals of hydra-core 1.3 (pinned below 1.4)."""
-    from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+    as Hydra sets them (``hydra_compat.apply_overrides``), its own task overrides and its own override_dirname.
+    tests/test_hydra_composition.py checks every job's config equals Hydra's own, for sweeps of values, of groups
+    and of both. Without the shortcuts (another Hydra, or switched off): Hydra's load_sweep_config for each job."""
     from hydra.core.override_parser.types import OverrideType
     from omegaconf import open_dict
 
+    apply, dirname_of = hydra_compat.apply_overrides(), hydra_compat.overrides_dirname()
+    if apply is None or dirname_of is None:
+        return [loader.load_sweep_config(master, list(overrides)) for overrides in job_overrides]
     dirname = master.hydra.job.config.override_dirname
     first: dict[tuple, object] = {}  # frozen: (everything but the values of plain key=value overrides) -> config
     out = []
     for overrides in job_overrides:
         parsed = parse_overrides(overrides)
-        values = [o.type == OverrideType.CHANGE and _plain(o, loader) for o in parsed]
+        plain = [_plain(o, loader) for o in parsed]
+        if None in plain:
+            out.append(loader.load_sweep_config(master, list(overrides)))
+            continue
+        values = [o.type == OverrideType.CHANGE and p for o, p in zip(parsed, plain)]
         shape = tuple(o.key_or_group if v else o.input_line for o, v in zip(parsed, values))
         if shape not in first:
             out.append(loader.load_sweep_config(master, list(overrides)))
             first[shape] = frozen(out[-1])
             continue
         cfg = thawed(first[shape])
-        ConfigLoaderImpl._apply_overrides_to_config([o for o, v in zip(parsed, values) if v], cfg)
+        apply([o for o, v in zip(parsed, values) if v], cfg)
         task = [o for o in parsed if not o.is_hydra_override()]
         with open_dict(cfg.hydra):
             cfg.hydra.overrides.task = [o.input_line for o in task]
-            cfg.hydra.job.override_dirname = get_overrides_dirname(
+            cfg.hydra.job.override_dirname = dirname_of(
                 overrides=task, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep, exclude_keys=dirname.exclude_keys)
         OmegaConf.copy_cache(from_config=master, to_config=cfg)
         out.append(cfg)
@@ -411,7 +426,7 @@ def composer(config_name: str = "config"):
     if GlobalHydra.instance().is_initialized():
         yield _compose
     else:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="ctrl_exp"):
+        with initialize_config_dir(config_dir=str(CONF_DIR), **hydra_compat.version_base(), job_name="ctrl_exp"):
             yield _compose
 
 

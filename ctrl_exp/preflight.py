@@ -28,7 +28,7 @@ from hydra.types import RunMode
 from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from . import CONF_DIR, pool
+from . import CONF_DIR, hydra_compat, pool
 from .errors import ConfigError, check, seed
 from .spec import flags as run_flags
 
@@ -43,7 +43,7 @@ _WITH_VALUE = {"-cp", "--config-path", "-cn", "--config-name", "-cd", "--config-
 MAX_CONFIGS = 400  # distinct configurations composed and checked; a larger sweep is refused, not half-checked
 CHECKED = False  # set when a preflight composed every job of this process's command line (see __main__.cli)
 MODE_KNOWN, MODE = False, None  # hydra.mode as the command line's composition sets it (see __main__.cli)
-# the command line's config as Hydra composes it for a run or a multirun's sweep (__main__._run_config_known):
+# the command line's config as Hydra composes it for a run or a multirun's sweep (hydra_compat.run_config_known):
 # (search path, config name, overrides, frozen config, Hydra's run mode)
 RUN_CONFIG = None
 
@@ -226,7 +226,8 @@ def _one_line(err: Exception) -> str:
     if isinstance(err, OverrideParseException):  # its message: ANTLR's why (or a caret under the character), a link
         lines = err.message.splitlines()
         why = next((line for line in lines if line.strip() and not line.startswith(
-            ("See https", "Error parsing override", "LexerNoViableAltException")) and "^" not in line), None)
+            ("See https", "Error parsing override", "LexerNoViableAltException", "Error when parsing index"))
+            and "^" not in line), None)  # (hydra-core 1.4 puts the line's place among the overrides first)
         caret = next((line.index("^") - len("LexerNoViableAltException: ") for line in lines if line.endswith("^")),
                      None)
         if why is None and caret is not None and 0 <= caret < len(err.override):
@@ -368,7 +369,7 @@ def _composed(a: Args, config_name: str, overrides: list[str], key: str):
     """The command's config composed with these overrides (Hydra's own where ``key`` is one of its keys), or None
     where that fails too: then Hydra's own line (or that option's) stands."""
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+        with initialize_config_dir(config_dir=str(CONF_DIR), **hydra_compat.version_base(), job_name="preflight"):
             return compose(config_name=a.config_name or config_name, overrides=_search_path(a) + overrides,
                            return_hydra_config=key.startswith("hydra."))
     except Exception:  # noqa: BLE001
@@ -430,7 +431,7 @@ def _added_refused(config_name: str, overrides: list[str], line: str) -> str | N
 
     key = key_of(line)
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="preflight"):
+        with initialize_config_dir(config_dir=str(CONF_DIR), **hydra_compat.version_base(), job_name="preflight"):
             added = [*overrides, f"++{line}"]
             configs = setup_configs(compose(config_name=config_name, overrides=added), added)
             for c in configs:
@@ -669,7 +670,7 @@ def _optuna_job(a: Args, parsed: list, base) -> list[str]:
 
 
 def _as_hydra_composes(name: str, overrides: list[str], cfg, mode):
-    """What __main__._run_config_known needs to hand Hydra this composition (RUN_CONFIG), frozen as composed, with
+    """What hydra_compat.run_config_known needs to hand Hydra this composition (RUN_CONFIG), frozen as composed, with
     the override Hydra adds to the command line for its mode (``hydra.mode=RUN`` / ``=MULTIRUN`` where the config
     leaves the mode unset, none where it sets that mode). None where Hydra composes something else (a config that
     sets the other mode: Hydra then overrides it)."""
@@ -682,6 +683,29 @@ def _as_hydra_composes(name: str, overrides: list[str], cfg, mode):
     adds = [] if cfg.hydra.mode == mode else [f"hydra.mode={mode.name}"]
     return (str(GlobalHydra.instance().hydra.config_loader.get_search_path()), name, list(overrides), adds,
             frozen(cfg), mode)
+
+
+def _mode_of_an_option(mode, launched, parsed, name: str, extra: list[str]) -> None:
+    """hydra-core 1.4 takes hydra.mode from the primary config or the command line only and refuses a config group
+    option that sets another mode than the one it launches (1.3 ran it in that mode): here in one line, before
+    anything is made."""
+    from .config import is_group_override
+
+    if hydra_compat.version_base() or mode is None or mode == launched:
+        return
+    options = [o.input_line for o in parsed if is_group_override(o.input_line)]
+    plain = [o.input_line for o in parsed if not is_group_override(o.input_line) and not o.is_sweep_override()]
+
+    def mode_with(chosen: list[str]):
+        return compose(config_name=name, overrides=extra + plain + chosen, return_hydra_config=True).hydra.mode
+
+    if not options or mode_with([]) == mode:
+        return
+    setting = [o for o in options if mode_with([o]) == mode] or options  # the option(s) that set it
+    want = "-m" if mode == RunMode.MULTIRUN else "no -m"
+    raise ConfigError(setting[0], "", "", message=(
+        f"{' '.join(setting)} sets hydra.mode={mode.name}, which hydra-core {hydra_compat.hydra_version()} takes only "
+        f"from the primary config or the command line: run it with {want} (or hydra.mode={mode.name})"))
 
 
 def preflight(args: list[str], config_name: str, validate="run", early_pool: bool = False,
@@ -721,7 +745,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             check(Path(a.config_dir).is_dir(), "--config-dir", a.config_dir, "an existing folder")
         extra = _search_path(a)
         name = a.config_name or config_name
-        with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name=job_name):
+        with initialize_config_dir(config_dir=str(config_dir), **hydra_compat.version_base(), job_name=job_name):
             parsed = _parser().parse_overrides(a.overrides)
             for o in parsed:  # Hydra refuses these in several lines (exit 1), after the results folder was made
                 if o.is_sweep_override() and o.get_key_element().lstrip("+~").startswith("search.space."):
@@ -778,6 +802,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         RUN_CONFIG = _as_hydra_composes(name, overrides, cfg, RunMode.RUN)
                     _check_output_dir(cfg, a.multirun)
                     mode = cfg.hydra.mode
+                    _mode_of_an_option(mode, RunMode.RUN, parsed, name, extra)
                     with open_dict(cfg):
                         del cfg["hydra"]
                 else:  # the jobs of a sweep share their config groups' composition (config.cached_compose)
@@ -785,6 +810,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                     if i == 0:  # the sweep's folder is the multirun config's, as Hydra's launchers make it
                         _check_output_dir(base, a.multirun)
                         mode = base.hydra.mode
+                        _mode_of_an_option(mode, RunMode.MULTIRUN, parsed, name, extra)
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
                     validator(cfg, extra + overrides)

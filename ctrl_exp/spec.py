@@ -304,10 +304,10 @@ def reference() -> str:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from . import CONF_DIR
+    from . import CONF_DIR, hydra_compat
 
     composed = {}
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONF_DIR), **hydra_compat.version_base()):
         for s in settings():
             if s.where not in composed:
                 cfg = compose("config", list(s.where))

@@ -4,12 +4,14 @@ process composes as Hydra does, hydra.mode as Hydra sets it, and a sweep without
 
 import os
 
+import hydra
 import pytest
 from hydra import initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.types import RunMode
 from omegaconf import OmegaConf
 
+from ctrl_exp import hydra_compat
 from ctrl_exp.config import CONF_DIR, sweep_configs
 
 from .helpers import TINY, cli
@@ -144,7 +146,7 @@ def counted(self, config_path):
     reads[config_path] += 1
     return pkg_read(self, config_path)
 Pkg.load_config = counted  # Hydra's own files (pkg://hydra.conf), as read before the patch
-app._configs_read_once()
+app.hydra_compat.configs_read_once()
 first, again = composed(), composed()
 ql = conf / "agent" / "ql.yaml"
 ql.write_text(ql.read_text() + "\nedited_in_place: 1\n")  # a larger file: read anew
@@ -156,9 +158,9 @@ print(json.dumps({"same": before == first == again, "edited": edited,
 
 
 def test_configs_read_once_compose_as_hydra_does(tmp_path):
-    """__main__._configs_read_once parses each YAML of conf/ and of Hydra's package once per process: compositions of
-    groups, values, additions, deletions and a preset are Hydra's own text, also the second time (each reader gets
-    its own copy, from which Hydra takes the defaults list out), and a file edited since is read anew."""
+    """hydra_compat.configs_read_once parses each YAML of conf/ and of Hydra's package once per process:
+    compositions of groups, values, additions, deletions and a preset are Hydra's own text, also the second time (each
+    reader gets its own copy, from which Hydra takes the defaults list out), and a file edited since is read anew."""
     import json
     import subprocess
     import sys
@@ -191,14 +193,17 @@ def nodes(node, path="", out=None):
 
 hydras = ConfigLoaderImpl.load_configuration
 runs, same = [], []
+import functools
+@functools.wraps(hydras)  # Hydra's signature, which the shortcut checks before it takes its place
 def counted(self, **kw):
     runs.append(kw["run_mode"].name)
     return hydras(self, **kw)
 ConfigLoaderImpl.load_configuration = counted
-install = app._run_config_known
+install = app.hydra_compat.run_config_known
 def known(k):
     install(k)
     reused = ConfigLoaderImpl.load_configuration
+    @functools.wraps(hydras)
     def compared(self, **kw):
         got = reused(self, **kw)
         want = hydras(self, **kw)  # Hydra's own composition of the same call, not counted
@@ -207,7 +212,7 @@ def known(k):
                     and now(got).keys() == now(want).keys() and all(now(got)[k] <= now(want)[k] for k in now(got)))
         return got
     ConfigLoaderImpl.load_configuration = compared
-app._run_config_known = known
+app.hydra_compat.run_config_known = known
 sys.argv = ["ctrl_exp", *sys.argv[1:]]
 try:
     app.cli()
@@ -224,9 +229,11 @@ finally:
     (["-m", "experiment=smoke"], None),
     (["-m", "experiment=smoke", "hydra.mode=MULTIRUN", "hydra/launcher=joblib"], None),
 ])
+@pytest.mark.skipif(hydra_compat.load_configuration() is None, reason=f"hydra-core {hydra.__version__}: Hydra "
+                    "composes the command line's config itself (the shortcut needs 1.3's load_configuration)")
 def test_the_command_lines_config_is_the_preflights_as_hydra_composes_it(tmp_path, args, runs):
     """A single run, or a multirun that sweeps nothing on its command line: Hydra's composition of the command line's
-    config is the preflight's (__main__._run_config_known), made with the same inputs: node by node (types,
+    config is the preflight's (hydra_compat.run_config_known), made with the same inputs: node by node (types,
     metadata, values) and as YAML the config Hydra's own composition of the same call gives, hydra.mode (which Hydra
     adds) and the job's name included, save that ``${now:}`` holds the time of the preflight's composition (a
     moment earlier); Hydra does not compose it again."""
@@ -270,7 +277,12 @@ def test_hydra_mode_of_a_swept_preset_is_hydras(tmp_path, experiment, multirun):
             f"results_dir={tmp_path}/store", f"hydra.run.dir={tmp_path}/run", f"hydra.sweep.dir={tmp_path}/sweep",
             f"experiment={experiment}"]
     out = cli(args, cwd=tmp_path)
-    if multirun is None:
+    if multirun and not hydra_compat.version_base():  # hydra-core 1.4 takes the mode from the command line only
+        assert out.returncode == 2 and out.stderr.strip() == (
+            f"error: experiment=mm sets hydra.mode=MULTIRUN, which hydra-core {hydra.__version__} takes only from "
+            "the primary config or the command line: run it with -m (or hydra.mode=MULTIRUN)"), out.stderr
+        assert not (tmp_path / "sweep").exists() and not (tmp_path / "store").exists()
+    elif multirun is None:
         assert out.returncode == 2 and out.stderr.strip() == (
             f"error: experiment={experiment} is a sweep (several values), which runs only as a multirun (-m); for a "
             "list write experiment=[a,b], for a string with a comma quote it: experiment='a,b'"), out.stderr

@@ -195,7 +195,7 @@ def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
 
     script = ("import sys, ctrl_exp.__main__ as app\n"
               "def stop(): raise KeyboardInterrupt\n"
-              "app._no_second_check = stop\n"
+              "app.hydra_compat.no_second_check = stop\n"
               "sys.argv = ['ctrl_exp', *sys.argv[1:]]\napp.cli()\n")
     proc = subprocess.Popen([sys.executable, "-c", script, "-m", "experiment=smoke", "sessions=2", "episodes=50000",
                              "steps=1000", "metrics.n_minus=60", "robustness.setups=5", "progress=false",

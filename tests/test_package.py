@@ -152,3 +152,25 @@ def test_the_guides_configuration_table_names_every_option_of_each_group():
         assert group in rows, group
         named = set(re.findall(r"`(\w+)`", rows[group]))
         assert options <= named, (group, sorted(options - named))
+
+
+def test_the_hydra_plugins_are_registered_by_entry_point_and_found_by_hydra():
+    """hydra-core 1.4 finds plugins by the hydra.plugins entry points (1.3 by the hydra_plugins namespace): each of
+    this package's plugin classes has one, installed, and Hydra's plugin registry lists it."""
+    import inspect
+
+    from hydra.core.plugins import Plugins
+    from hydra.plugins.launcher import Launcher
+    from hydra.plugins.sweeper import Sweeper
+
+    import hydra_plugins.ctrl_exp_launcher.cores_launcher as cores
+    import hydra_plugins.ctrl_exp_launcher.search_sweeper as search
+
+    ours = {f"{m.__name__}:{name}" for m in (cores, search) for name, c in inspect.getmembers(m, inspect.isclass)
+            if c.__module__ == m.__name__ and issubclass(c, (Launcher, Sweeper))}
+    points = {e.value: e for e in metadata.entry_points(group="hydra.plugins")
+              if e.value.startswith("hydra_plugins.ctrl_exp_launcher.")}
+    assert set(points) == ours and len(ours) == 2
+    found = Plugins.instance().discover(Launcher) + Plugins.instance().discover(Sweeper)
+    assert {f"{c.__module__}:{c.__name__}" for c in found} >= ours
+    assert all(points[v].load() in found for v in ours)

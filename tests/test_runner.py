@@ -90,6 +90,40 @@ def smoke_store(tmp_path_factory):
     return tmp / "store", res
 
 
+def test_without_the_hydra_compat_a_multirun_gives_the_same_store(smoke_store, tmp_path):
+    """CTRL_EXP_HYDRA_SHORTCUTS=0: Hydra's public path composes every config (as on a Hydra whose internals
+    differ), and the smoke multirun's store is the same bytes."""
+    import os
+    import subprocess
+    import sys
+
+    from ctrl_exp import hydra_compat
+
+    store, _ = smoke_store
+    res = subprocess.run([sys.executable, "-m", "ctrl_exp", "-m", "experiment=smoke", *TINY,
+                          f"results_dir={tmp_path}/store", f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=240,
+                         env=dict(os.environ, **{hydra_compat.SWITCH: "0"}))
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.count("computed") == 5 and store_digest(tmp_path / "store") == store_digest(store)
+
+
+def test_the_hydra_compat_switch_off_and_refuse_an_internal_of_another_signature(monkeypatch):
+    from ctrl_exp import hydra_compat
+
+    assert hydra_compat.apply_overrides() is not None  # hydra-core 1.3: the internal is there
+    hydra_compat._internal.cache_clear()
+    monkeypatch.setenv(hydra_compat.SWITCH, "0")
+    assert hydra_compat.apply_overrides() is None and hydra_compat.overrides_dirname() is None
+    assert hydra_compat.is_group(object(), "agent") is None
+    monkeypatch.delenv(hydra_compat.SWITCH)
+    hydra_compat._internal.cache_clear()
+    assert hydra_compat._internal("hydra._internal.config_loader_impl", "ConfigLoaderImpl.load_configuration",
+                                     ("self", "config_name")) is None  # a signature other than the one written for
+    assert hydra_compat._internal("hydra._internal", "no_such_thing") is None
+    hydra_compat._internal.cache_clear()
+
+
 def test_smoke_multirun_through_cores(smoke_store):
     store, res = smoke_store
     assert "ctrl-exp cores launcher: 5 jobs" in res.stdout  # the default launcher ran the jobs

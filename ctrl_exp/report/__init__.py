@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import CONF_DIR, stats, store
+from .. import CONF_DIR, hydra_compat, stats, store
 from .. import claims as cl
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
@@ -401,7 +401,7 @@ def main():
 
     conf = str(CONF_DIR)
 
-    @hydra.main(version_base="1.3", config_path=conf, config_name="report")
+    @hydra.main(**hydra_compat.version_base(), config_path=conf, config_name="report")
     def app(cfg) -> None:
         try:
             try:
