@@ -246,7 +246,7 @@ def _values(rows: pd.DataFrame, column: str) -> np.ndarray:
 def _num(x: float) -> str:
     if x is None or not math.isfinite(x):
         return "n/a"
-    if abs(x) >= 999.5 or (x == int(x) and abs(x) >= 100):
+    if abs(x) >= 999.5:  # whole (below it, three significant digits are the integer digits of 100 to 999)
         return f"{x:.0f}"
     return f"{x:.3g}"
 

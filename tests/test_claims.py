@@ -652,3 +652,115 @@ def test_the_tutor_share_trend_reads_a_tenth_of_the_episodes_and_at_least_one():
     first, last = claims._first_last(ep)
     np.testing.assert_array_equal(first, [0.9, 0.8])  # five episodes: one each end
     np.testing.assert_array_equal(last, [0.2, 0.3])
+
+
+def test_a_censored_j_avg_t_comparison_says_how_many_sessions_it_left_out():
+    v = verdict("gym.J_avg_t.pctql_0.01", inputs(centres={(*P("gym", 0.01), "J_avg_t"): 1200}, censor={QL_G: 2}))
+    assert "QL: 2/10 sessions censored (no E_t within E episodes), left out of the test" in v.note.split("; ")
+
+
+def test_a_comparison_left_undecided_by_censoring_still_says_the_sessions_its_power_needs():
+    f = frame(censor={P("distance", 0.1): 2})
+    v = verdict("distance.E_t.pctql_other", ClaimInputs(f))
+    x, y = (f[f.key == key_of(s)].E_t.to_numpy() for s in (P("distance", 0.1), QL_D))
+    need, _ = stats.welch_power_n(x, y, claims.POWER, stats.ALPHA)
+    assert v.verdict == NA and f"pCTQL ω=0.1 {need}" in v.note.split("power at the observed difference: ")[1]
+
+
+def test_censoring_that_favours_the_baseline_names_it():
+    v = verdict("distance.E_t.pctql_other", inputs(censor={QL_D: 2}))
+    assert v.verdict == NA and "leaving them out favours QL, so the test on the other sessions cannot decide" in v.note
+
+
+def test_a_comparison_whose_power_cannot_be_computed_says_why():
+    same = {(*P("gym", 0.01), "J_avg"): CENTRE["J_avg"][0]}  # the same sessions as QL's: no difference
+    f = frame(centres=same)
+    f.loc[f.key == key_of(P("gym", 0.01)), "J_avg"] = f.loc[f.key == key_of(QL_G), "J_avg"].to_numpy()
+    v = verdict("gym.J_avg.pctql_0.01", ClaimInputs(f))
+    assert v.verdict == FAILS
+    assert v.note.endswith("pCTQL ω=0.01 n/a (no observed difference: no number of sessions detects it)"), v.note
+
+
+def test_claim_inputs_read_set_ups_without_a_sessions_auto_record():
+    from types import SimpleNamespace
+
+    rows = pd.DataFrame({"key": ["a", "b"], "E_t": [1.0, 2.0]})
+    plain = [SimpleNamespace(**{k: v for k, v in vars(_sd(key, agent)).items() if k != "sequential"})
+             for key, agent in (("a", "ql"), ("b", "ctql"))]
+    assert ClaimInputs.from_setups(plain, rows).sequential == {}
+
+
+def test_the_claims_table_has_its_columns_in_order_and_p_as_floats():
+    out = check_all(inputs())
+    assert list(out.columns) == claims.COLUMNS and out.p.dtype == float
+
+
+def test_a_claim_over_two_comparisons_names_the_deciding_one_and_one_without_p_names_the_first():
+    def held(name, p):
+        return claims.Outcome(HOLDS, f"{name} text", p, 10, "", name=name)
+
+    v = claims._combine([held("a", 0.01), held("b", 0.03)])
+    assert (v.verdict, v.p, v.p_of, v.n) == (HOLDS, 0.03, "b", 10)
+    v = claims._combine([held("a", math.nan), held("b", math.nan)])  # no p (a rollout): the first decides
+    assert v.verdict == HOLDS and math.isnan(v.p) and v.p_of == "a"
+    assert claims._combine([held("a", 0.01)]).p_of == ""
+
+
+def test_means_within_a_billionth_of_each_other_tie_at_any_magnitude():
+    assert claims._close(2.0, 2.0) and claims._close(1000.0, 1000.0 * (1 + 1e-12))
+    assert not claims._close(1000.0, 1000.0 * (1 + 1e-8))
+    assert claims._rank({"a": 1000.0, "b": 1000.0 * (1 + 1e-12), "c": 2000.0}, "lower") == {"a": 1, "b": 1, "c": 3}
+
+
+def test_the_lowest_mean_text_lists_every_set_up_with_its_mean():
+    f = frame(centres={(*CTQL_D, "e_g"): 0.003})
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    means = {s: f[f.key == key_of(s)].e_g.mean() for s in PAPER if s[1] == "distance"}
+    ranked = sorted(means, key=means.get)
+    assert v.statistic == "mean e_g / x_max, lowest first: " + ", ".join(
+        f"{claims._short(a, o)} {claims._num(means[(a, r, o)])}" for a, r, o in ranked)
+
+
+def test_a_lowest_mean_claim_on_a_set_up_without_values_is_na_with_no_p_and_no_sessions():
+    f = frame()
+    f.loc[f.key == key_of(CTQL_D), "e_g"] = math.nan
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    assert v.verdict == NA and math.isnan(v.p) and v.n == 0
+
+
+def test_a_lowest_mean_rival_without_a_welch_p_says_why():
+    f = frame(centres={(*CTQL_D, "e_g"): 0.003})
+    runner_up = f.key == key_of(P("distance", 0.001))
+    f.loc[runner_up, "e_g"] = 0.0031  # one value for every session: no variance
+    f.loc[f.key == key_of(CTQL_D), "e_g"] = 0.003
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    assert "CTQL vs the runner-up, pCTQL ω=0.001: Welch p n/a (" in v.note
+
+
+def test_a_robustness_claim_without_the_evaluation_names_each_set_up_it_lacks():
+    f = frame()
+    f.loc[f.key.isin([key_of(QL_G), key_of(P("gym", 0.01))]), "rob_goal"] = math.nan
+    v = verdict("gym.rob_k_g", ClaimInputs(f))
+    assert v.verdict == NA and v.note == ("needs the robustness evaluation (robustness.setups > 0) of QL, "
+                                          "pCTQL ω=0.01")
+
+
+def test_a_paired_claim_that_holds_has_no_note_and_names_its_deciding_comparison():
+    v = verdict("gym.rob_e_g.pctql_larger", inputs(rob_shift={P("gym", o): 0.001 for o in OMEGAS}))
+    assert v.verdict == HOLDS and v.note == "" and v.p_of.startswith("pCTQL ω=")
+
+
+def test_the_tutor_rollout_takes_the_torques_and_the_start_it_is_given():
+    plant = Pendulum()
+    r = claims.tutor_rollout(plant, (5.83, 1.83), actions=[-1.0, 1.0], x0=(1.0, 2.0), steps=3)
+    assert set(r.torques) <= {-1.0, 1.0} and r.norms[0] == math.hypot(1.0, 2.0)
+
+
+def test_robustness_pairs_are_the_shared_rows_whichever_set_up_comes_first():
+    def control(rows, shift):
+        return pd.DataFrame([{"session": 0, "setup": str(i), "k_g": float(i) + shift, "e_g_over_xmax": 0.0,
+                              "goal": True} for i in rows])
+
+    x, y = claims.robustness_pairs(control([1, 2, 10], 0.25), control(range(12), 0.5))
+    np.testing.assert_array_equal(x, [1.25, 2.25, 10.25])
+    np.testing.assert_array_equal(y, [1.5, 2.5, 10.5])
