@@ -764,3 +764,58 @@ def test_robustness_pairs_are_the_shared_rows_whichever_set_up_comes_first():
     x, y = claims.robustness_pairs(control([1, 2, 10], 0.25), control(range(12), 0.5))
     np.testing.assert_array_equal(x, [1.25, 2.25, 10.25])
     np.testing.assert_array_equal(y, [1.5, 2.5, 10.5])
+
+
+def test_one_plant_whatever_the_order_of_its_stored_keys():
+    rows = pd.DataFrame({"key": ["a", "b"], "E_t": [1.0, 2.0]})
+    plant = _sd("a", "ql").meta["identity"]["plant"]
+    reordered = dict(reversed(list(plant.items())))
+    one = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", plant=reordered)], rows)
+    assert one.problems == {} and one.plant == Pendulum()
+
+
+def test_a_claim_missing_one_set_up_and_holding_two_of_another_says_both():
+    f = frame(drop=[CTQL_D])
+    twice = pd.concat([f, f[f.key == key_of(QL_D)].assign(key="ql-distance-other")], ignore_index=True)
+    v = verdict("distance.E_t.ctql", ClaimInputs(twice))
+    assert v.verdict == NA and v.note == ("needs CTQL (distance); several set-ups of QL (distance) "
+                                          "(ql-distance-0123456789ab, ql-distance-other): pass one comparable group "
+                                          "at a time")
+
+
+def test_combined_power_notes_list_each_comparison_and_an_na_decider_shows_no_p():
+    def outcome(verdict_, p, name, power=""):
+        return claims.Outcome(verdict_, f"{name} text", p, 10, "", power=power, name=name)
+
+    v = claims._combine([outcome(FAILS, 0.4, "a", "a 30"), outcome(FAILS, 0.6, "b", "b 90")])
+    assert v.note == "sessions per group a Welch test needs for 80% power at the observed difference: a 30, b 90"
+    v = claims._combine([outcome(NA, 0.3, "a")])
+    assert v.verdict == NA and math.isnan(v.p) and v.p_of == ""
+
+
+def test_equal_means_tie_also_at_zero():
+    assert claims._close(0.0, 0.0) and not claims._close(0.0, 1e-300)
+
+
+def test_a_lowest_mean_claim_notes_its_rival_its_ties_and_the_sessions_without_a_value():
+    f = frame(centres={(*CTQL_D, "e_g"): 0.003, (*P("distance", 0.01), "e_g"): 0.003})
+    f.loc[f.key == key_of(P("distance", 0.01)), "e_g"] = f.loc[f.key == key_of(CTQL_D), "e_g"].to_numpy()
+    f.loc[f.key == key_of(P("distance", 0.05)), "e_g"] = f.loc[f.key == key_of(CTQL_D), "e_g"].to_numpy()
+    f.loc[(f.key == key_of(QL_D)) & (f.session < 2), "e_g"] = math.nan
+    v = verdict("distance.e_g.lowest", ClaimInputs(f))
+    ctql = f[f.key == key_of(CTQL_D)].e_g.to_numpy()
+    p, _ = stats.welch(ctql, ctql)
+    assert v.verdict == HOLDS and v.note.split("; ") == [
+        f"CTQL vs the runner-up, pCTQL ω=0.01: Welch p {stats.p_text(p)}", "tied with pCTQL ω=0.01, pCTQL ω=0.05",
+        f"QL: 2/{S} sessions without a value (the greedy policy does not reach the goal)"]
+
+
+def test_a_centred_robustness_claim_that_holds_names_its_deciding_comparison():
+    v = verdict("distance.rob_e_g.centred", inputs())
+    assert v.verdict == HOLDS and v.note == "" and v.p_of in {"QL", "CTQL", *(f"pCTQL ω={o:g}" for o in OMEGAS)}
+
+
+def test_censored_sessions_bias_only_e_t_comparisons():
+    """QL's censored sessions lack E_t, not J_avg: a J_avg comparison stands whatever the censoring."""
+    v = verdict("distance.J_avg.ctql", inputs(centres={(*CTQL_D, "J_avg"): 1100}, censor={QL_D: 3}))
+    assert v.verdict == HOLDS and "censored" not in v.note
