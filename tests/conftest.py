@@ -12,6 +12,8 @@ import pytest
 
 import ctrl_exp  # noqa: F401 - before any test module imports numpy: the loops ctrl-exp's processes use
 
+from . import zygote  # noqa: F401 - its BASE_ENV: the environment before any test module's imports (jax sets some)
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _own_cache_dir(tmp_path_factory):
@@ -24,6 +26,37 @@ def _own_cache_dir(tmp_path_factory):
         os.environ.pop("CTRL_EXP_CACHE_DIR", None)
     else:
         os.environ["CTRL_EXP_CACHE_DIR"] = before
+
+
+@pytest.fixture(autouse=True)
+def _environment_restored():
+    """What a test, or the code it runs in this process, sets in os.environ (jax's variables at its import, the
+    pool's PYTHONWARNINGS) does not reach the commands of the tests after it."""
+    before = dict(os.environ)
+    yield
+    if dict(os.environ) != before:
+        os.environ.clear()
+        os.environ.update(before)
+
+
+# Modules that mostly wait (on Slurm, on signals, on child processes) or take long, first: pytest-xdist's loadscope
+# hands out whole modules in collection order (``--no-loadscope-reorder`` in pyproject's addopts: by default it
+# orders them by their number of tests), and one of these last keeps one worker busy after the other is done.
+FIRST = ("test_slurm.py", "test_launcher.py", "test_runner.py", "test_dvc.py", "test_store.py", "test_trust.py")
+
+
+def pytest_collection_finish(session):
+    """What the test modules' imports set in this process's environment (gymnasium's and jax's variables): the
+    suite's commands start without it, as from a user's shell (helpers.cli)."""
+    zygote.IMPORTED.update({k: v for k, v in os.environ.items() if zygote.BASE_ENV.get(k) != v})
+
+
+def pytest_collection_modifyitems(items):
+    def rank(item):
+        name = item.path.name
+        return FIRST.index(name) if name in FIRST else len(FIRST)
+
+    items.sort(key=rank)  # stable: a module's tests keep their order
 
 
 def pytest_report_header(config):

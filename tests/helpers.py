@@ -1,15 +1,22 @@
 import hashlib
-import os
 import subprocess
 import sys
 from pathlib import Path
+
+from . import zygote
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["sessions=2", "episodes=30", "steps=50", "metrics.n_minus=30", "robustness.setups=5", "progress=false"]
 
 
 def cli(args, cwd, module="ctrl_exp", timeout=240, **kw):
-    env = dict(os.environ, HYDRA_FULL_ERROR="0")
+    """``python -m <module> <args>`` in cwd: its exit status and what it printed. A process of its own, forked from
+    one that has imported the command line already (tests/zygote.py) unless it must start fresh."""
+    env = zygote.command_env(HYDRA_FULL_ERROR="0")
+    if not kw:
+        done = zygote.run(args, cwd, env, module, timeout)
+        if done is not None:
+            return done
     return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=env, **kw)
 
