@@ -59,14 +59,6 @@ class Reward:
         for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
             number(f"reward.{name}", getattr(self, name))
 
-    def identity(self, gym_weights: tuple = ("velocity_weight", "torque_weight")) -> dict:
-        """What changes the numbers; gym_weights: the weights the plant's gym reward reads
-        (``Plant.gym_reward_weights``: the cart-pole's reads none)."""
-        if self.name == "distance":
-            return {"name": self.name, "velocity_weight": self.velocity_weight, "prize": self.prize,
-                    "prize_radius": self.prize_radius}
-        return {"name": self.name, **{w: getattr(self, w) for w in gym_weights}}
-
 
 @dataclass(frozen=True, eq=False)
 class Setup:

@@ -228,7 +228,7 @@ def unread(c: dict, key: str) -> str | None:
         plant = PLANTS.get((c.get("env") or {}).get("name", "pendulum"))
         if reward.get("name") not in REWARDS or plant is None:
             return None  # build_setup refuses the config itself
-        reads = set(Reward(name=reward["name"]).identity(plant.gym_reward_weights)) - {"name"}  # what the store keys
+        reads = spec.reward_reads(reward["name"], plant.gym_reward_weights)  # what the store keys
         if part[1] not in reads:
             return f"a key the {reward.get('name')} reward reads here: {sorted({'name', *reads})}"
     learner = (c.get("learner") or {}).get("name")

@@ -78,12 +78,6 @@ class DQN:
         the replay buffer (two observations, action, reward and the terminal flag per transition)."""
         return 4.0 * 4 * self.parameters(plant, n_actions) + self.buffer * (2 * 4.0 * n_features(plant) + 9)
 
-    def identity(self) -> dict:
-        return {"hidden": list(self.hidden), "learning_rate": self.learning_rate, "buffer": self.buffer,
-                "batch": self.batch, "train_every": self.train_every, "learning_starts": self.learning_starts,
-                "target_period": self.target_period, "eps_start": self.eps_start, "eps_decay": self.eps_decay,
-                "max_grad_norm": self.max_grad_norm, "huber_delta": self.huber_delta}
-
 
 # the learner's keys besides name (conf/learner/dqn.yaml; spec.py declares them)
 KEYS = tuple(DQN.__dataclass_fields__)

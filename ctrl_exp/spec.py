@@ -13,6 +13,11 @@ Identity decisions:
 - ``key``: in the set-up's store identity as itself, where the set-up reads it;
 - ``via <entry>``: in the identity through what it determines (the tutor's poles through the gain K they give);
 - ``run``: how a command runs (folders, workers, checks): never in the identity, never changes a number.
+
+The store identity (identity.py) is built from these declarations: each setting that enters it says where (``at``,
+a dotted path), its value there from the engine's Setup (``value``; by default the Setup's attribute of its name),
+which set-ups read it (``reads``, the machine form of ``read_by``) and, for the settings added after the paper's
+keys were fixed, the value at which it is left out (``omitted``), so that those keys stay what they were.
 """
 
 from __future__ import annotations
@@ -20,11 +25,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from .codes import AGENTS, LEARNERS, REWARDS
 
 KEY, RUN = "key", "run"
+ALWAYS = object()  # ``omitted``'s default: never left out
 
 
 @dataclass(frozen=True)
@@ -43,6 +50,10 @@ class Setting:
     read_by: str = ""  # which set-ups read it ("" = every one)
     where: tuple = ()  # the group choices of a set-up that reads it (its default is theirs)
     required: bool = False  # every config has it (deleting it with ~key is refused)
+    at: str | None = None  # where it sits in the store identity (a dotted path); None: not there as itself
+    value: Callable | None = None  # (setup, seed, robustness) -> its value there; None: the Setup's attribute ``at``
+    reads: Callable | None = None  # setup -> whether that set-up reads it; None: every one
+    omitted: object = ALWAYS  # left out of the identity at this value (added after the paper's keys were fixed)
 
     @property
     def allowed(self) -> str:
@@ -85,6 +96,41 @@ def _s(key, type_, doc, **kw) -> Setting:
     return Setting(key, type_, doc, **kw)
 
 
+# which set-ups read a setting (``reads``)
+def _tutored(s) -> bool:
+    return s.agent != "ql"
+
+
+def _shaped(s) -> bool:
+    return s.agent != "ql" and s.tutor != "linear"
+
+
+def _energy(s) -> bool:
+    return s.agent != "ql" and s.tutor == "energy"
+
+
+def _tabular(s) -> bool:
+    return s.learner != "dqn"
+
+
+def _dqn(s) -> bool:
+    return s.learner == "dqn"
+
+
+def reward_reads(reward: str, gym_weights: tuple) -> set[str]:
+    """The reward settings a reward reads: the distance reward all but the torque's weight; the gym reward the
+    weights of its plant's cost (Plant.gym_reward_weights: the cart-pole's has none)."""
+    if reward == "distance":
+        return {"velocity_weight", "prize", "prize_radius"}
+    return set(gym_weights)
+
+
+def _reward(name: str) -> dict:
+    """Where a reward setting sits in the identity, and which set-ups read it."""
+    return {"at": f"reward.{name}", "value": lambda s, *_: getattr(s.reward, name),
+            "reads": lambda s: name in reward_reads(s.reward.name, s.plant.gym_reward_weights)}
+
+
 def declared(default, doc: str, unit: str = "", choices: tuple = ()):
     """A plant's field, declared where it lives: its default, one line of doc, its unit and choices (its range is
     the plant module's RANGES, which its checks read)."""
@@ -106,7 +152,8 @@ def _plant_settings() -> list[Setting]:
             kind = "str" if meta["choices"] else "float"
             kw = {"choices": meta["choices"]} if meta["choices"] else {"lo": lo, "hi": hi}
             out.append(Setting(f"env.{f.name}", kind, meta["doc"], unit=meta["unit"], read_by=f"the {name}",
-                               where=(f"env={name}",), **kw))
+                               where=(f"env={name}",), at="plant", value=lambda s, *_: s.plant.identity(),
+                               reads=lambda s, cls=cls: type(s.plant) is cls, **kw))
     return out
 
 
@@ -116,35 +163,40 @@ def settings() -> tuple[Setting, ...]:
     pctql, ctql, tutored = "pCTQL", "CTQL", "CTQL and pCTQL"
     return (
         _s("agent.name", "str", "the tutoring scheme: never the tutor (ql), where max_u Q(x, u) <= the threshold "
-           "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True),
+           "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True, at="agent"),
         _s("agent.eps_rl", "float", "the RL policy's exploration: a random action with this probability", lo=0,
-           hi=1, hi_open=True, required=True),
+           hi=1, hi_open=True, required=True, at="eps_rl"),
         _s("agent.state_threshold", "float", "CTQL's state rule: the RL policy where max_u Q(x, u) > this (the "
-           "paper: 0)", read_by=ctql, where=("agent=ctql",)),
+           "paper: 0)", read_by=ctql, where=("agent=ctql",), at="state_threshold",
+           reads=lambda s: s.agent == "ctql", omitted=0.0),
         _s("omega", "float", "pCTQL's probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]", lo=0,
-           hi=1, read_by=pctql, required=True),
+           hi=1, read_by=pctql, required=True, at="omega", reads=lambda s: s.agent == "pctql"),
         _s("learner.name", "str", "the update: q (max_u Q), sarsa (the action taken), expected_sarsa (E under the "
-           "epsilon-greedy policy): tabular; dqn (a Q-network, docs/dqn.md)", choices=tuple(LEARNERS), required=True),
+           "epsilon-greedy policy): tabular; dqn (a Q-network, docs/dqn.md)", choices=tuple(LEARNERS), required=True,
+           at="learner", omitted="q"),
         *_dqn_settings(),
-        _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True),
+        _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True, at="gamma"),
         _s("learning.alpha_scale", "float", "the learning rate alpha_e = (1 + e / alpha_scale)^(-1/2)", lo=0,
-           lo_open=True, required=True, read_by="the tabular learners"),
+           lo_open=True, required=True, read_by="the tabular learners", at="alpha_scale", reads=_tabular),
         _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)",
-           read_by="the tabular learners"),
+           read_by="the tabular learners", at="q_init", reads=_tabular, omitted=0.0),
         _s("reward.name", "str", "distance (r^a: the decrease of theta^2 + w theta_dot^2, a prize near the top) or "
-           "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True),
+           "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True,
+           at="reward.name", value=lambda s, *_: s.reward.name),
         _s("reward.velocity_weight", "float", "w: the velocity's weight in the distance or cost",
-           read_by="both rewards of the pendulum, the distance reward of the cart-pole"),
+           read_by="both rewards of the pendulum, the distance reward of the cart-pole", **_reward("velocity_weight")),
         _s("reward.torque_weight", "float", "the torque's weight in Gym's cost", read_by="the pendulum's gym reward",
-           where=("reward=gym",)),
+           where=("reward=gym",), **_reward("torque_weight")),
         _s("reward.prize", "float", "the distance reward's prize within prize_radius of the top",
-           read_by="the distance reward"),
-        _s("reward.prize_radius", "float", "||x|| below which the prize is paid", read_by="the distance reward"),
+           read_by="the distance reward", **_reward("prize")),
+        _s("reward.prize_radius", "float", "||x|| below which the prize is paid", read_by="the distance reward",
+           **_reward("prize_radius")),
         _s("tutor.method", "str", "how the tutor acts: -K x with K given (gain), placed (poles) or LQR (lqr); energy "
            "pumping far from the top (energy); -K x near the top only (near_top)",
            choices=("gain", "poles", "lqr", "energy", "near_top"), identity="via tutor.k and tutor.kind",
-           read_by=tutored),
-        _s("tutor.k", "list", "the gain K of v(x) = -K x, one entry per state variable", read_by=tutored + " (gain)"),
+           read_by=tutored, at="tutor.kind", value=lambda s, *_: s.tutor, reads=_shaped),
+        _s("tutor.k", "list", "the gain K of v(x) = -K x, one entry per state variable", read_by=tutored + " (gain)",
+           at="tutor.k", value=lambda s, *_: list(s.k), reads=_tutored),
         _s("tutor.poles", "list", "closed-loop poles of the linearised plant (pole placement)",
            identity="via tutor.k", read_by=tutored + " (poles)", where=("tutor=poles",)),
         _s("tutor.q", "matrix", "LQR state weight Q (positive semi-definite)", identity="via tutor.k",
@@ -152,35 +204,42 @@ def settings() -> tuple[Setting, ...]:
         _s("tutor.r", "float", "LQR input weight r", lo=0, lo_open=True, identity="via tutor.k",
            read_by=tutored + " (lqr)", where=("tutor=lqr",)),
         _s("tutor.eps_c", "float", "the tutor's exploration: a random action with this probability", lo=0, hi=1,
-           hi_open=True, read_by=tutored, required=True),
+           hi_open=True, read_by=tutored, required=True, at="tutor.eps_c", value=lambda s, *_: s.eps_c,
+           reads=_tutored),
         _s("tutor.inner", "str", "how the energy and near_top tutors' K near the top is obtained",
            choices=("gain", "poles", "lqr"), identity="via tutor.k", read_by="the energy and near_top tutors",
            where=("tutor=energy",)),
         _s("tutor.switch_angle", "float", "|theta| within which -K x acts", unit="rad", lo=0, hi=math.pi,
-           lo_open=True, read_by="the energy and near_top tutors", where=("tutor=energy",)),
+           lo_open=True, read_by="the energy and near_top tutors", where=("tutor=energy",),
+           at="tutor.switch_angle", value=lambda s, *_: s.switch_angle, reads=_shaped),
         _s("tutor.pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
-           lo=0, lo_open=True, nullable=True, read_by="the energy tutor", where=("tutor=energy",)),
+           lo=0, lo_open=True, nullable=True, read_by="the energy tutor", where=("tutor=energy",),
+           at="tutor.pump_gain", value=lambda s, *_: s.pump_gain, reads=_energy),
         _s("tutor.model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
-           nullable=True, read_by="the energy tutor", where=("tutor=energy",)),
+           nullable=True, read_by="the energy tutor", where=("tutor=energy",), at="tutor.model",
+           value=lambda s, *_: list(s.believed), reads=_energy),
         _s("tutor.action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
-           "its nearest index credited", choices=("nearest", "continuous"), read_by=tutored),
+           "its nearest index credited", choices=("nearest", "continuous"), read_by=tutored, at="tutor.action",
+           value=lambda s, *_: s.tutor_action, reads=_tutored, omitted="nearest"),
         _s("metrics.eta_fraction", "float", "the goal set ||x|| <= eta, eta = eta_fraction x_max", lo=0,
-           lo_open=True, required=True),
+           lo_open=True, required=True, at="eta_fraction"),
         _s("metrics.n_minus", "int", "the goal is reached when the state stays within eta from some k <= n_minus on",
-           lo=0, hi=None, required=True),
+           lo=0, hi=None, required=True, at="n_minus"),
         _s("robustness.setups", "int", "Latin-hypercube starts and constants for the control evaluation (0: none)",
-           lo=0, required=True),
-        _s("robustness.seed", "int", "the design's seed", lo=0, hi=2**32 - 1, required=True),
+           lo=0, required=True, at="robustness.setups", value=lambda s, seed, r: r["setups"]),
+        _s("robustness.seed", "int", "the design's seed", lo=0, hi=2**32 - 1, required=True, at="robustness.seed",
+           value=lambda s, seed, r: r["seed"]),
         _s("robustness.perturbation", "float", "m and l (the cart-pole's masspole and length) within +- this "
-           "fraction of nominal", lo=0, hi=1, hi_open=True, required=True),
+           "fraction of nominal", lo=0, hi=1, hi_open=True, required=True, at="robustness.perturbation",
+           value=lambda s, seed, r: float(r["perturbation"])),
         _s("discretization.<state>", "list", "the grid of a state variable (null: the plant's default); increasing",
-           nullable=True, identity="via grid"),
+           nullable=True, identity="via grid", at="grid", value=lambda s, *_: s.grid.named(), reads=_tabular),
         _s("discretization.actions", "list", "the actions (null: the plant's default), within the plant's bound",
-           nullable=True, identity="via grid"),
-        _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True),
-        _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True),
+           nullable=True, identity="via grid", at="grid.actions", value=lambda s, *_: s.grid.named()["actions"]),
+        _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True, at="episodes"),
+        _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True, at="steps"),
         _s("seed", "int", "base seed: session s draws from SeedSequence([seed, s]) in every set-up", lo=0,
-           hi=2**63 - 1, required=True),
+           hi=2**63 - 1, required=True, at="seed", value=lambda s, seed, r: seed),
         _s("sessions", "int", "S: sessions per set-up, stored one by one (sessions=20 after 10 computes 10-19); auto: "
            "batches until every comparison is decided (the sequential section)", lo=1, hi=10_000, identity=RUN,
            required=True),
@@ -231,24 +290,30 @@ def settings() -> tuple[Setting, ...]:
 
 def _dqn_settings() -> list[Setting]:
     """learner=dqn's hyper-parameters (dqn.DQN checks them)."""
-    dqn = {"read_by": "DQN", "where": ("learner=dqn",)}
+    def dqn(name: str) -> dict:
+        return {"read_by": "DQN", "where": ("learner=dqn",), "at": f"dqn.{name}", "reads": _dqn,
+                "value": lambda s, *_: getattr(s.dqn, name)}
+
     return [
-        _s("learner.hidden", "list", "the Q-network's hidden layer sizes (ReLU), 1 to 8 layers of 1 to 4096", **dqn),
-        _s("learner.learning_rate", "float", "Adam's step size", lo=0, hi=1, lo_open=True, **dqn),
+        _s("learner.hidden", "list", "the Q-network's hidden layer sizes (ReLU), 1 to 8 layers of 1 to 4096",
+           **dqn("hidden")),
+        _s("learner.learning_rate", "float", "Adam's step size", lo=0, hi=1, lo_open=True, **dqn("learning_rate")),
         _s("learner.buffer", "int", "the replay buffer's capacity in transitions (at least learner.batch)", lo=1,
-           hi=10_000_000, **dqn),
-        _s("learner.batch", "int", "transitions per update, drawn uniformly from the buffer", lo=1, hi=65536, **dqn),
-        _s("learner.train_every", "int", "an update every this many steps", lo=1, **dqn),
-        _s("learner.learning_starts", "int", "no update before this many steps of a session", lo=0, **dqn),
+           hi=10_000_000, **dqn("buffer")),
+        _s("learner.batch", "int", "transitions per update, drawn uniformly from the buffer", lo=1, hi=65536,
+           **dqn("batch")),
+        _s("learner.train_every", "int", "an update every this many steps", lo=1, **dqn("train_every")),
+        _s("learner.learning_starts", "int", "no update before this many steps of a session", lo=0,
+           **dqn("learning_starts")),
         _s("learner.target_period", "int", "steps between copies of the network into the target network", lo=1,
-           **dqn),
+           **dqn("target_period")),
         _s("learner.eps_start", "float", "the RL policy's exploration at the first step; it decays linearly to "
-           "agent.eps_rl", lo=0, hi=1, **dqn),
+           "agent.eps_rl", lo=0, hi=1, **dqn("eps_start")),
         _s("learner.eps_decay", "float", "the fraction of a session's steps over which the exploration decays", lo=0,
-           hi=1, lo_open=True, **dqn),
+           hi=1, lo_open=True, **dqn("eps_decay")),
         _s("learner.max_grad_norm", "float", "the gradient's global norm is clipped to this", lo=0, lo_open=True,
-           **dqn),
-        _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn),
+           **dqn("max_grad_norm")),
+        _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn("huber_delta")),
     ]
 
 

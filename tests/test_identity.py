@@ -2,6 +2,7 @@
 store identity, written out as the decisions of spec.py read (tests/test_spec.py holds the same decisions through
 composed configs, tests/test_pinned_keys.py the paper's keys)."""
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -78,7 +79,9 @@ def test_a_learner_other_than_q_is_named_and_dqn_trades_the_state_grid_and_step_
     d = of(learner="dqn", dqn=DQN(hidden=(32,)))
     assert d["learner"] == "dqn" and "alpha_scale" not in d
     assert d["grid"] == {"actions": Grid.paper().named()["actions"]}
-    assert d["dqn"] == DQN(hidden=(32,)).identity() and d["dqn"]["hidden"] == [32]
+    fields = dataclasses.asdict(DQN(hidden=(32,)))  # every hyper-parameter of the network, as itself
+    assert d["dqn"] == {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}
+    assert d["dqn"]["hidden"] == [32]
 
 
 def test_the_gym_reward_holds_the_weights_its_plant_reads():

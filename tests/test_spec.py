@@ -70,6 +70,20 @@ def test_every_setting_has_an_identity_decision():
         assert s.doc and s.type, s.key
 
 
+def test_the_identity_is_built_from_the_declarations_alone():
+    """A setting that changes the numbers says where it sits in the store identity, and a run setting has no place
+    there; every entry of a set-up's identity comes from one declaration (the store version aside)."""
+    for s in SETTINGS:
+        assert (s.at is not None) == (s.identity != spec.RUN) or s.identity.startswith("via "), s.key
+        assert s.at is None or s.identity != spec.RUN, s.key
+    places = {s.at for s in SETTINGS if s.at}
+    for overrides in ([], ["agent=ctql", "agent.state_threshold=0.5", "tutor.action=continuous"],
+                      ["tutor=energy"], ["learner=dqn"], ["env=cartpole", "tutor=cartpole_lqr", "reward=gym"]):
+        ident = _identity(_config(*overrides))
+        for leaf in _leaves(ident) - {"store_version"}:
+            assert any(leaf == p or leaf.startswith(p + ".") for p in places), (overrides, leaf)
+
+
 # another valid value of each setting that a test can set alone (the others by their kind)
 OTHER = {"tutor.k": "[6.0,2.0]", "tutor.poles": "[0.97,0.7]", "tutor.q": "[[2.0,0.0],[0.0,1.0]]",
          "tutor.model": "{l: 1.2}", "tutor.method": "energy", "tutor.inner": ("poles", "+tutor.poles=[0.975,0.75]"),
