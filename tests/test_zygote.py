@@ -54,7 +54,7 @@ def test_a_command_over_its_timeout_is_killed_and_the_server_serves_the_next(tmp
     start = time.monotonic()
     with pytest.raises(subprocess.TimeoutExpired):
         cli(["agent=ql", "sessions=1", "episodes=200000", "steps=400", "robustness.setups=0", "progress=false",
-             f"results_dir={tmp_path}/s"], tmp_path, timeout=3)
+             f"results_dir={tmp_path}/s"], tmp_path, timeout=1.5)
     assert time.monotonic() - start < 30
     assert not (tmp_path / "s").exists() or not [p for p in (tmp_path / "s").iterdir() if not p.name.startswith(".")]
     res = cli(["agent=qlx"], tmp_path)
