@@ -145,6 +145,14 @@ def _signless_zeros(node):
     return 0.0 if isinstance(node, float) and node == 0.0 else node
 
 
+_MISSING = object()
+
+
+def _given(**values) -> dict:
+    """The values a config has (not _MISSING)."""
+    return {k: v for k, v in values.items() if v is not _MISSING}
+
+
 def build_setup(c: dict) -> Setup:
     """A Setup from a plain config dict (the resolved Hydra config of one set-up)."""
     c = _signless_zeros(c)
@@ -171,16 +179,17 @@ def build_setup(c: dict) -> Setup:
         check(isinstance(model, dict) and set(model) <= {"m", "l", "g"}, "tutor.model", model,
               "a mapping with keys among ['g', 'l', 'm'] (null: the plant's value)")
         believed = tuple(getattr(plant, n) if model.get(n) is None else model[n] for n in ("m", "l", "g"))
-        extra = {"tutor": method, "switch_angle": tutor.get("switch_angle", 0.5),
-                 "pump_gain": tutor.get("pump_gain"), "model": believed}
+        extra = {"tutor": method, "model": believed, **_given(switch_angle=tutor.get("switch_angle", _MISSING),
+                                                              pump_gain=tutor.get("pump_gain", _MISSING))}
     learner = c["learner"]
     if learner["name"] == "dqn":
         check_installed()
         extra["dqn"] = DQN(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in learner.items() if k != "name"})
-    return Setup(learner=learner["name"], **extra, tutor_action=tutor.get("action", "nearest"),
-        state_threshold=agent.get("state_threshold", 0.0), q_init=c["learning"].get("q_init", 0.0),
-        agent=agent["name"], omega=number("omega", c["omega"]), reward=rw, plant=plant,
-        grid=_grid(plant, c.get("discretization")), k=tuple(float(v) for v in k), eps_c=tutor["eps_c"],
+    # a key the config lacks (deleted with ~key; the settings added after the paper) keeps agents.Setup's default
+    extra.update(_given(tutor_action=tutor.get("action", _MISSING), q_init=c["learning"].get("q_init", _MISSING),
+                        state_threshold=agent.get("state_threshold", _MISSING)))
+    return Setup(learner=learner["name"], **extra, agent=agent["name"], omega=number("omega", c["omega"]), reward=rw,
+        plant=plant, grid=_grid(plant, c.get("discretization")), k=tuple(float(v) for v in k), eps_c=tutor["eps_c"],
         eps_rl=agent["eps_rl"], gamma=c["learning"]["gamma"], alpha_scale=c["learning"]["alpha_scale"],
         episodes=c["episodes"], steps=c["steps"], eta_fraction=c["metrics"]["eta_fraction"],
         n_minus=c["metrics"]["n_minus"])
