@@ -145,7 +145,7 @@ def _plant_settings() -> list[Setting]:
 
     out = []
     for name, cls in PLANTS.items():
-        ranges = getattr(importlib.import_module(cls.__module__), "RANGES", {})
+        ranges = importlib.import_module(cls.__module__).RANGES  # every plant module has one
         for f in dataclasses.fields(cls):
             meta = f.metadata
             lo, hi = ranges.get(f.name, (None, None))

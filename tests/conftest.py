@@ -29,6 +29,18 @@ def _own_cache_dir(tmp_path_factory):
 
 
 @pytest.fixture(autouse=True)
+def _mutants_reach_cached_functions():
+    """Under mutmut (benchmarks/mutation.py) the declarations spec.settings() caches are built again for each test:
+    mutmut maps each function to the tests that call it (a cached call would map the functions it calls to the first
+    test alone), and runs a mutant's tests in a process forked from one that has run them, where the cache holds the
+    original's declarations."""
+    if os.environ.get("MUTANT_UNDER_TEST"):
+        from ctrl_exp import spec
+
+        spec.settings.cache_clear()
+
+
+@pytest.fixture(autouse=True)
 def _environment_restored():
     """What a test, or the code it runs in this process, sets in os.environ (jax's variables at its import, the
     pool's PYTHONWARNINGS) does not reach the commands of the tests after it."""

@@ -49,6 +49,8 @@ def test_ql_has_no_tutor_and_no_omega_ctql_a_tutor_and_no_omega():
     assert "tutor" not in ql and "omega" not in ql and ql["agent"] == "ql"
     assert ctql["tutor"] == {"k": [5.83, 1.83], "eps_c": 0.03} and "omega" not in ctql
     assert of(agent="ql", omega=0.5, k=(1.0, 2.0), eps_c=0.2) == ql  # what QL never reads
+    assert of(agent="ql", tutor="energy", switch_angle=0.3, pump_gain=2.0, tutor_action="continuous") == ql
+    assert of(agent="ql", tutor="near_top") == ql
     assert of(agent="ctql", omega=0.5) == ctql
     assert of(omega=0.05)["omega"] == 0.05
 
