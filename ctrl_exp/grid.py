@@ -32,12 +32,9 @@ def nearest_index(values: np.ndarray, x: float) -> int:
 def nearest_indices(values: np.ndarray, x: np.ndarray) -> np.ndarray:
     """nearest_index for every element of x, vectorised (equal results, tested)."""
     i = np.searchsorted(values, x)
-    lower = np.clip(i - 1, 0, len(values) - 1)
+    lower = np.clip(i - 1, 0, len(values) - 1)  # below the first value both are 0, beyond the last both the last
     upper = np.clip(i, 0, len(values) - 1)
-    pick_lower = (x - values[lower]) <= (values[upper] - x)
-    out = np.where(pick_lower, lower, upper)
-    out = np.where(i == 0, 0, out)
-    return np.where(i == len(values), len(values) - 1, out)
+    return np.where((x - values[lower]) <= (values[upper] - x), lower, upper)
 
 
 def _check_increasing(name: str, values: np.ndarray) -> None:

@@ -1,7 +1,9 @@
 """The grid's own checks and its lookup table, directly: every refusal names the parameter and what is allowed, and
 the bucket table holds, for each bucket, an index never past the nearest value of any point in it."""
 
+import copy
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -99,7 +101,7 @@ def test_arrays_are_attributes_by_name_and_nothing_else_is():
     g = Grid.of(CartPole())
     assert g.x.tolist() == g.dims["x"].tolist() and g.theta_dot_lut is g.luts["theta_dot"]
     for missing in ("angles", "x_lut_lut", "actions_lut_x"):
-        with pytest.raises(AttributeError):
+        with pytest.raises(AttributeError, match=f"^{missing}$"):
             getattr(g, missing)
     assert list(g.named()) == ["x", "x_dot", "theta", "theta_dot", "actions"]
 
@@ -111,3 +113,36 @@ def test_a_plants_grid_takes_the_given_arrays_and_keeps_its_defaults_elsewhere()
     assert g.circular and not Grid.of(CartPole()).circular
     dims, luts = g.kernel_arrays()
     assert len(dims) == len(luts) == 4 and dims[0] is g.angles and dims[2].tolist() == [0.0]
+
+
+def test_a_refusal_names_the_values_given():
+    """The value a refusal prints is what was given: the variables, the angles, the too finely spaced values."""
+    assert _refused({"v0": np.array([0.0, 1.0])}, circular=False).value == ["v0"]
+    angles = np.linspace(-3.0, math.pi, 5)
+    err = _refused({"angles": angles, "velocities": VELOCITIES})
+    assert err.value == angles.tolist()
+    assert err.allowed == "a grid from -pi to pi, both ends included (they are one cell)"
+    fine = np.array([0.0, 1e-6, 1.0])
+    assert _refused({"angles": ANGLES, "velocities": fine}).value == fine.tolist()
+    err = _refused({"angles": ANGLES, "velocities": VELOCITIES}, actions=fine)
+    assert err.parameter == "grid.actions" and err.value == fine.tolist()
+
+
+def test_a_lookup_tables_limit_is_stated_for_the_grids_own_span():
+    values = np.array([1.0, 1.0 + 1e-6, 3.0])  # a span of 2 from 1: the smallest gap allowed is 4 x 2 / 10^6
+    err = _refused({"angles": ANGLES, "velocities": values})
+    assert f"/ {MAX_LUT:,} = 8e-06 (this grid's is 1e-06: its lookup table would need 8e+06 entries)" in err.allowed
+
+
+def test_given_lists_of_integers_become_float_arrays():
+    g = Grid({"a": [0, 1, 2], "b": [0, 1]}, [0, 1])
+    for values in (*g.dims.values(), g.actions):
+        assert isinstance(values, np.ndarray) and values.dtype == np.float64
+    assert g.named() == {"a": [0.0, 1.0, 2.0], "b": [0.0, 1.0], "actions": [0.0, 1.0]} and g.shape == (3, 2, 2)
+
+
+def test_a_grid_is_copied_and_pickled_whole():
+    """The loky workers get their set-ups pickled; a copy has every array and table of the original."""
+    g = Grid.of(Pendulum())
+    for other in (copy.deepcopy(g), pickle.loads(pickle.dumps(g))):
+        assert other.named() == g.named() and other.angles_lut.tolist() == g.angles_lut.tolist()
