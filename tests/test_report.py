@@ -100,6 +100,25 @@ def test_missing_pieces_say_na_and_why(synthetic):
     assert _row(summary, "QL", "E_t")["mean"] == 31
 
 
+def test_claims_that_need_set_ups_the_store_lacks_are_folded_below_the_checked_ones(synthetic):
+    """A store with part of the paper grid (5 of its 13 set-ups here): the claims it checks stay in the table, the
+    ones that are n/a for set-ups it does not have go under one folded line that counts them."""
+    from markupsafe import escape
+
+    store, page, _, _ = synthetic
+    claims = pd.read_csv(page.parent / "synthetic" / "claims.csv", keep_default_na=False)  # "n/a" is a verdict
+    needing = claims[(claims.verdict == "n/a") & claims.note.str.startswith("needs ")]
+    assert 0 < len(needing) < len(claims)
+    html = page.read_text()
+    checked, folded = html.split('<details class="needing">', 1)
+    checked = checked[checked.index('id="claims"'):]
+    folded = folded[:folded.index("</table></details>")]
+    assert f"<summary>{len(needing)} more claims need set-ups this store does not have" in folded
+    for row in claims.itertuples():
+        cell = f'<td class="l">{escape(row.claim)}</td>'
+        assert (cell in folded) == (row.Index in needing.index) and (cell in checked) != (cell in folded), row.claim
+
+
 def test_single_session_no_invented_p(tmp_path):
     j = np.ones((1, E))
     store = synthetic_store(tmp_path / "store", [("ql", "distance", 0.01, j, j > 0),

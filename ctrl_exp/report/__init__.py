@@ -229,7 +229,9 @@ def _folded(row: dict) -> dict:
     first = next((t for t in parts if row["p_of"] and t.startswith(row["p_of"] + " ")), parts[0])
     notes = str(row["note"]).split("; ")
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
-            "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else ""}
+            "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
+            # n/a for set-ups the store does not have: folded together below the claims that were checked
+            "needs": row["verdict"] == "n/a" and str(row["note"]).startswith("needs ")}
 
 
 def _one_tutor_each(group, results_dir) -> list[str]:
