@@ -38,14 +38,13 @@ def test_a_forked_command_prints_exits_and_stores_as_a_fresh_one(tmp_path, monke
 
 
 def test_a_command_with_another_environment_or_beside_a_ctrl_exp_package_runs_fresh(tmp_path, monkeypatch):
-    cli(["--help"], tmp_path)  # the server is up
     env = zygote.command_env(HYDRA_FULL_ERROR="0")
-    assert zygote._server.serves(env, tmp_path)
-    assert zygote._server.serves({**env, "CTRL_EXP_CACHE_DIR": str(tmp_path)}, tmp_path)  # read when a run needs it
-    assert not zygote._server.serves({**env, "NUMBA_CACHE_DIR": str(tmp_path)}, tmp_path)  # read at import
-    assert not zygote._server.serves({k: v for k, v in env.items() if k != "NPY_DISABLE_CPU_FEATURES"}, tmp_path)
+    assert zygote.serves(env, tmp_path)
+    assert zygote.serves({**env, "CTRL_EXP_CACHE_DIR": str(tmp_path)}, tmp_path)  # read when a run needs it
+    assert not zygote.serves({**env, "NUMBA_CACHE_DIR": str(tmp_path)}, tmp_path)  # read at import
+    assert not zygote.serves({k: v for k, v in env.items() if k != "NPY_DISABLE_CPU_FEATURES"}, tmp_path)
     (tmp_path / "ctrl_exp").mkdir()
-    assert not zygote._server.serves(env, tmp_path)  # python -m would import that folder's code
+    assert not zygote.serves(env, tmp_path)  # python -m would import that folder's code
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
     assert zygote.run(["--help"], tmp_path, zygote.command_env(), "ctrl_exp", 60) is None
 

@@ -35,8 +35,7 @@ IMPORTED: dict = {}  # what their imports set in it (conftest's pytest_collectio
 CALL_TIME = {"HYDRA_FULL_ERROR", "CTRL_EXP_CACHE_DIR", "CTRL_EXP_HYDRA_SHORTCUTS", "PYTEST_CURRENT_TEST"}
 
 
-def _server_code() -> str:
-    return r'''
+SERVER = r'''
 import json, os, runpy, sys, threading
 
 import hydra  # noqa: F401 - what every command imports (ctrl_exp.__main__ itself runpy runs afresh)
@@ -87,12 +86,11 @@ class Server:
     """One fork server per test process, started at its first command."""
 
     def __init__(self):
-        self.env = BASE_ENV
         to_server_r, to_server_w = os.pipe()
         from_server_r, from_server_w = os.pipe()
         self.log = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen([sys.executable, "-c", _server_code(), str(to_server_r), str(from_server_w)],
-                                     cwd=ROOT, env=self.env, pass_fds=(to_server_r, from_server_w),
+        self.proc = subprocess.Popen([sys.executable, "-c", SERVER, str(to_server_r), str(from_server_w)],
+                                     cwd=ROOT, env=BASE_ENV, pass_fds=(to_server_r, from_server_w),
                                      stdin=subprocess.DEVNULL, stdout=self.log, stderr=self.log)
         os.close(to_server_r)
         os.close(from_server_w)
@@ -115,10 +113,6 @@ class Server:
             self.buffer += chunk
         line, self.buffer = self.buffer.split(b"\n", 1)
         return line.decode()
-
-    def serves(self, env: dict, cwd) -> bool:
-        differs = {k for k in set(env) | set(self.env) if env.get(k) != self.env.get(k)}
-        return not (differs - CALL_TIME) and not (Path(cwd) / "ctrl_exp").exists()
 
     def run(self, args, cwd, env, module, timeout) -> subprocess.CompletedProcess:
         with tempfile.TemporaryDirectory() as tmp:
@@ -143,6 +137,12 @@ _server: Server | None = None
 _lock = threading.Lock()
 
 
+def serves(env: dict, cwd) -> bool:
+    """Whether a command of this environment in cwd may run forked from the server (see above)."""
+    differs = {k for k in set(env) | set(BASE_ENV) if env.get(k) != BASE_ENV.get(k)}
+    return not (differs - CALL_TIME) and not (Path(cwd) / "ctrl_exp").exists()
+
+
 def command_env(**extra) -> dict:
     """A command's environment: this process's, without what the test modules' imports set in it (unless a test
     set it again since), with extra."""
@@ -158,11 +158,9 @@ def command_env(**extra) -> dict:
 def run(args, cwd, env, module, timeout) -> subprocess.CompletedProcess | None:
     """The command's CompletedProcess from a forked child, or None where it must run as a fresh process."""
     global _server
-    if os.environ.get("CTRL_EXP_TEST_FRESH") == "1" or not hasattr(os, "fork"):
+    if os.environ.get("CTRL_EXP_TEST_FRESH") == "1" or not hasattr(os, "fork") or not serves(env, cwd):
         return None
     with _lock:  # one command at a time per server
         if _server is None or _server.proc.poll() is not None:
             _server = Server()
-        if not _server.serves(env, cwd):
-            return None
         return _server.run(args, cwd, env, module, timeout)
