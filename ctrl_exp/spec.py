@@ -235,7 +235,7 @@ def settings() -> tuple[Setting, ...]:
         _s("discretization.<state>", "list", "the grid of a state variable (null: the plant's default); increasing",
            nullable=True, identity="via grid", at="grid", value=lambda s, *_: s.grid.named(), reads=_tabular),
         _s("discretization.actions", "list", "the actions (null: the plant's default), within the plant's bound",
-           nullable=True, identity="via grid", at="grid.actions", value=lambda s, *_: s.grid.named()["actions"]),
+           nullable=True, identity="via grid", at="grid.actions", value=lambda s, *_: s.grid.actions.tolist()),
         _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True, at="episodes"),
         _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True, at="steps"),
         _s("seed", "int", "base seed: session s draws from SeedSequence([seed, s]) in every set-up", lo=0,
