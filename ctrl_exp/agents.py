@@ -14,9 +14,10 @@ import numpy as np
 
 from . import codes
 from .dqn import DQN
-from .errors import as_declared, check, integer, number, positive, probability
+from .errors import as_declared, check, number, positive
 from .grid import Grid
 from .plants import PLANTS, Pendulum
+from .spec import checked, conf_default
 
 AGENTS = tuple(codes.AGENTS)
 REWARDS = tuple(codes.REWARDS)
@@ -26,6 +27,12 @@ TUTORS = tuple(codes.TUTORS)
 NAMES = {"q": ("QL", "CTQL", "pCTQL"), "sarsa": ("SARSA", "CT-SARSA", "pCT-SARSA"),
          "expected_sarsa": ("Expected SARSA", "CT-Expected-SARSA", "pCT-Expected-SARSA"),
          "dqn": ("DQN", "CT-DQN", "pCT-DQN")}
+
+
+def tutor_kind(method: str) -> str:
+    """The engine's kind of tutor (TUTORS) for a tutor.method: the shaped ones (energy, near_top) as themselves,
+    a -K x tutor (gain, poles, lqr) linear."""
+    return method if method in TUTORS else "linear"
 
 
 def beta_from_omega(omega: float, eps_c: float) -> float:
@@ -47,45 +54,47 @@ class Reward:
     (Gym evaluates its cost at the pre-step state; the paper's r^g is written at X_k, the new state); the
     cart-pole's +1 per step, gymnasium's (it has no weights)."""
 
-    name: str = "distance"
-    velocity_weight: float = 0.1
-    torque_weight: float = 0.001
-    prize: float = 5.0
-    prize_radius: float = 0.05
+    name: str = conf_default("reward.name")  # every default here is conf/'s (spec.conf_default)
+    velocity_weight: float = conf_default("reward.velocity_weight")
+    torque_weight: float = conf_default("reward.torque_weight", ("reward=gym",))
+    prize: float = conf_default("reward.prize")
+    prize_radius: float = conf_default("reward.prize_radius")
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
         check(self.name in REWARDS, "reward", self.name, f"one of {list(REWARDS)}")
         for name in ("velocity_weight", "torque_weight", "prize", "prize_radius"):
-            number(f"reward.{name}", getattr(self, name))
+            checked(f"reward.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True, eq=False)
 class Setup:
     """Everything that determines a session's numbers, validated."""
 
-    agent: str = "pctql"
-    omega: float = 0.01
+    # every default is conf/'s (spec.conf_default): the paper's pCTQL set-up that conf/config.yaml composes
+    agent: str = conf_default("agent.name")
+    omega: float = conf_default("omega")
     reward: Reward = field(default_factory=Reward)
     plant: Pendulum = field(default_factory=Pendulum)  # or any plant of plants.PLANTS
     grid: Grid = field(default_factory=Grid.paper)
-    k: tuple[float, ...] = (5.83, 1.83)  # one gain per state variable
-    eps_c: float = 0.03
-    eps_rl: float = 0.03
-    gamma: float = 0.97
-    alpha_scale: float = 1000.0
-    episodes: int = 10000
-    steps: int = 400
-    eta_fraction: float = 0.05
-    n_minus: int = 300
-    learner: str = "q"
-    tutor: str = "linear"  # linear: -K x; energy: energy pumping far from the top, -K x near it
-    switch_angle: float = 0.5  # energy tutor: |theta| within which -K x acts [rad]
-    pump_gain: float | None = None  # energy tutor: None = bang-bang, else u = gain (E* - E) theta_dot, saturated
+    k: tuple[float, ...] = tuple(conf_default("tutor.k"))  # one gain per state variable
+    eps_c: float = conf_default("tutor.eps_c")
+    eps_rl: float = conf_default("agent.eps_rl")
+    gamma: float = conf_default("learning.gamma")
+    alpha_scale: float = conf_default("learning.alpha_scale")
+    episodes: int = conf_default("episodes")
+    steps: int = conf_default("steps")
+    eta_fraction: float = conf_default("metrics.eta_fraction")
+    n_minus: int = conf_default("metrics.n_minus")
+    learner: str = conf_default("learner.name")
+    # linear: -K x (tutor.method gain, poles or lqr); energy: energy pumping far from the top, -K x near it
+    tutor: str = tutor_kind(conf_default("tutor.method"))
+    switch_angle: float = conf_default("tutor.switch_angle", ("tutor=energy",))  # |theta| within which -K x acts
+    pump_gain: float | None = conf_default("tutor.pump_gain", ("tutor=energy",))  # None: bang-bang pumping
     model: tuple[float, float, float] | None = None  # energy tutor's belief (m, l, g); None = the plant's
-    tutor_action: str = "nearest"  # nearest: the grid torque nearest to v(x); continuous: v(x) saturated, applied
-    state_threshold: float = 0.0  # CTQL: the RL policy where max_u Q(x, u) > this
-    q_init: float = 0.0  # every Q-value at the start of a session
+    tutor_action: str = conf_default("tutor.action")  # nearest: the grid action nearest to v(x); continuous
+    state_threshold: float = conf_default("agent.state_threshold", ("agent=ctql",))  # CTQL's state rule
+    q_init: float = conf_default("learning.q_init")  # every Q-value at the start of a session
     dqn: DQN | None = None  # learner=dqn's hyper-parameters (None: the tabular learners)
 
     def __post_init__(self):
@@ -113,28 +122,25 @@ class Setup:
               list(self.grid.dims), f"the {plant.name}'s grid: {list(plant.grid_names)}")
         check(self.tutor_action in ("nearest", "continuous"), "tutor.action", self.tutor_action,
               "nearest or continuous")
-        number("agent.state_threshold", self.state_threshold)
-        number("learning.q_init", self.q_init)
+        checked("agent.state_threshold", self.state_threshold)
+        checked("learning.q_init", self.q_init)
         if self.tutor != "linear":
-            check(0 < number("tutor.switch_angle", self.switch_angle) <= math.pi, "tutor.switch_angle",
-                  self.switch_angle, "an angle in (0, pi] rad")
-            if self.pump_gain is not None:
-                positive("tutor.pump_gain", self.pump_gain)
+            checked("tutor.switch_angle", self.switch_angle)
+            checked("tutor.pump_gain", self.pump_gain)
             if self.model is not None:
                 for name, value in zip(("m", "l", "g"), self.model):
                     positive(f"tutor.model.{name}", value)
-        probability("tutor.eps_c", self.eps_c)
-        probability("agent.eps_rl", self.eps_rl)
+        checked("tutor.eps_c", self.eps_c)
+        checked("agent.eps_rl", self.eps_rl)
         if self.agent == "pctql":
             check_omega(self.omega, self.eps_c)
-        check(0 < number("learning.gamma", self.gamma) <= 1, "learning.gamma", self.gamma, "a number in (0, 1]")
-        positive("learning.alpha_scale", self.alpha_scale)
-        integer("episodes", self.episodes)
-        integer("steps", self.steps)
-        check(integer("metrics.n_minus", self.n_minus, 0) < self.steps, "metrics.n_minus", self.n_minus,
+        for key, value in (("learning.gamma", self.gamma), ("learning.alpha_scale", self.alpha_scale),
+                           ("episodes", self.episodes), ("steps", self.steps), ("metrics.n_minus", self.n_minus),
+                           ("metrics.eta_fraction", self.eta_fraction)):
+            checked(key, value)
+        check(self.n_minus < self.steps, "metrics.n_minus", self.n_minus,
               f"an integer in [0, steps) = [0, {self.steps}) (the goal test's window within an episode: with so few "
               "steps, set metrics.n_minus too)")
-        positive("metrics.eta_fraction", self.eta_fraction)
         for value in self.k:
             number("tutor.k", value)
 

@@ -20,7 +20,7 @@ from . import CONF_DIR, hydra_compat, spec
 from .agents import REWARDS, Reward, Setup
 from .dqn import DQN, check_installed
 from .dqn import KEYS as DQN_KEYS
-from .errors import ConfigError, check, integer, number, seed
+from .errors import ConfigError, check, number
 from .evaluation import check_perturbation
 from .grid import Grid
 from .plants import PLANTS
@@ -593,16 +593,16 @@ def options(c: dict) -> Options:
     check(jobs is None or jobs == -1 or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1),
           "jobs", jobs, "null, -1 or an integer >= 1")
     design, compared = sequential_design(c) if c["sessions"] == "auto" else (None, ())
-    sessions = design.maximum if design else integer("sessions", c["sessions"])
+    sessions = design.maximum if design else spec.checked("sessions", c["sessions"])
     from .search import settings as search_settings
 
     searched = search_settings(c)
     check(not (searched and design), "sessions", "auto", "an integer with search.trials > 0 (a search compares its "
           "trials, not each with a baseline)")
     return Options(sessions=sessions, sequential=design, compared=compared, search=searched,
-                   seed=seed("seed", c["seed"]),
-                   robustness_setups=integer("robustness.setups", rob["setups"], 0),
-                   robustness_seed=seed("robustness.seed", rob["seed"]), perturbation=perturbation,
+                   seed=spec.checked("seed", c["seed"]),
+                   robustness_setups=spec.checked("robustness.setups", rob["setups"]),
+                   robustness_seed=spec.checked("robustness.seed", rob["seed"]), perturbation=perturbation,
                    jobs=jobs)
 
 
@@ -614,17 +614,14 @@ def sequential_design(c: dict):
     from .sequential import Design
 
     q = _section(c, "sequential")
-    batch = integer("sequential.batch", q.get("batch"), 2)
-    maximum = integer("sequential.maximum", q.get("maximum"), 2)
+    batch = spec.checked("sequential.batch", q.get("batch"))
+    maximum = spec.checked("sequential.maximum", q.get("maximum"))
     check(maximum >= batch, "sequential.maximum", maximum, f"an integer >= sequential.batch = {batch} (at least one "
           "batch)")
-    check(maximum <= 10_000, "sequential.maximum", maximum, "an integer in [sequential.batch, 10000]")
     check(maximum // batch <= 20, "sequential.batch", batch, f"at least sequential.maximum / 20 = {maximum / 20:g} "
           "(at most 20 looks)")
-    for name, hi in (("alpha", 0.5), ("beta", 0.5)):
-        value = q.get(name)
-        check(0 < number(f"sequential.{name}", value) < hi, f"sequential.{name}", value, f"a number in (0, {hi:g})")
-    check(number("sequential.effect", q.get("effect")) > 0, "sequential.effect", q.get("effect"), "a number > 0")
+    for name in ("alpha", "beta", "effect"):
+        spec.checked(f"sequential.{name}", q.get(name))
     chosen = q.get("metrics")
     check(isinstance(chosen, list) and chosen and all(m in SEQUENTIAL_METRICS for m in chosen), "sequential.metrics",
           chosen, f"a non-empty list of {list(SEQUENTIAL_METRICS)}")

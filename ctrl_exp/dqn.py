@@ -9,9 +9,15 @@ from __future__ import annotations
 import importlib.util
 from dataclasses import dataclass
 
-from .errors import ConfigError, as_declared, check, integer, number
+from .errors import ConfigError, as_declared, check, integer
+from .spec import checked, conf_default
 
 BLOCK = 10  # sessions trained at once (dqn_train): the last block of a set-up is padded with sessions never stored
+
+
+def _default(name: str):
+    """A hyper-parameter's default: conf/learner/dqn.yaml's (written once, there)."""
+    return conf_default(f"learner.{name}", ("learner=dqn",))
 
 
 def blocks(sessions: list[int]) -> list[list[int]]:
@@ -24,20 +30,20 @@ class DQN:
     """A DQN learner's hyper-parameters (conf/learner/dqn.yaml). The discount is learning.gamma, the final
     exploration agent.eps_rl, as for the tabular learners."""
 
-    hidden: tuple[int, ...] = (64, 64)  # the MLP's hidden layer sizes (ReLU)
-    learning_rate: float = 1e-3  # Adam's step size
-    buffer: int = 20000  # the replay buffer's capacity, in transitions (the oldest is overwritten)
-    batch: int = 64  # transitions per update, drawn uniformly from the buffer
-    train_every: int = 2  # an update every this many steps
-    learning_starts: int = 1000  # no update before this many steps of the session
-    target_period: int = 500  # the target network is the online one, copied every this many steps
-    eps_start: float = 1.0  # the RL policy's exploration at the first step, decaying linearly to agent.eps_rl
-    eps_decay: float = 0.5  # ... over this fraction of the session's steps
-    max_grad_norm: float = 10.0  # the gradient's global norm is clipped to this
-    huber_delta: float = 1.0  # the Huber loss's delta
+    hidden: tuple[int, ...] = tuple(_default("hidden"))  # the MLP's hidden layer sizes (ReLU)
+    learning_rate: float = _default("learning_rate")  # Adam's step size
+    buffer: int = _default("buffer")  # the replay buffer's capacity, in transitions (the oldest is overwritten)
+    batch: int = _default("batch")  # transitions per update, drawn uniformly from the buffer
+    train_every: int = _default("train_every")  # an update every this many steps
+    learning_starts: int = _default("learning_starts")  # no update before this many steps of the session
+    target_period: int = _default("target_period")  # steps between copies of the network into the target
+    eps_start: float = _default("eps_start")  # the exploration at the first step, decaying linearly to agent.eps_rl
+    eps_decay: float = _default("eps_decay")  # ... over this fraction of the session's steps
+    max_grad_norm: float = _default("max_grad_norm")  # the gradient's global norm is clipped to this
+    huber_delta: float = _default("huber_delta")  # the Huber loss's delta
 
     def __post_init__(self):
-        hidden = self.hidden
+        hidden = self.hidden  # a list: its own check
         check(isinstance(hidden, (list, tuple)) and 1 <= len(hidden) <= 8, "learner.hidden", _plain(hidden),
               "a list of 1 to 8 layer sizes, e.g. [64, 64]")
         for size in hidden:
@@ -45,24 +51,11 @@ class DQN:
                   "layer sizes in [1, 4096]")
         object.__setattr__(self, "hidden", tuple(int(v) for v in hidden))
         as_declared(self)
-        check(0 < number("learner.learning_rate", self.learning_rate) <= 1, "learner.learning_rate",
-              self.learning_rate, "a number in (0, 1]")
-        check(integer("learner.batch", self.batch, 1) <= 65536, "learner.batch", self.batch,
-              "an integer in [1, 65536]")
-        check(integer("learner.buffer", self.buffer, 1) >= self.batch, "learner.buffer", self.buffer,
+        for name in KEYS:  # each as spec.py declares it; the buffer also holds a batch
+            if name != "hidden":
+                checked(f"learner.{name}", getattr(self, name))
+        check(self.buffer >= self.batch, "learner.buffer", self.buffer,
               f"an integer >= learner.batch = {self.batch} (the buffer holds the transitions a batch is drawn from)")
-        check(self.buffer <= 10_000_000, "learner.buffer", self.buffer, "an integer in [learner.batch, 10000000]")
-        integer("learner.train_every", self.train_every, 1)
-        integer("learner.learning_starts", self.learning_starts, 0)
-        integer("learner.target_period", self.target_period, 1)
-        check(0 <= number("learner.eps_start", self.eps_start) <= 1, "learner.eps_start", self.eps_start,
-              "a probability in [0, 1]")
-        check(0 < number("learner.eps_decay", self.eps_decay) <= 1, "learner.eps_decay", self.eps_decay,
-              "a fraction in (0, 1] of the session's steps")
-        check(number("learner.max_grad_norm", self.max_grad_norm) > 0, "learner.max_grad_norm", self.max_grad_norm,
-              "a number > 0")
-        check(number("learner.huber_delta", self.huber_delta) > 0, "learner.huber_delta", self.huber_delta,
-              "a number > 0")
 
     def sizes(self, plant, n_actions: int) -> tuple[int, ...]:
         """The network's layer sizes: its input (``n_features``), the hidden layers, one output per action."""
@@ -77,6 +70,8 @@ class DQN:
         """What one session holds while it trains: the network, its target and Adam's two moments (float32), and
         the replay buffer (two observations, action, reward and the terminal flag per transition)."""
         return 4.0 * 4 * self.parameters(plant, n_actions) + self.buffer * (2 * 4.0 * n_features(plant) + 9)
+
+
 
 
 # the learner's keys besides name (conf/learner/dqn.yaml; spec.py declares them)

@@ -79,27 +79,8 @@ def positive(name: str, value) -> float:
     return float(value)
 
 
-def probability(name: str, value) -> float:
-    """A probability in [0, 1): the epsilons (1 would never follow the policy)."""
-    check(_is_number(value) and 0 <= value < 1, name, value, "a probability in [0, 1)")
-    return float(value)
-
-
 def integer(name: str, value, minimum: int = 1) -> int:
     """An integer >= minimum (sizes: > 0)."""
     allowed = "an integer > 0" if minimum == 1 else f"an integer >= {minimum}"
     check(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value, allowed)
-    return value
-
-
-# numpy's SeedSequence takes any; pyDOE's and Optuna's RandomState 32 bits
-SEED_BITS = {"seed": 63, "robustness.seed": 32, "search.seed": 32}
-
-
-def seed(name: str, value) -> int:
-    """A seed: an integer in [0, 2^bits - 1], bounded before any arithmetic (a 400-digit seed is a typo, and the
-    robustness design's library refuses one of 2^32 or more with a traceback)."""
-    top = 2 ** SEED_BITS[name] - 1
-    check(isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= top, name, value,
-          f"an integer in [0, 2^{SEED_BITS[name]} - 1]")
     return value

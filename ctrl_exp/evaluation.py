@@ -23,20 +23,18 @@ from pathlib import Path
 import numpy as np
 
 from .agents import Setup
-from .errors import check, integer, number
+from .spec import checked
 
 
 def check_perturbation(value) -> float:
-    check(0 <= number("robustness.perturbation", value) < 1, "robustness.perturbation", value,
-          "a fraction in [0, 1)")
-    return float(value)
+    return checked("robustness.perturbation", value)
 
 
 def robustness_design(n: int, seed: int, plant, perturbation: float = 0.05) -> np.ndarray:
     """n rows of the plant's design (``Plant.design_names``: perturbed constants, then the initial state), e.g.
     the pendulum's (m, l, theta0, theta_dot0): theta0 in [-pi, pi], theta_dot0 in [-max_speed, max_speed],
     m and l within +-perturbation of nominal. Depends only on its arguments."""
-    integer("robustness.setups", n, 0)
+    checked("robustness.setups", n)
     check_perturbation(perturbation)
     lo, hi = plant.design_bounds(perturbation)
     if n == 0:

@@ -29,7 +29,8 @@ from omegaconf import open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from . import CONF_DIR, hydra_compat, pool
-from .errors import ConfigError, check, seed
+from .errors import ConfigError, check
+from .spec import checked
 from .spec import flags as run_flags
 
 # flags after which Hydra does not run the app: leave those to Hydra
@@ -53,11 +54,9 @@ def _bool(name, value):
 
 
 # keys whose values are valid or not on their own: checked per value, not per job of the product
-INDEPENDENT = {"seed": lambda v: seed("seed", v), "robustness.seed": lambda v: seed("robustness.seed", v),
+INDEPENDENT = {**{name: functools.partial(checked, name) for name in ("seed", "robustness.seed")},
                **{name: functools.partial(_bool, name) for name in run_flags()}}
 
-# upper bounds that catch a typo in seconds (10,000x the paper's sizes would run for days)
-SIZE_LIMITS = {"sessions": 10_000, "episodes": 10_000_000, "steps": 1_000_000}
 MAX_STEPS_PER_SETUP = 10**11
 
 
@@ -446,10 +445,10 @@ def _added_refused(config_name: str, overrides: list[str], line: str) -> str | N
 
 def check_sizes(c: dict, n_setups: int) -> str | None:
     """Refuse sizes that are surely typos; return an estimate line for long runs."""
-    for name, limit in SIZE_LIMITS.items():
+    for name in ("sessions", "episodes", "steps"):  # bounded as declared (a larger value is surely a typo)
         value = c.get(name)
         if isinstance(value, int) and not isinstance(value, bool):
-            check(value <= limit, name, value, f"an integer in [1, {limit:,}] (a larger value is surely a typo)")
+            checked(name, value)
     sessions = c["sessions"] if c["sessions"] != "auto" else (c.get("sequential") or {}).get("maximum", 0)
     steps = sessions * c["episodes"] * c["steps"]
     check(steps <= MAX_STEPS_PER_SETUP, "sessions x episodes x steps", steps,

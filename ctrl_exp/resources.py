@@ -15,7 +15,8 @@ import os
 from dataclasses import dataclass
 
 from .dqn import BLOCK
-from .errors import ConfigError, check, number
+from .errors import ConfigError
+from .spec import checked
 
 # bytes per row as the engine holds them (numpy) and Arrow builds them, rounded up
 EPISODE_ROW = 64  # J, tutor share, goal, settling step; the table's strings and floats
@@ -78,8 +79,7 @@ def size(n: float) -> str:
 def check_memory(e: Estimate, fraction) -> str | None:
     """Refuse an estimate above ``fraction`` of the machine's memory (one line, with the estimate); a note above
     NOTE_BYTES of memory or disk, else None."""
-    check(0 < number("memory_fraction", fraction) <= 1, "memory_fraction", fraction,
-          "a fraction of the machine's memory in (0, 1]")
+    checked("memory_fraction", fraction)
     total = machine_memory()
     parts = (f"Q-tables {size(e.q_tables)}, episodes/rollouts/trajectories {size(e.rows)}, robustness designs "
              f"{size(e.design)}, workers {size(e.workers)}; {size(e.disk)} to write")

@@ -26,7 +26,7 @@ import numpy as np
 import pyarrow as pa
 
 from . import identity, spec, store
-from .errors import ConfigError, check, integer, seed
+from .errors import ConfigError, check, integer
 
 OBJECTIVES = {"E_t": "minimize", "goal_share": "maximize"}
 # settings that change the numbers but not the set-up an objective is about: its seed, its sizes, how it is measured
@@ -146,8 +146,7 @@ def settings(c: dict) -> Search | None:
     from .config import _section
 
     q = _section(c, "search")
-    trials = integer("search.trials", q.get("trials"), 0)
-    check(trials <= 10_000, "search.trials", trials, "an integer in [0, 10000]")
+    trials = spec.checked("search.trials", q.get("trials"))
     space = q.get("space")
     check(isinstance(space, dict), "search.space", space, "a mapping of config keys to ranges, e.g. "
           "++search.space.omega='tag(log, interval(0.001, 0.2))'")
@@ -166,10 +165,10 @@ def settings(c: dict) -> Search | None:
     check(isinstance(options, dict), "search.sampler_options", options, "a mapping of Optuna sampler arguments")
     check("seed" not in options, "search.sampler_options.seed", options.get("seed"), "no value here: the sampler's "
           "seed is search.seed")
-    confirm = integer("search.confirm", q.get("confirm"), 0)
-    check(confirm != 1 and confirm <= 10_000, "search.confirm", confirm, "0 (no re-measurement) or an integer in "
-          "[2, 10000] (fresh sessions for the best set-up's interval)")
-    sampler_seed = seed("search.seed", q.get("seed"))
+    confirm = spec.checked("search.confirm", q.get("confirm"))
+    check(confirm != 1, "search.confirm", confirm, "0 (no re-measurement) or an integer in [2, 10000] (fresh "
+          "sessions for the best set-up's interval)")
+    sampler_seed = spec.checked("search.seed", q.get("seed"))
     if trials == 0:
         return None
     check("goal_share" not in objectives or integer("robustness.setups", c["robustness"]["setups"], 0) > 0,

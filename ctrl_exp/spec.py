@@ -1,13 +1,13 @@
 """Every setting of a set-up, declared once: its type, allowed values, unit, one line of doc, and whether it changes
 the numbers (its store-identity decision).
 
-A setting's default lives where the engine takes it from: the plants' and the reward's dataclass fields
-(``plants/``, ``agents.Reward``), the config groups' YAML files for the rest (``conf/``); the configuration reference
-(docs/configuration.md, ``python -m ctrl_exp.spec``) shows them composed as a run gets them. From these declarations
-derive the keys a config section may hold (``config.SECTIONS``), the reference, and the tests that hold the engine to
-them: every declared range is refused just outside and accepted inside, every field of the engine's dataclasses has
-a declaration, and every setting that changes the numbers changes the store identity where it is read, and no
-other does (tests/test_spec.py).
+A setting's default is written once, in the YAML of ``conf/`` that every run composes; the engine's dataclasses
+(agents.Setup, agents.Reward, dqn.DQN, the plants) read theirs from there (``conf_default``), and the configuration
+reference (docs/configuration.md, ``python -m ctrl_exp.spec``) shows them composed as a run gets them. From these
+declarations derive the keys a config section may hold (``config.SECTIONS``), the reference, and the tests that hold
+the engine to them: every declared range is refused just outside and accepted inside, every field of the engine's
+dataclasses has a declaration, and every setting that changes the numbers changes the store identity where it is
+read, and no other does (tests/test_spec.py).
 
 Identity decisions:
 - ``key``: in the set-up's store identity as itself, where the set-up reads it;
@@ -72,6 +72,26 @@ class Setting:
         return text + (" or null" if self.nullable else "")
 
     @property
+    def expected(self) -> str:
+        """What a refusal says is expected: "an integer in [1, 10000]", "a number > 0", "null or a number > 0"."""
+        if self.choices:
+            text = "one of " + str(list(self.choices))
+        else:
+            kind = "an integer" if self.type == "int" else "a number" if self.lo is not None or self.hi is not None \
+                else "a finite number"
+            lo, hi = self.lo, self.hi
+            if lo is not None and hi is not None:
+                left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+                text = f"{kind} in {left}{_plain(lo)}, {_plain(hi)}{right}"
+            elif lo is not None:
+                text = f"{kind} {'>' if self.lo_open else '>='} {_plain(lo)}"
+            elif hi is not None:
+                text = f"{kind} {'<' if self.hi_open else '<='} {_plain(hi)}"
+            else:
+                text = kind
+        return ("null or " if self.nullable else "") + text
+
+    @property
     def changes_numbers(self) -> bool:
         return self.identity != RUN
 
@@ -82,6 +102,38 @@ class Setting:
     @property
     def name(self) -> str:
         return self.key.rsplit(".", 1)[-1]
+
+
+def checked(key: str, value, where: tuple = ()):
+    """``value`` held to ``key``'s declaration: its type (an int is welcome as a float; a bool is neither; a number
+    Python cannot hold as a float is not one), its range, its choices, null where nullable. A float comes back as a
+    float. Refused in one line (errors.ConfigError) naming the key, the value and what the declaration allows."""
+    from .errors import _is_number, check
+
+    s = find(key, where)
+    if value is None and s.nullable:
+        return None
+    if s.choices:
+        check(value in s.choices, key, value, s.expected)
+        return value
+    if s.type == "int":
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = _is_number(value)
+    if ok:  # the type first: what is not a number is not compared
+        ok = (s.lo is None or (value > s.lo if s.lo_open else value >= s.lo)) and \
+            (s.hi is None or (value < s.hi if s.hi_open else value <= s.hi))
+    check(ok, key, value, s.expected)
+    return float(value) if s.type == "float" else value
+
+
+def _plain(x: float) -> str:
+    """A bound as a message writes it: 1, 0.5, 1e-06, pi, 2^63 - 1."""
+    if x in (math.pi, math.pi / 2):
+        return "pi" if x == math.pi else "pi/2"
+    if float(x).is_integer() and abs(x) >= 2**31:
+        return f"2^{round(math.log2(x + 1))} - 1"
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
 
 
 def _number(x: float) -> str:
@@ -129,6 +181,45 @@ def _reward(name: str) -> dict:
     """Where a reward setting sits in the identity, and which set-ups read it."""
     return {"at": f"reward.{name}", "value": lambda s, *_: getattr(s.reward, name),
             "reads": lambda s: name in reward_reads(s.reward.name, s.plant.gym_reward_weights)}
+
+
+@functools.cache
+def conf_file(name: str) -> dict:
+    """conf/<name>.yaml as plain data, read with PyYAML's safe loader (what Hydra composes: a test holds this
+    reading equal to OmegaConf's for every file, so that a value such as 1e-3 cannot be read as a string here)."""
+    import yaml
+
+    from . import CONF_DIR
+
+    with open(CONF_DIR / f"{name}.yaml", encoding="utf-8") as f:
+        return yaml.load(f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
+
+
+def _default_options() -> dict[str, str]:
+    """conf/config.yaml's default option of each config group (agent: pctql, ...)."""
+    out = {}
+    for entry in conf_file("config").get("defaults", ()):
+        if isinstance(entry, dict) and len(entry) == 1:
+            (group, option), = entry.items()
+            if isinstance(option, str) and " " not in group and "/" not in group:
+                out[group] = option
+    return out
+
+
+def conf_default(key: str, where: tuple = ()):
+    """A setting's default, read where conf/ declares it: in its config group's option file (the option ``where``
+    picks, e.g. ``("learner=dqn",)``; else config.yaml's default option), or else in config.yaml. The engine's
+    dataclasses (agents.Setup, agents.Reward, dqn.DQN, the plants) take their defaults from here, so that each
+    default is written once, in the YAML that every run composes."""
+    import copy
+
+    section, _, rest = key.partition(".")
+    options = {**_default_options(), **dict(w.split("=", 1) for w in where)}
+    node, path = (conf_file(f"{section}/{options[section]}"), rest) if rest and section in options else \
+        (conf_file("config"), key)
+    for part in path.split("."):
+        node = node[part]
+    return copy.deepcopy(node)
 
 
 def declared(default, doc: str, unit: str = "", choices: tuple = ()):
@@ -329,9 +420,9 @@ def dotted(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def find(key: str) -> Setting | None:
-    """The declared setting of a dotted key, or None."""
-    return next((s for s in settings() if s.key == key), None)
+def find(key: str, where: tuple = ()) -> Setting | None:
+    """The declared setting of a dotted key (where two plants declare one key, the one ``where`` picks), or None."""
+    return next((s for s in settings() if s.key == key and (not where or s.where == where)), None)
 
 
 def flags() -> list[str]:

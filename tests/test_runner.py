@@ -246,7 +246,7 @@ def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
     (["agent=sarsa"], "error: agent=sarsa is not allowed: expected one of ['ctql', 'pctql', 'ql']"),
     (["reward=sparse"], "error: reward=sparse is not allowed"),
     (["-m", "omega=0.01,0.99"], "error: omega=0.99 is not allowed: expected a number in [0, 1 - eps_c]"),
-    (["sessions=0"], "error: sessions=0 is not allowed: expected an integer > 0"),
+    (["sessions=0"], "error: sessions=0 is not allowed: expected an integer in [1, 10000]"),
     (["episodes=-5"], "error: episodes=-5 is not allowed"),
     (["steps=0"], "error: steps=0 is not allowed"),
     (["results_dir=/proc/ctrl-exp"], "error: results_dir=/proc/ctrl-exp is not allowed: expected a writable"),
@@ -254,7 +254,7 @@ def test_submitit_local_gives_the_joblib_store(smoke_store, tmp_path):
     (["tutor.eps_c=1.5"], "error: tutor.eps_c=1.5 is not allowed"),
     (["jobs=0"], "error: jobs=0 is not allowed: expected null, -1 or an integer >= 1"),
     (["-m", "hydra/launcher=nope"], "error: hydra/launcher=nope is not allowed: expected one of ['basic', 'cores'"),
-    (["robustness.perturbation=1.2"], "error: robustness.perturbation=1.2 is not allowed: expected a fraction"),
+    (["robustness.perturbation=1.2"], "error: robustness.perturbation=1.2 is not allowed: expected a number in [0, 1)"),
     (["discretization.actions=[0,-1]"], "error: discretization.actions=[0,-1] is not allowed"),  # as written
     (["discretization.angles=[-1,0,1]"], "error: discretization.angles=[-1,0,1] is not allowed: expected a grid "
                                          "from -pi to pi"),

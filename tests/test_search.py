@@ -170,7 +170,7 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     (["+search.space.omega=interval(0.001, 0.1)"], "+search.space.omega=interval(0.001, 0.1) is not allowed: Hydra "
      "reads an unquoted range as a sweep; a search's range is a string, quoted inside the shell's quotes: "
      "\"+search.space.omega='interval(0.001, 0.1)'\""),
-    (["search.trials=-1"], "search.trials=-1 is not allowed: expected an integer >= 0"),
+    (["search.trials=-1"], "search.trials=-1 is not allowed: expected an integer in [0, 10000]"),
     (["search.trials=10001"], "search.trials=10001 is not allowed: expected an integer in [0, 10000]"),
     (["search.confirm=1"], "search.confirm=1 is not allowed: expected 0 (no re-measurement) or an integer in [2"),
     (["sessions=auto"], "sessions=auto is not allowed: expected an integer with search.trials > 0"),

@@ -115,7 +115,7 @@ def test_sessions_auto_stops_when_every_comparison_is_decided_and_stores_what_it
 
 @pytest.mark.parametrize("args, needle", [
     (["sequential.maximum=3"], "error: sequential.maximum=3 is not allowed: expected an integer >= sequential.batch"),
-    (["sequential.batch=1"], "error: sequential.batch=1 is not allowed: expected an integer >= 2"),
+    (["sequential.batch=1"], "error: sequential.batch=1 is not allowed: expected an integer in [2, 10000]"),
     (["sequential.alpha=0.7"], "error: sequential.alpha=0.7 is not allowed: expected a number in (0, 0.5)"),
     (["sequential.metrics=[k_g]"],
      "error: sequential.metrics=[k_g] is not allowed: expected a non-empty list of ['E_t', 'J_avg', 'J_avg_t']"),

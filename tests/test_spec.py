@@ -182,3 +182,42 @@ def test_every_plant_field_is_declared_with_its_range():
             assert s.read_by == f"the {name}" and s.unit is not None
             assert s.type == ("str" if f.name == "integrator" else "float")
             assert math.isfinite(s.lo) if s.lo is not None else True
+
+
+@pytest.mark.parametrize("path", sorted(p.relative_to(CONF_DIR).with_suffix("").as_posix()
+                                        for p in CONF_DIR.rglob("*.yaml")))
+def test_the_engine_reads_each_config_file_as_hydra_does(path):
+    """The engine's defaults are read from conf/ with PyYAML: the same values as OmegaConf's reading (where
+    PyYAML alone would read 1e-3 as a string, this fails)."""
+    assert spec.conf_file(path) == OmegaConf.to_container(OmegaConf.load(CONF_DIR / f"{path}.yaml"))
+
+
+@pytest.mark.parametrize("s", [s for s in SETTINGS if "<" not in s.key and s.section != "env"],
+                         ids=lambda s: f"{s.key}@{','.join(s.where)}")
+def test_a_default_read_from_conf_is_the_composed_one(s):
+    """conf_default finds a setting's default where a run composes it (its group's option file, or config.yaml)."""
+    node = _config(*s.where)
+    for part in s.key.split("."):
+        node = node[part]
+    assert spec.conf_default(s.key, s.where) == node
+
+
+@pytest.mark.parametrize("plant", ["pendulum", "cartpole"])
+def test_the_engines_default_set_up_is_what_a_run_without_overrides_gets(plant):
+    """Setup(), Reward(), DQN() and the plants take their defaults from conf/: the set-up of a run without
+    overrides, field for field (the store identity and every field the kernel gets)."""
+    from ctrl_exp.agents import Setup
+    from ctrl_exp.dqn import DQN
+    from ctrl_exp.plants import PLANTS
+
+    c = _config(f"env={plant}")
+    composed = build_setup(c)
+    assert PLANTS[plant]() == composed.plant
+    if plant == "pendulum":
+        default = Setup()
+        for f in dataclasses.fields(Setup):
+            mine, theirs = getattr(default, f.name), getattr(composed, f.name)
+            assert (mine.named() == theirs.named()) if f.name == "grid" else mine == theirs, f.name
+        dqn = build_setup(_config("learner=dqn"))
+        assert DQN() == dqn.dqn and Setup(learner="dqn").dqn == dqn.dqn
+        assert Reward("gym") == build_setup(_config("reward=gym")).reward

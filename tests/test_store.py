@@ -173,8 +173,8 @@ BIG = "1" * 400
 
 
 @pytest.mark.parametrize("args,message", [
-    ([f"learning.gamma={BIG}"], f"learning.gamma={BIG} is not allowed: expected a finite number"),
-    ([f"env.m={BIG}"], f"env.m={BIG} is not allowed: expected a finite number"),
+    ([f"learning.gamma={BIG}"], f"learning.gamma={BIG} is not allowed: expected a number in (0, 1]"),
+    ([f"env.m={BIG}"], f"env.m={BIG} is not allowed: expected a number in [0.001, 1000]"),
     ([f"seed={BIG}"], f"seed={BIG} is not allowed: expected an integer in [0, 2^63 - 1]"),
     (["robustness.seed=4294967296"], "robustness.seed=4294967296 is not allowed: expected an integer in [0, 2^32 - 1]"),
     (["agent=[ql,ctql]"], "agent=[ql,ctql] is not allowed: expected one option of the agent group (a list merges "

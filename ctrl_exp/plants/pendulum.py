@@ -21,9 +21,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import as_declared, check, number
-from ..spec import declared
+from ..errors import as_declared
+from ..spec import checked, conf_file, declared
 
+DEFAULTS = conf_file("env/pendulum")  # every field's default, written once: conf/env/pendulum.yaml
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
 RANGES = {"m": (1e-3, 1e3), "l": (1e-2, 1e2), "g": (1e-3, 1e3), "dt": (1e-4, 1.0), "max_speed": (1e-3, 1e3),
@@ -72,26 +73,22 @@ class Pendulum:
     perturbed: ClassVar[tuple] = ("m", "l")
     design_names: ClassVar[tuple] = ("m", "l", "theta0", "theta_dot0")
 
-    m: float = declared(1.0, "mass", "kg")
-    l: float = declared(1.0, "rod length", "m")
-    g: float = declared(10.0, "gravity", "m/s^2")
-    dt: float = declared(0.05, "sampling time T", "s")
-    max_speed: float = declared(8.0, "velocity bound: theta_dot is clipped to it", "rad/s")
-    max_torque: float = declared(2.0, "torque bound: u is clipped to it", "N m")
-    theta0: float = declared(math.pi, "initial angle of every learning episode (0 = upright)", "rad")
-    theta_dot0: float = declared(0.0, "initial angular velocity of every learning episode", "rad/s")
-    integrator: str = declared("semi_implicit", "semi_implicit (Gym's: the angle steps with the new velocity) or "
-                               "euler (the paper's wording)", choices=tuple(INTEGRATORS))
+    m: float = declared(DEFAULTS["m"], "mass", "kg")
+    l: float = declared(DEFAULTS["l"], "rod length", "m")
+    g: float = declared(DEFAULTS["g"], "gravity", "m/s^2")
+    dt: float = declared(DEFAULTS["dt"], "sampling time T", "s")
+    max_speed: float = declared(DEFAULTS["max_speed"], "velocity bound: theta_dot is clipped to it", "rad/s")
+    max_torque: float = declared(DEFAULTS["max_torque"], "torque bound: u is clipped to it", "N m")
+    theta0: float = declared(DEFAULTS["theta0"], "initial angle of every learning episode (0 = upright)", "rad")
+    theta_dot0: float = declared(DEFAULTS["theta_dot0"], "initial angular velocity of every learning episode",
+                                 "rad/s")
+    integrator: str = declared(DEFAULTS["integrator"], "semi_implicit (Gym's: the angle steps with the new velocity) "
+                               "or euler (the paper's wording)", choices=tuple(INTEGRATORS))
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
-        for name, (lo, hi) in RANGES.items():
-            value = number(f"env.{name}", getattr(self, name))  # one message for 0 and for 1e-9: the range
-            check(lo <= value <= hi, f"env.{name}", getattr(self, name), f"a number in [{lo:g}, {hi:g}]")
-        for name in ("theta0", "theta_dot0"):
-            number(f"env.{name}", getattr(self, name))
-        check(self.integrator in INTEGRATORS, "env.integrator", self.integrator,
-              f"one of {sorted(INTEGRATORS)}")
+        for f in dataclasses.fields(self):  # each as spec.py declares it (its range: RANGES above, its choices)
+            checked(f"env.{f.name}", getattr(self, f.name), ("env=pendulum",))
 
     def identity(self) -> dict:
         return dataclasses.asdict(self)  # the paper's identity: no name (the pendulum was the only plant)
