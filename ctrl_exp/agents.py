@@ -17,7 +17,7 @@ from .dqn import DQN
 from .errors import as_declared, check, number, positive
 from .grid import Grid
 from .plants import PLANTS, Pendulum
-from .spec import checked, conf_default
+from .spec import checked, default
 
 AGENTS = tuple(codes.AGENTS)
 REWARDS = tuple(codes.REWARDS)
@@ -54,11 +54,11 @@ class Reward:
     (Gym evaluates its cost at the pre-step state; the paper's r^g is written at X_k, the new state); the
     cart-pole's +1 per step, gymnasium's (it has no weights)."""
 
-    name: str = conf_default("reward.name")  # every default here is conf/'s (spec.conf_default)
-    velocity_weight: float = conf_default("reward.velocity_weight")
-    torque_weight: float = conf_default("reward.torque_weight", ("reward=gym",))
-    prize: float = conf_default("reward.prize")
-    prize_radius: float = conf_default("reward.prize_radius")
+    name: str = default("reward.name")  # every default here is conf/'s (spec.default)
+    velocity_weight: float = default("reward.velocity_weight")
+    torque_weight: float = default("reward.torque_weight", ("reward=gym",))
+    prize: float = default("reward.prize")
+    prize_radius: float = default("reward.prize_radius")
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
@@ -71,30 +71,30 @@ class Reward:
 class Setup:
     """Everything that determines a session's numbers, validated."""
 
-    # every default is conf/'s (spec.conf_default): the paper's pCTQL set-up that conf/config.yaml composes
-    agent: str = conf_default("agent.name")
-    omega: float = conf_default("omega")
+    # every default is conf/'s (spec.default): the paper's pCTQL set-up that conf/config.yaml composes
+    agent: str = default("agent.name")
+    omega: float = default("omega")
     reward: Reward = field(default_factory=Reward)
     plant: Pendulum = field(default_factory=Pendulum)  # or any plant of plants.PLANTS
     grid: Grid = field(default_factory=Grid.paper)
-    k: tuple[float, ...] = tuple(conf_default("tutor.k"))  # one gain per state variable
-    eps_c: float = conf_default("tutor.eps_c")
-    eps_rl: float = conf_default("agent.eps_rl")
-    gamma: float = conf_default("learning.gamma")
-    alpha_scale: float = conf_default("learning.alpha_scale")
-    episodes: int = conf_default("episodes")
-    steps: int = conf_default("steps")
-    eta_fraction: float = conf_default("metrics.eta_fraction")
-    n_minus: int = conf_default("metrics.n_minus")
-    learner: str = conf_default("learner.name")
+    k: tuple[float, ...] = default("tutor.k", convert=tuple)  # one gain per state variable
+    eps_c: float = default("tutor.eps_c")
+    eps_rl: float = default("agent.eps_rl")
+    gamma: float = default("learning.gamma")
+    alpha_scale: float = default("learning.alpha_scale")
+    episodes: int = default("episodes")
+    steps: int = default("steps")
+    eta_fraction: float = default("metrics.eta_fraction")
+    n_minus: int = default("metrics.n_minus")
+    learner: str = default("learner.name")
     # linear: -K x (tutor.method gain, poles or lqr); energy: energy pumping far from the top, -K x near it
-    tutor: str = tutor_kind(conf_default("tutor.method"))
-    switch_angle: float = conf_default("tutor.switch_angle", ("tutor=energy",))  # |theta| within which -K x acts
-    pump_gain: float | None = conf_default("tutor.pump_gain", ("tutor=energy",))  # None: bang-bang pumping
+    tutor: str = default("tutor.method", convert=tutor_kind)
+    switch_angle: float = default("tutor.switch_angle", ("tutor=energy",))  # |theta| within which -K x acts
+    pump_gain: float | None = default("tutor.pump_gain", ("tutor=energy",))  # None: bang-bang pumping
     model: tuple[float, float, float] | None = None  # energy tutor's belief (m, l, g); None = the plant's
-    tutor_action: str = conf_default("tutor.action")  # nearest: the grid action nearest to v(x); continuous
-    state_threshold: float = conf_default("agent.state_threshold", ("agent=ctql",))  # CTQL's state rule
-    q_init: float = conf_default("learning.q_init")  # every Q-value at the start of a session
+    tutor_action: str = default("tutor.action")  # nearest: the grid action nearest to v(x); continuous
+    state_threshold: float = default("agent.state_threshold", ("agent=ctql",))  # CTQL's state rule
+    q_init: float = default("learning.q_init")  # every Q-value at the start of a session
     dqn: DQN | None = None  # learner=dqn's hyper-parameters (None: the tabular learners)
 
     def __post_init__(self):
@@ -111,7 +111,7 @@ class Setup:
               f"a reward the {plant.name} offers: {list(plant.rewards)}")
         if self.reward.name == "gym":
             for name in sorted({"velocity_weight", "torque_weight"} - set(plant.gym_reward_weights)):  # never unused
-                default = getattr(Reward, name)
+                default = getattr(Reward(), name)
                 check(getattr(self.reward, name) == default, f"reward.{name}", getattr(self.reward, name),
                       f"its default {default:g}: the {plant.name}'s gym reward is +1 per step, without weights")
         check(self.agent == "ql" or self.tutor in plant.tutors, "tutor.method", self.tutor,

@@ -10,14 +10,14 @@ import importlib.util
 from dataclasses import dataclass
 
 from .errors import ConfigError, as_declared, check, integer
-from .spec import checked, conf_default
+from .spec import checked, default
 
 BLOCK = 10  # sessions trained at once (dqn_train): the last block of a set-up is padded with sessions never stored
 
 
-def _default(name: str):
+def _default(name: str, convert=None):
     """A hyper-parameter's default: conf/learner/dqn.yaml's (written once, there)."""
-    return conf_default(f"learner.{name}", ("learner=dqn",))
+    return default(f"learner.{name}", ("learner=dqn",), convert)
 
 
 def blocks(sessions: list[int]) -> list[list[int]]:
@@ -30,7 +30,7 @@ class DQN:
     """A DQN learner's hyper-parameters (conf/learner/dqn.yaml). The discount is learning.gamma, the final
     exploration agent.eps_rl, as for the tabular learners."""
 
-    hidden: tuple[int, ...] = tuple(_default("hidden"))  # the MLP's hidden layer sizes (ReLU)
+    hidden: tuple[int, ...] = _default("hidden", tuple)  # the MLP's hidden layer sizes (ReLU)
     learning_rate: float = _default("learning_rate")  # Adam's step size
     buffer: int = _default("buffer")  # the replay buffer's capacity, in transitions (the oldest is overwritten)
     batch: int = _default("batch")  # transitions per update, drawn uniformly from the buffer

@@ -214,18 +214,28 @@ def conf_default(key: str, where: tuple = ()):
     import copy
 
     section, _, rest = key.partition(".")
-    options = {**_default_options(), **dict(w.split("=", 1) for w in where)}
-    node, path = (conf_file(f"{section}/{options[section]}"), rest) if rest and section in options else \
-        (conf_file("config"), key)
+    picked = dict(w.split("=", 1) for w in where)
+    option = picked.get(section) or (_default_options().get(section) if rest else None)
+    node, path = (conf_file(f"{section}/{option}"), rest) if rest and option else (conf_file("config"), key)
     for part in path.split("."):
         node = node[part]
     return copy.deepcopy(node)
 
 
-def declared(default, doc: str, unit: str = "", choices: tuple = ()):
-    """A plant's field, declared where it lives: its default, one line of doc, its unit and choices (its range is
-    the plant module's RANGES, which its checks read)."""
-    return dataclasses.field(default=default, metadata={"doc": doc, "unit": unit, "choices": choices})
+def default(key: str, where: tuple = (), convert: Callable | None = None, **field_kw) -> dataclasses.Field:
+    """A dataclass field whose default is ``conf_default(key, where)`` (through ``convert``), read when an instance
+    is made without it: a command that gives every value reads no YAML for it."""
+    def read():
+        value = conf_default(key, where)
+        return convert(value) if convert else value
+
+    return dataclasses.field(default_factory=read, **field_kw)
+
+
+def declared(plant: str, name: str, doc: str, unit: str = "", choices: tuple = ()):
+    """A plant's field, declared where it lives: one line of doc, its unit and choices (its default is
+    conf/env/<plant>.yaml's; its range the plant module's RANGES, which its checks read)."""
+    return default(f"env.{name}", (f"env={plant}",), metadata={"doc": doc, "unit": unit, "choices": choices})
 
 
 def _plant_settings() -> list[Setting]:
@@ -420,6 +430,7 @@ def dotted(d: dict, prefix: str = "") -> dict:
     return out
 
 
+@functools.cache
 def find(key: str, where: tuple = ()) -> Setting | None:
     """The declared setting of a dotted key (where two plants declare one key, the one ``where`` picks), or None."""
     return next((s for s in settings() if s.key == key and (not where or s.where == where)), None)

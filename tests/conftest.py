@@ -30,14 +30,15 @@ def _own_cache_dir(tmp_path_factory):
 
 @pytest.fixture(autouse=True)
 def _mutants_reach_cached_functions():
-    """Under mutmut (benchmarks/mutation.py) the declarations spec.settings() caches are built again for each test:
-    mutmut maps each function to the tests that call it (a cached call would map the functions it calls to the first
-    test alone), and runs a mutant's tests in a process forked from one that has run them, where the cache holds the
-    original's declarations."""
+    """Under mutmut (benchmarks/mutation.py) the declarations spec.settings() and spec.find() cache are built again
+    for each test: mutmut maps each function to the tests that call it (a cached call would map the functions it
+    calls to the first test alone), and runs a mutant's tests in a process forked from one that has run them, where
+    the cache holds the original's declarations."""
     if os.environ.get("MUTANT_UNDER_TEST"):
         from ctrl_exp import spec
 
         spec.settings.cache_clear()
+        spec.find.cache_clear()
 
 
 @pytest.fixture(autouse=True)

@@ -22,9 +22,8 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import as_declared
-from ..spec import checked, conf_file, declared
+from ..spec import checked, declared
 
-DEFAULTS = conf_file("env/pendulum")  # every field's default, written once: conf/env/pendulum.yaml
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
 RANGES = {"m": (1e-3, 1e3), "l": (1e-2, 1e2), "g": (1e-3, 1e3), "dt": (1e-4, 1.0), "max_speed": (1e-3, 1e3),
@@ -73,16 +72,16 @@ class Pendulum:
     perturbed: ClassVar[tuple] = ("m", "l")
     design_names: ClassVar[tuple] = ("m", "l", "theta0", "theta_dot0")
 
-    m: float = declared(DEFAULTS["m"], "mass", "kg")
-    l: float = declared(DEFAULTS["l"], "rod length", "m")
-    g: float = declared(DEFAULTS["g"], "gravity", "m/s^2")
-    dt: float = declared(DEFAULTS["dt"], "sampling time T", "s")
-    max_speed: float = declared(DEFAULTS["max_speed"], "velocity bound: theta_dot is clipped to it", "rad/s")
-    max_torque: float = declared(DEFAULTS["max_torque"], "torque bound: u is clipped to it", "N m")
-    theta0: float = declared(DEFAULTS["theta0"], "initial angle of every learning episode (0 = upright)", "rad")
-    theta_dot0: float = declared(DEFAULTS["theta_dot0"], "initial angular velocity of every learning episode",
+    m: float = declared("pendulum", "m", "mass", "kg")
+    l: float = declared("pendulum", "l", "rod length", "m")
+    g: float = declared("pendulum", "g", "gravity", "m/s^2")
+    dt: float = declared("pendulum", "dt", "sampling time T", "s")
+    max_speed: float = declared("pendulum", "max_speed", "velocity bound: theta_dot is clipped to it", "rad/s")
+    max_torque: float = declared("pendulum", "max_torque", "torque bound: u is clipped to it", "N m")
+    theta0: float = declared("pendulum", "theta0", "initial angle of every learning episode (0 = upright)", "rad")
+    theta_dot0: float = declared("pendulum", "theta_dot0", "initial angular velocity of every learning episode",
                                  "rad/s")
-    integrator: str = declared(DEFAULTS["integrator"], "semi_implicit (Gym's: the angle steps with the new velocity) "
+    integrator: str = declared("pendulum", "integrator", "semi_implicit (Gym's: the angle steps with the new velocity) "
                                "or euler (the paper's wording)", choices=tuple(INTEGRATORS))
 
     def __post_init__(self):
