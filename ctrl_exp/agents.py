@@ -17,7 +17,7 @@ from .dqn import DQN
 from .errors import as_declared, check, number, positive
 from .grid import Grid
 from .plants import PLANTS, Pendulum
-from .spec import checked, default
+from .spec import checked, default, kernel_values
 
 AGENTS = tuple(codes.AGENTS)
 REWARDS = tuple(codes.REWARDS)
@@ -226,24 +226,25 @@ def train(setup: Setup, seed: int, session: int, episodes: int | None = None, fi
 
 
 def kernel_parameters(setup: Setup, first_episode: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's two parameter arrays for a set-up, every entry by name."""
-    p = setup.plant
-    m_, l_, g_ = setup.believed
+    """The kernel's two parameter arrays for a set-up, every entry by name: the settings that are parameters as
+    themselves, as spec.py declares them (``Setting.kernel``), and those derived from several settings."""
     from . import kernel
 
+    given = {**kernel_values(setup), **derived_parameters(setup, first_episode)}  # disjoint (tests/test_spec.py)
+    return kernel.pack({n: v for n, v in given.items() if n in kernel.FLOATS},
+                       {n: v for n, v in given.items() if n not in kernel.FLOATS})
+
+
+def derived_parameters(setup: Setup, first_episode: int = 0) -> dict:
+    """The kernel's parameters that no one setting is: the start state and the gains (padded to the kernel's
+    dimensions), the action bound, beta, eta, the energy tutor's model, the plant's code, and the episode a chunk
+    starts at."""
+    from . import kernel
+
+    p = setup.plant
     state = (*p.initial, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
     k = (*setup.k, 0.0, 0.0, 0.0)[:kernel.MAX_DIMS]
-    return kernel.pack(
-        {"s0": state[0], "s1": state[1], "s2": state[2], "s3": state[3], "action_bound": p.action_bound,
-         "gamma": setup.gamma, "alpha_scale": setup.alpha_scale,
-         "eps_rl": setup.eps_rl, "eps_c": setup.eps_c, "beta": setup.beta if setup.agent == "pctql" else 1.0,
-         "k0": k[0], "k1": k[1], "k2": k[2], "k3": k[3], "velocity_weight": setup.reward.velocity_weight,
-         "torque_weight": setup.reward.torque_weight, "prize": setup.reward.prize,
-         "prize_radius": setup.reward.prize_radius, "eta": setup.eta, "switch_angle": setup.switch_angle,
-         "pump_gain": setup.pump_gain or 0.0, "model_m": m_, "model_l": l_, "model_g": g_,
-         "state_threshold": setup.state_threshold},
-        {"plant": kernel.PLANTS[p.name], "circular": int(p.circular),
-         "scheme": kernel.AGENTS[setup.agent], "learner": kernel.LEARNERS[setup.learner],
-         "reward": kernel.REWARDS[setup.reward.name], "tutor": kernel.TUTORS[setup.tutor],
-         "n_minus": setup.n_minus, "steps": setup.steps, "first_episode": first_episode,
-         "continuous_tutor": int(setup.tutor_action == "continuous")})
+    return {**{f"s{i}": v for i, v in enumerate(state)}, **{f"k{i}": v for i, v in enumerate(k)},
+            "action_bound": p.action_bound, "beta": setup.beta if setup.agent == "pctql" else 1.0,
+            "eta": setup.eta, **dict(zip(("model_m", "model_l", "model_g"), setup.believed)),
+            "plant": kernel.PLANTS[p.name], "circular": int(p.circular), "first_episode": first_episode}

@@ -2,12 +2,15 @@
 the numbers (its store-identity decision).
 
 A setting's default is written once, in the YAML of ``conf/`` that every run composes; the engine's dataclasses
-(agents.Setup, agents.Reward, dqn.DQN, the plants) read theirs from there (``conf_default``), and the configuration
-reference (docs/configuration.md, ``python -m ctrl_exp.spec``) shows them composed as a run gets them. From these
-declarations derive the keys a config section may hold (``config.SECTIONS``), the reference, and the tests that hold
-the engine to them: every declared range is refused just outside and accepted inside, every field of the engine's
-dataclasses has a declaration, and every setting that changes the numbers changes the store identity where it is
-read, and no other does (tests/test_spec.py).
+(agents.Setup, agents.Reward, dqn.DQN, the plants) read theirs from there (``default``, ``conf_default``), and the
+configuration reference (docs/configuration.md, ``python -m ctrl_exp.spec``) shows them composed as a run gets them.
+From these declarations derive the keys a config section may hold (``config.SECTIONS``), the checks of a value
+(``checked``: type, range, choices, null), the store identity (identity.py), the tabular kernel's parameters that
+are settings as themselves (``kernel``, ``kernel_values``), the reference, and the tests that hold the engine to
+them: every declared range is refused just outside and accepted inside, every field of the engine's dataclasses has
+a declaration, every default is the composed one, every setting that changes the numbers changes the store identity
+where it is read, and no other does, and every kernel parameter comes from one declaration or is derived once
+(tests/test_spec.py).
 
 Identity decisions:
 - ``key``: in the set-up's store identity as itself, where the set-up reads it;
@@ -28,7 +31,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .codes import AGENTS, LEARNERS, REWARDS
+from .codes import AGENTS, LEARNERS, REWARDS, TUTORS
 
 KEY, RUN = "key", "run"
 ALWAYS = object()  # ``omitted``'s default: never left out
@@ -54,6 +57,13 @@ class Setting:
     value: Callable | None = None  # (setup, seed, robustness) -> its value there; None: the Setup's attribute ``at``
     reads: Callable | None = None  # setup -> whether that set-up reads it; None: every one
     omitted: object = ALWAYS  # left out of the identity at this value (added after the paper's keys were fixed)
+    kernel: str = ""  # the tabular kernel's parameter it is (kernel.FLOATS / INTS), "" if none as itself
+    packed: Callable | None = None  # setup -> its value there; None: its identity value (``value``, ``at``)
+
+    def kernel_value(self, setup):
+        if self.packed is not None:
+            return self.packed(setup)
+        return self.value(setup, None, None) if self.value is not None else getattr(setup, self.at)
 
     @property
     def allowed(self) -> str:
@@ -179,7 +189,7 @@ def reward_reads(reward: str, gym_weights: tuple) -> set[str]:
 
 def _reward(name: str) -> dict:
     """Where a reward setting sits in the identity, and which set-ups read it."""
-    return {"at": f"reward.{name}", "value": lambda s, *_: getattr(s.reward, name),
+    return {"at": f"reward.{name}", "value": lambda s, *_: getattr(s.reward, name), "kernel": name,
             "reads": lambda s: name in reward_reads(s.reward.name, s.plant.gym_reward_weights)}
 
 
@@ -264,26 +274,30 @@ def settings() -> tuple[Setting, ...]:
     pctql, ctql, tutored = "pCTQL", "CTQL", "CTQL and pCTQL"
     return (
         _s("agent.name", "str", "the tutoring scheme: never the tutor (ql), where max_u Q(x, u) <= the threshold "
-           "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True, at="agent"),
+           "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True, at="agent",
+           kernel="scheme", packed=lambda s: AGENTS[s.agent]),
         _s("agent.eps_rl", "float", "the RL policy's exploration: a random action with this probability", lo=0,
-           hi=1, hi_open=True, required=True, at="eps_rl"),
+           hi=1, hi_open=True, required=True, at="eps_rl", kernel="eps_rl"),
         _s("agent.state_threshold", "float", "CTQL's state rule: the RL policy where max_u Q(x, u) > this (the "
            "paper: 0)", read_by=ctql, where=("agent=ctql",), at="state_threshold",
-           reads=lambda s: s.agent == "ctql", omitted=0.0),
+           reads=lambda s: s.agent == "ctql", omitted=0.0, kernel="state_threshold"),
         _s("omega", "float", "pCTQL's probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]", lo=0,
            hi=1, read_by=pctql, required=True, at="omega", reads=lambda s: s.agent == "pctql"),
         _s("learner.name", "str", "the update: q (max_u Q), sarsa (the action taken), expected_sarsa (E under the "
            "epsilon-greedy policy): tabular; dqn (a Q-network, docs/dqn.md)", choices=tuple(LEARNERS), required=True,
-           at="learner", omitted="q"),
+           at="learner", omitted="q", kernel="learner", packed=lambda s: LEARNERS[s.learner]),
         *_dqn_settings(),
-        _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True, at="gamma"),
+        _s("learning.gamma", "float", "the discount", lo=0, hi=1, lo_open=True, required=True, at="gamma",
+           kernel="gamma"),
         _s("learning.alpha_scale", "float", "the learning rate alpha_e = (1 + e / alpha_scale)^(-1/2)", lo=0,
-           lo_open=True, required=True, read_by="the tabular learners", at="alpha_scale", reads=_tabular),
+           lo_open=True, required=True, read_by="the tabular learners", at="alpha_scale", reads=_tabular,
+           kernel="alpha_scale"),
         _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)",
            read_by="the tabular learners", at="q_init", reads=_tabular, omitted=0.0),
         _s("reward.name", "str", "distance (r^a: the decrease of theta^2 + w theta_dot^2, a prize near the top) or "
            "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True,
-           at="reward.name", value=lambda s, *_: s.reward.name),
+           at="reward.name", value=lambda s, *_: s.reward.name, kernel="reward",
+           packed=lambda s: REWARDS[s.reward.name]),
         _s("reward.velocity_weight", "float", "w: the velocity's weight in the distance or cost",
            read_by="both rewards of the pendulum, the distance reward of the cart-pole", **_reward("velocity_weight")),
         _s("reward.torque_weight", "float", "the torque's weight in Gym's cost", read_by="the pendulum's gym reward",
@@ -295,7 +309,8 @@ def settings() -> tuple[Setting, ...]:
         _s("tutor.method", "str", "how the tutor acts: -K x with K given (gain), placed (poles) or LQR (lqr); energy "
            "pumping far from the top (energy); -K x near the top only (near_top)",
            choices=("gain", "poles", "lqr", "energy", "near_top"), identity="via tutor.k and tutor.kind",
-           read_by=tutored, at="tutor.kind", value=lambda s, *_: s.tutor, reads=_shaped),
+           read_by=tutored, at="tutor.kind", value=lambda s, *_: s.tutor, reads=_shaped, kernel="tutor",
+           packed=lambda s: TUTORS[s.tutor]),
         _s("tutor.k", "list", "the gain K of v(x) = -K x, one entry per state variable", read_by=tutored + " (gain)",
            at="tutor.k", value=lambda s, *_: list(s.k), reads=_tutored),
         _s("tutor.poles", "list", "closed-loop poles of the linearised plant (pole placement)",
@@ -306,26 +321,28 @@ def settings() -> tuple[Setting, ...]:
            read_by=tutored + " (lqr)", where=("tutor=lqr",)),
         _s("tutor.eps_c", "float", "the tutor's exploration: a random action with this probability", lo=0, hi=1,
            hi_open=True, read_by=tutored, required=True, at="tutor.eps_c", value=lambda s, *_: s.eps_c,
-           reads=_tutored),
+           reads=_tutored, kernel="eps_c"),
         _s("tutor.inner", "str", "how the energy and near_top tutors' K near the top is obtained",
            choices=("gain", "poles", "lqr"), identity="via tutor.k", read_by="the energy and near_top tutors",
            where=("tutor=energy",)),
         _s("tutor.switch_angle", "float", "|theta| within which -K x acts", unit="rad", lo=0, hi=math.pi,
            lo_open=True, read_by="the energy and near_top tutors", where=("tutor=energy",),
-           at="tutor.switch_angle", value=lambda s, *_: s.switch_angle, reads=_shaped),
+           at="tutor.switch_angle", value=lambda s, *_: s.switch_angle, reads=_shaped, kernel="switch_angle"),
         _s("tutor.pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
            lo=0, lo_open=True, nullable=True, read_by="the energy tutor", where=("tutor=energy",),
-           at="tutor.pump_gain", value=lambda s, *_: s.pump_gain, reads=_energy),
+           at="tutor.pump_gain", value=lambda s, *_: s.pump_gain, reads=_energy, kernel="pump_gain",
+           packed=lambda s: s.pump_gain or 0.0),  # 0: bang-bang
         _s("tutor.model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
            nullable=True, read_by="the energy tutor", where=("tutor=energy",), at="tutor.model",
            value=lambda s, *_: list(s.believed), reads=_energy),
         _s("tutor.action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
            "its nearest index credited", choices=("nearest", "continuous"), read_by=tutored, at="tutor.action",
-           value=lambda s, *_: s.tutor_action, reads=_tutored, omitted="nearest"),
+           value=lambda s, *_: s.tutor_action, reads=_tutored, omitted="nearest", kernel="continuous_tutor",
+           packed=lambda s: int(s.tutor_action == "continuous")),
         _s("metrics.eta_fraction", "float", "the goal set ||x|| <= eta, eta = eta_fraction x_max", lo=0,
            lo_open=True, required=True, at="eta_fraction"),
         _s("metrics.n_minus", "int", "the goal is reached when the state stays within eta from some k <= n_minus on",
-           lo=0, hi=None, required=True, at="n_minus"),
+           lo=0, hi=None, required=True, at="n_minus", kernel="n_minus"),
         _s("robustness.setups", "int", "Latin-hypercube starts and constants for the control evaluation (0: none)",
            lo=0, required=True, at="robustness.setups", value=lambda s, seed, r: r["setups"]),
         _s("robustness.seed", "int", "the design's seed", lo=0, hi=2**32 - 1, required=True, at="robustness.seed",
@@ -338,7 +355,7 @@ def settings() -> tuple[Setting, ...]:
         _s("discretization.actions", "list", "the actions (null: the plant's default), within the plant's bound",
            nullable=True, identity="via grid", at="grid.actions", value=lambda s, *_: s.grid.actions.tolist()),
         _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True, at="episodes"),
-        _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True, at="steps"),
+        _s("steps", "int", "N: steps per episode", lo=1, hi=1_000_000, required=True, at="steps", kernel="steps"),
         _s("seed", "int", "base seed: session s draws from SeedSequence([seed, s]) in every set-up", lo=0,
            hi=2**63 - 1, required=True, at="seed", value=lambda s, seed, r: seed),
         _s("sessions", "int", "S: sessions per set-up, stored one by one (sessions=20 after 10 computes 10-19); auto: "
@@ -416,6 +433,12 @@ def _dqn_settings() -> list[Setting]:
            **dqn("max_grad_norm")),
         _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn("huber_delta")),
     ]
+
+
+def kernel_values(setup) -> dict:
+    """The tabular kernel's parameters that are settings as themselves (``Setting.kernel``), by the kernel's names
+    (agents.kernel_parameters adds those derived from several: the start state, the gains, beta, eta, the model)."""
+    return {s.kernel: s.kernel_value(setup) for s in settings() if s.kernel}
 
 
 def dotted(d: dict, prefix: str = "") -> dict:

@@ -221,3 +221,37 @@ def test_the_engines_default_set_up_is_what_a_run_without_overrides_gets(plant):
         dqn = build_setup(_config("learner=dqn"))
         assert DQN() == dqn.dqn and Setup(learner="dqn").dqn == dqn.dqn
         assert Reward("gym") == build_setup(_config("reward=gym")).reward
+
+
+def test_every_kernel_parameter_is_one_declared_setting_or_derived_once():
+    """The tabular kernel's parameters: those that are settings as themselves come from spec.py's declarations
+    (Setting.kernel), the rest from agents.derived_parameters; none from both, none missing."""
+    from ctrl_exp import kernel
+    from ctrl_exp.agents import Setup, derived_parameters
+
+    declared = [s.kernel for s in SETTINGS if s.kernel]
+    derived = derived_parameters(Setup())
+    assert len(declared) == len(set(declared)) and not set(declared) & set(derived)
+    assert set(declared) | set(derived) == set(kernel.FLOATS) | set(kernel.INTS)
+
+
+@pytest.mark.parametrize("s", [s for s in SETTINGS if s.kernel], ids=lambda s: s.key)
+def test_a_setting_reaches_its_kernel_parameter(s):
+    """Another value of a setting that is a kernel parameter is another packed entry, equal to the setting's
+    value (or its code)."""
+    from ctrl_exp import kernel
+    from ctrl_exp.agents import kernel_parameters
+
+    where = list(s.where) + (["agent=ctql"] if s.read_by == "CTQL" else [])
+    where += ["tutor=energy"] if s.key == "tutor.method" else []
+    c = _config(*where)
+    node = c
+    for part in s.key.split(".")[:-1]:
+        node = node[part]
+    other = {"agent.name": "ql", "learner.name": "sarsa", "reward.name": "gym", "tutor.method": "near_top",
+             "tutor.action": "continuous", "tutor.pump_gain": "2.5"}.get(s.key) or _other(s, node[s.name])
+    changed = build_setup(_config(*where, f"{s.key}={other}"))
+    arrays = [kernel_parameters(build_setup(c)), kernel_parameters(changed)]
+    at = ("fp", kernel.FLOATS.index(s.kernel)) if s.kernel in kernel.FLOATS else ("ip", kernel.INTS.index(s.kernel))
+    before, after = (a[0 if at[0] == "fp" else 1][at[1]] for a in arrays)
+    assert before != after and after == s.kernel_value(changed), (s.key, other, before, after)
