@@ -4,6 +4,7 @@ whole page with a hue per learner and scheme, units on the value axes, and a pan
 
 import colorsys
 import itertools
+import re
 
 import matplotlib
 import matplotlib.text
@@ -123,6 +124,17 @@ def test_at_most_eight_curves_share_an_axes_and_every_set_up_is_drawn_once(store
     drawn = [line.get_label() for ax in fig.axes for line in ax.get_lines()]
     assert max(len(ax.get_lines()) for ax in fig.axes) <= fg.MAX_CURVES
     assert sorted(drawn) == sorted(sd.label for sd in setups)
+    # beyond eight, one axes per learner: its untutored baseline beside every tutored set-up compared with it
+    from ctrl_exp.report.analysis import baseline_name, learner_of
+
+    of = {(sd.reward, sd.label): sd for sd in setups}
+    split = [ax for ax in fig.axes if " · baseline " in ax.get_title()]
+    assert len(split) == 3  # the gym reward's 14 set-ups: QL's 6, SARSA's 4, Expected SARSA's 4
+    for ax in split:
+        reward, baseline = re.fullmatch(r"reward: (\w+) · baseline (.+)", ax.get_title()).groups()
+        mine = [of[reward, line.get_label()] for line in ax.get_lines()]
+        assert {learner_of(sd) for sd in mine} == {learner_of(mine[0])} and baseline_name(mine[0]) == baseline
+        assert baseline in [line.get_label() for line in ax.get_lines()]
     # a family (learner, scheme and tutor) is never split across axes when it fits in one
     for ax in fig.axes:
         assert ax.get_legend() is None or ax.get_legend().get_bbox_to_anchor().x0 > ax.get_window_extent().x1 - 1

@@ -291,3 +291,29 @@ def test_report_bad_input_in_its_own_process_is_one_line_and_exit_2(synthetic, t
               module="ctrl_exp.report")
     assert res.returncode == 2 and res.stderr.startswith("error: name='../evil' is not allowed"), res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and res.stdout == "" and not (tmp_path / "r").exists()
+
+
+def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integrator(tmp_path):
+    """The claims need one tutor: the page gives a command per tutor of each integrator's group, each with a page
+    name of its own (the integrators' groups have the same tutors), selecting that tutor's set-ups and the QL
+    baseline of its group; the command's report then checks the claims without that advice."""
+    import html as html_lib
+
+    from .helpers import run_in_process
+
+    store = tmp_path / "store"
+    for integrator in ("semi_implicit", "euler"):
+        run_in_process(["grid=[{agent: ql},{agent: ctql, tutor: paper},{agent: ctql, tutor: energy}]",
+                        f"env.integrator={integrator}", *TINY, f"results_dir={store}"])
+    text = html_lib.unescape(report.build(store, tmp_path / "reports", name="two", figures=[]).read_text())
+    commands = re.findall(r"python -m ctrl_exp\.report results_dir=\S+ name=(\S+) select=\[([^\]]+)\]"
+                          r"\s+# tutor=(\w+)", text)
+    assert sorted(name for name, _, _ in commands) == ["store-euler-energy", "store-euler-paper",
+                                                       "store-semi_implicit-energy", "store-semi_implicit-paper"]
+    for name, select, tutor in commands:
+        keys = select.split(",")
+        assert len(keys) == 2 and keys[0].startswith("ctql-") and keys[1].startswith("ql-"), (name, keys)
+        assert name.endswith(tutor)
+    name, select, _ = commands[0]
+    apart = report.build(store, tmp_path / "reports", name=name, select=select.split(","), figures=[]).read_text()
+    assert "A report per tutor" not in apart and "different tutors" not in apart

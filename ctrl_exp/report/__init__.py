@@ -35,7 +35,7 @@ _fmt = fmt  # the name the tests and older callers use
 # name (the report's figures option), caption, function of (shown set-ups for curves, all set-ups, summary,
 # tutor effects); None: the figure does not apply. In the page's order.
 FIGURES = [
-    ("tutor_effects", "What the tutor changes: each tutored set-up minus QL",
+    ("tutor_effects", "What the tutor changes: each tutored set-up minus its untutored baseline",
      lambda shown, s, summ, eff: fg.effects_forest(eff) if len(eff) else None),
     ("tutor_study", "Tutor study: what a tutor changes against how good it is alone",
      lambda shown, s, summ, eff: fg.tutor_study(eff) if len(eff) else None),
@@ -247,10 +247,11 @@ def _one_tutor_each(group, results_dir) -> list[str]:
     plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]
     out = []
     for i, mine in enumerate(by.values()):
-        name = tutor_name(mine[0])
-        out.append(f"python -m ctrl_exp.report results_dir={results_dir} name={Path(str(results_dir)).name}-tutor"
-                   f"{i + 1} select=[{','.join([sd.key for sd in mine] + plain)}]"
-                   + (f"  # tutor={name}" if name else ""))
+        tutor = tutor_name(mine[0])
+        # a page name of its own for each tutor of each group (the integrators' groups have the same tutors)
+        page = "-".join([Path(str(results_dir)).name, mine[0].meta["integrator"], tutor or f"tutor{i + 1}"])
+        out.append(f"python -m ctrl_exp.report results_dir={results_dir} name={page} "
+                   f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # tutor={tutor}" if tutor else ""))
     return out
 
 

@@ -13,11 +13,12 @@ import re
 import numpy as np
 import pandas as pd
 
-from .analysis import METRIC
+from ..agents import NAMES
+from .analysis import METRIC, learner_of
 from .load import REWARD_ORDER
 
 WINDOW = 100  # trailing moving average of the learning curves
-MAX_CURVES = 8  # curves in one axes; beyond, small multiples (by learner, scheme and tutor)
+MAX_CURVES = 8  # curves in one axes; beyond, small multiples (one per learner, then by scheme and tutor)
 LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 7, "frameon": False}
 LAYOUT = "constrained"  # matplotlib keeps titles, labels and legends apart (a suptitle over a panel's title, ...)
 SIGNIFICANT = "filled: Welch p < 0.05 against the untutored baseline; hollow: not"
@@ -63,7 +64,7 @@ def rewards(setups) -> list[str]:
     return sorted({sd.reward for sd in setups}, key=lambda r: REWARD_ORDER.get(r, 9))
 
 
-def _panels(setups) -> list[list]:
+def _packed(setups) -> list[list]:
     """At most MAX_CURVES set-ups per axes: a family stays in one axes where it fits."""
     groups = [[sd for sd in setups if family(sd.label) == f] for f in dict.fromkeys(family(sd.label) for sd in setups)]
     panels, current = [], []
@@ -75,6 +76,20 @@ def _panels(setups) -> list[list]:
                 current = []
             current += chunk
     return panels + ([current] if current else [])
+
+
+def _panels(setups) -> list[tuple[str, list]]:
+    """(what the axes holds, its set-ups): one axes where MAX_CURVES set-ups fit; beyond, one per learner (its
+    untutored baseline beside the tutored set-ups compared with it), split by family only where even that does
+    not fit."""
+    if len(setups) <= MAX_CURVES:
+        return [("", list(setups))]
+    out = []
+    for learner in sorted({learner_of(sd) for sd in setups}, key=list(NAMES).index):  # QL first, as the paper
+        chunks = _packed([sd for sd in setups if learner_of(sd) == learner])
+        name = f"baseline {NAMES[learner][0]}"
+        out += [(name + (f" ({i + 1} of {len(chunks)})" if len(chunks) > 1 else ""), c) for i, c in enumerate(chunks)]
+    return out
 
 
 def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> str:
@@ -93,7 +108,7 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
         if i >= len(panels[reward]):
             ax.set_axis_off()
             continue
-        mine = panels[reward][i]
+        name, mine = panels[reward][i]
         for sd in mine:
             table = sd.episodes.pivot(index="episode", columns="session", values=column) * scale
             mean = table.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
@@ -104,7 +119,7 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
                 lo, hi = lo.clip(0, scale), hi.clip(0, scale)
             ax.fill_between(mean.index, lo, hi, color=col[sd.key], alpha=0.15, lw=0)
         lengths = sorted({sd.meta["episodes"] for sd in mine})
-        title = f"reward: {reward}" + (f" ({i + 1} of {len(panels[reward])})" if len(panels[reward]) > 1 else "")
+        title = f"reward: {reward}" + (f" · {name}" if name else "")
         if len(lengths) > 1:
             title += f"  (warning: set-ups of different lengths E = {', '.join(map(str, lengths))})"
         ax.set_title(title, fontsize=9, color="#8a4b00" if len(lengths) > 1 else "black")
@@ -252,8 +267,8 @@ def trajectories(setups, state: list[str] | None = None) -> str:
 
 
 def tutor_study(effects: pd.DataFrame) -> str | None:
-    """Set-up minus QL against how often the tutor alone reaches the goal: one panel per metric; colour: the
-    scheme (and omega); marker: the tutor; filled: Gym's integrator, hollow: forward Euler."""
+    """Set-up minus its untutored baseline against how often the tutor alone reaches the goal: one panel per metric;
+    colour: the scheme (and omega); marker: the tutor; filled: Gym's integrator, hollow: forward Euler."""
     import matplotlib.pyplot as plt
     import seaborn as sns
     if effects.empty or effects.tutor.nunique() < 2:
@@ -300,8 +315,8 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
 
 
 def effects_forest(effects: pd.DataFrame) -> str | None:
-    """Each tutored set-up minus its QL baseline, with the 95% stratified bootstrap interval: which
-    configuration makes the tutor help (left of 0 for E_t, right of 0 for J_avg) and which hurt."""
+    """Each tutored set-up minus its untutored baseline (the same learner alone), with the 95% stratified bootstrap
+    interval: which configuration makes the tutor help (left of 0 for E_t, right of 0 for J_avg) and which hurt."""
     import matplotlib.pyplot as plt
     if effects.empty:
         return None
