@@ -314,6 +314,9 @@ def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integra
         keys = select.split(",")
         assert len(keys) == 2 and keys[0].startswith("ctql-") and keys[1].startswith("ql-"), (name, keys)
         assert name.endswith(tutor)
+    alone = pd.read_csv(tmp_path / "reports" / "two" / "tutor_competence.csv")  # read tutor by tutor
+    assert list(alone.tutor) == sorted(alone.tutor) and len(set(alone.tutor)) == 2
+    assert list(alone.integrator) == ["euler", "semi_implicit"] * 2
     name, select, _ = commands[0]
     apart = report.build(store, tmp_path / "reports", name=name, select=select.split(","), figures=[]).read_text()
     assert "A report per tutor" not in apart and "different tutors" not in apart

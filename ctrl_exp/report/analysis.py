@@ -199,7 +199,10 @@ def tutor_competence(setups: list[SetupData]) -> pd.DataFrame:
                      "competence": float(t.goal.mean()), "rows": len(t),
                      "k_g": float(nominal.k_g) if nominal.goal else math.nan,
                      "e_g": float(nominal.e_g_over_xmax) if nominal.goal else math.nan})
-    return pd.DataFrame(rows)
+    if not rows:
+        return pd.DataFrame(rows)
+    # by tutor, then integrator and reward (a tutor study reads tutor by tutor); the set-ups' order within
+    return pd.DataFrame(rows).sort_values(["tutor", "integrator", "reward"], kind="stable", ignore_index=True)
 
 
 def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence: pd.DataFrame,
