@@ -4,10 +4,12 @@ whole page with a hue per learner and scheme, units on the value axes, and a pan
 
 import colorsys
 import itertools
+import json
 import re
 
 import matplotlib
 import matplotlib.text
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -28,7 +30,13 @@ def _run(store, *overrides):
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("figures")
-    return {"paper": _run(tmp / "paper", "experiment=paper"), "cartpole": _run(tmp / "cartpole", "experiment=cartpole")}
+    tutors = tmp / "tutors"  # a tutor study: four tutors, both integrators, 12 set-ups of one learner
+    for integrator in ("semi_implicit", "euler"):
+        _run(tutors, f"env.integrator={integrator}", "grid=[{agent: ql},{agent: ctql, tutor: paper},{agent: ctql, "
+             "tutor: energy},{agent: pctql, omega: 0.05, tutor: energy},{agent: ctql, tutor: near_top},{agent: ctql, "
+             "tutor: energy_wrong_model}]")
+    return {"paper": _run(tmp / "paper", "experiment=paper"), "cartpole": _run(tmp / "cartpole", "experiment=cartpole"),
+            "tutors": tutors}
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +44,7 @@ def figures(stores):
     """Every figure of both studies, drawn once for the module's tests."""
     import matplotlib.pyplot as plt
 
+    plt.rcParams["figure.max_open_warning"] = 0  # every figure kept open for the tests to read
     yield {study: _drawn(store) for study, store in stores.items()}
     plt.close("all")
 
@@ -107,12 +116,12 @@ def test_the_overlap_check_sees_text_drawn_over_text():
     plt.close("all")
 
 
-@pytest.mark.parametrize("study", ["paper", "cartpole"])
+@pytest.mark.parametrize("study", ["paper", "cartpole", "tutors"])
 def test_no_two_texts_of_any_figure_overlap(figures, study):
     figures = figures[study]
     assert {"curves", "learning", "control", "robustness", "trajectories", "tutor_effects"} <= set(figures)
-    if study == "cartpole":
-        assert "tutor_study" in figures  # two tutors
+    if study != "paper":
+        assert "tutor_study" in figures  # two tutors or more
     for name, fig in figures.items():
         assert overlapping(fig) == [], name
 
@@ -173,11 +182,11 @@ def test_value_axes_have_units_and_an_empty_panel_says_why(figures):
 
 def test_the_tutor_studys_markers_say_what_they_mark(figures):
     fig = figures["cartpole"]["tutor_study"]
-    legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    (legend,) = fig.legends  # below the panels
+    legend = [t.get_text() for t in legend.get_texts()]
     # the cart-pole's one integrator, named for it, and its tutors by their conf/tutor option
     assert [t for t in legend if "Euler" in t] == ["cartpole: forward Euler (hollow)"]
-    assert any(t.startswith("cartpole_lqr (") for t in legend)
-    assert any(t.startswith("cartpole_pole_only (") for t in legend)
+    assert "tutor cartpole_lqr" in legend and "tutor cartpole_pole_only" in legend
     assert any("SARSA" in t for t in legend)  # the schemes of every learner, not CTQL/pCTQL only
 
 
@@ -236,3 +245,41 @@ def test_the_paper_cartpole_and_used_by_pages_load_every_image_and_the_paper_pag
         assert not [line for line in run.stderr.splitlines() if "CONSOLE" in line and "rror" in line], name
         if name == "paper":
             assert height < 10_000, height
+
+
+def test_a_learner_with_more_set_ups_than_fit_gets_an_axes_per_tutor_each_with_its_baseline(stores, figures):
+    """Twelve set-ups of Q-learning with four tutors: one axes per tutor, each with both QL baselines (one per
+    integrator) beside that tutor's set-ups, at most two axes side by side."""
+    setups, _ = report.load(stores["tutors"])
+    fig = figures["tutors"]["curves"]
+    drawn = [ax for ax in fig.axes if ax.get_lines()]
+    titles = sorted(ax.get_title() for ax in drawn)
+    assert titles == [f"reward: distance · baseline QL, tutor {t}"
+                      for t in ("energy", "energy_wrong_model", "near_top", "paper")]
+    of = {sd.label: sd for sd in setups}
+    for ax in drawn:
+        mine = [of[line.get_label()] for line in ax.get_lines()]
+        assert sorted(sd.label for sd in mine if sd.meta["agent"] == "ql") == ["QL (euler)", "QL (semi_implicit)"]
+        assert len({json.dumps(sd.meta["identity"]["tutor"]) for sd in mine if sd.meta["agent"] != "ql"}) == 1
+    assert {round(ax.get_position().x0, 2) for ax in fig.axes} == {round(ax.get_position().x0, 2)
+                                                                   for ax in fig.axes[:2]}  # two columns
+
+
+def test_the_tutor_study_figure_keeps_its_texts_apart_with_values_in_every_panel(stores):
+    """The tiny sessions leave E_t censored (its panel says so): with values in both panels, four tutors' long
+    names and both panels' titles still do not overlap."""
+    import matplotlib.pyplot as plt
+
+    _, _, effects = _inputs(stores["tutors"])
+    values = np.linspace(-300, 300, len(effects))
+    effects = effects.assign(diff=values, ci_low=values - 50, ci_high=values + 50)
+    drawn, orig = [], fg.png
+    try:
+        fg.png = lambda fig: drawn.append(fig) or "data:"
+        fg.tutor_study(effects)
+    finally:
+        fg.png = orig
+    (fig,) = drawn
+    assert all(ax.get_lines() for ax in fig.axes) and effects.tutor.nunique() == 4
+    assert overlapping(fig) == []
+    plt.close(fig)

@@ -80,16 +80,34 @@ def _packed(setups) -> list[list]:
 
 def _panels(setups) -> list[tuple[str, list]]:
     """(what the axes holds, its set-ups): one axes where MAX_CURVES set-ups fit; beyond, one per learner (its
-    untutored baseline beside the tutored set-ups compared with it), split by family only where even that does
-    not fit."""
+    untutored baseline beside the tutored set-ups compared with it); a learner's beyond that, one per tutor (the
+    baseline drawn again beside each); split by family only where even that does not fit."""
+    import json
+
+    from .analysis import tutor_description
+
     if len(setups) <= MAX_CURVES:
         return [("", list(setups))]
     out = []
     for learner in sorted({learner_of(sd) for sd in setups}, key=list(NAMES).index):  # QL first, as the paper
-        chunks = _packed([sd for sd in setups if learner_of(sd) == learner])
-        name = f"baseline {NAMES[learner][0]}"
-        out += [(name + (f" ({i + 1} of {len(chunks)})" if len(chunks) > 1 else ""), c) for i, c in enumerate(chunks)]
+        mine = [sd for sd in setups if learner_of(sd) == learner]
+        base = f"baseline {NAMES[learner][0]}"
+        plain = [sd for sd in mine if sd.meta["agent"] == "ql"]
+        tutors = {}  # a tutor as stored -> its set-ups
+        for sd in mine:
+            if sd.meta["agent"] != "ql":
+                tutors.setdefault(json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
+        groups = [(base, mine)] if len(mine) <= MAX_CURVES or len(tutors) < 2 else \
+            [(f"{base}, tutor {tutor_description(group[0]).split(' (')[0]}", plain + group)
+             for group in tutors.values()]
+        for name, group in groups:
+            chunks = _packed(group)
+            out += [(name + (f" ({i + 1} of {len(chunks)})" if len(chunks) > 1 else ""), c)
+                    for i, c in enumerate(chunks)]
     return out
+
+
+COLUMNS = 2  # panels side by side in one row, at most: wider would shrink the legends' text on the page
 
 
 def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> str:
@@ -100,8 +118,13 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
     wide = max(len(p) for p in panels.values())
     if wide == 1:  # one axes per reward, side by side
         shape, cells = (1, len(rw)), [(reward, 0, 0, i) for i, reward in enumerate(rw)]
-    else:  # a row per reward, its panels side by side
-        shape, cells = (len(rw), wide), [(reward, c, r, c) for r, reward in enumerate(rw) for c in range(wide)]
+    else:  # rows of at most COLUMNS panels per reward, a reward's first panel starting a row
+        cols, cells, row = min(wide, COLUMNS), [], 0
+        for reward in rw:
+            n = -(-len(panels[reward]) // cols) * cols  # its rows' cells, the last row's empty ones switched off
+            cells += [(reward, i, row + i // cols, i % cols) for i in range(n)]
+            row += n // cols
+        shape = (row, cols)
     fig, axes = plt.subplots(*shape, figsize=(7.5 * shape[1], 3.8 * shape[0]), squeeze=False, layout=LAYOUT)
     for reward, i, r, c in cells:
         ax = axes[r][c]
@@ -301,16 +324,19 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
         ax.axhline(0, color="#999", lw=0.8, ls="--")
         ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
         ax.set_ylabel(f"{m.label} minus baseline [{m.unit}]")
-        ax.set_title(f"{m.label}: set-up minus its baseline ({m.better} is better), 95% bootstrap interval",
+        ax.set_title(f"{m.label}: set-up minus its baseline ({m.better} is better)\n95% bootstrap interval",
                      fontsize=9)
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in palette.items()]
-    handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=t) for t, mk in marks.items()]
+    # a tutor by its name (its description is the tutor-alone table's)
+    handles += [plt.Line2D([], [], color="#555", marker=mk, ls="", label=f"tutor {t.split(' (')[0]}")
+                for t, mk in marks.items()]
     for (plant, integrator), _ in effects.groupby(["plant", "integrator"], sort=True):  # the marker fill, as drawn
         filled = _filled(integrator)
         handles.append(plt.Line2D([], [], color="#555", marker="o", mfc="#555" if filled else "white", ls="",
                                   label=f"{plant}: {INTEGRATORS.get(integrator, integrator)} "
                                         f"({'filled' if filled else 'hollow'})"))
-    axes[0][-1].legend(handles=handles, **LEGEND)
+    # below the panels, so that long names take no width from them
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7, frameon=False)
     return png(fig)
 
 
