@@ -250,7 +250,11 @@ def test_the_paper_cartpole_and_used_by_pages_load_every_image_and_the_paper_pag
 def test_a_learner_with_more_set_ups_than_fit_gets_an_axes_per_tutor_each_with_its_baseline(stores, figures):
     """Twelve set-ups of Q-learning with four tutors: one axes per tutor, each with both QL baselines (one per
     integrator) beside that tutor's set-ups, at most two axes side by side."""
+    from ctrl_exp.labels import tutor_name
+
     setups, _ = report.load(stores["tutors"])
+    ctql = [(tutor_name(sd), sd.meta["integrator"]) for sd in setups if sd.meta["agent"] == "ctql"]
+    assert ctql == sorted(ctql) and len(ctql) == 8  # the page's order: by tutor, then integrator, within a scheme
     fig = figures["tutors"]["curves"]
     drawn = [ax for ax in fig.axes if ax.get_lines()]
     titles = sorted(ax.get_title() for ax in drawn)
