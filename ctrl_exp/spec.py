@@ -206,14 +206,10 @@ def conf_file(name: str) -> dict:
 
 
 def _default_options() -> dict[str, str]:
-    """conf/config.yaml's default option of each config group (agent: pctql, ...)."""
-    out = {}
-    for entry in conf_file("config").get("defaults", ()):
-        if isinstance(entry, dict) and len(entry) == 1:
-            (group, option), = entry.items()
-            if isinstance(option, str) and " " not in group and "/" not in group:
-                out[group] = option
-    return out
+    """conf/config.yaml's default option of each config group (agent: pctql, ...; its other entries, such as
+    ``override hydra/launcher``, are never a setting's section)."""
+    return {group: option for entry in conf_file("config")["defaults"] if isinstance(entry, dict)
+            for group, option in entry.items()}
 
 
 def conf_default(key: str, where: tuple = ()):
@@ -225,7 +221,7 @@ def conf_default(key: str, where: tuple = ()):
 
     section, _, rest = key.partition(".")
     picked = dict(w.split("=", 1) for w in where)
-    option = picked.get(section) or (_default_options().get(section) if rest else None)
+    option = picked.get(section) or _default_options().get(section)
     node, path = (conf_file(f"{section}/{option}"), rest) if rest and option else (conf_file("config"), key)
     for part in path.split("."):
         node = node[part]

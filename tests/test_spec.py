@@ -255,3 +255,74 @@ def test_a_setting_reaches_its_kernel_parameter(s):
     at = ("fp", kernel.FLOATS.index(s.kernel)) if s.kernel in kernel.FLOATS else ("ip", kernel.INTS.index(s.kernel))
     before, after = (a[0 if at[0] == "fp" else 1][at[1]] for a in arrays)
     assert before != after and after == s.kernel_value(changed), (s.key, other, before, after)
+
+
+@pytest.mark.parametrize("key,where,value,expected", [
+    ("learning.gamma", (), 0, "a number in (0, 1]"),
+    ("learning.gamma", (), 1.5, "a number in (0, 1]"),
+    ("sessions", (), 0, "an integer in [1, 10000]"),
+    ("sessions", (), 2.5, "an integer in [1, 10000]"),  # a float is not an integer
+    ("sessions", (), True, "an integer in [1, 10000]"),  # nor is a bool
+    ("learner.learning_starts", ("learner=dqn",), -1, "an integer >= 0"),
+    ("tutor.eps_c", (), 1, "a number in [0, 1)"),
+    ("tutor.switch_angle", ("tutor=energy",), 4, "a number in (0, pi]"),
+    ("env.theta_threshold", ("env=cartpole",), 2, "a number in [0.001, pi/2]"),
+    ("env.dt", ("env=pendulum",), 1e-5, "a number in [0.0001, 1]"),
+    ("seed", (), -1, "an integer in [0, 2^63 - 1]"),
+    ("robustness.seed", (), 2**32, "an integer in [0, 2^32 - 1]"),
+    ("tutor.pump_gain", ("tutor=energy",), 0, "null or a number > 0"),
+    ("sequential.alpha", (), 0.5, "a number in (0, 0.5)"),
+    ("agent.state_threshold", ("agent=ctql",), "high", "a finite number"),
+    ("agent.state_threshold", ("agent=ctql",), math.inf, "a finite number"),
+    ("tutor.action", (), "far", "one of ['nearest', 'continuous']"),
+    ("env.integrator", ("env=pendulum",), "rk4", "one of ['semi_implicit', 'euler']"),
+])
+def test_a_refusal_names_the_key_the_value_and_the_declared_range(key, where, value, expected):
+    """spec.checked against hand-written messages: the one line a user reads."""
+    with pytest.raises(ConfigError) as err:
+        spec.checked(key, value, where)
+    assert (err.value.parameter, err.value.value, err.value.allowed) == (key, value, expected)
+    assert str(err.value) == f"{key}={value!r} is not allowed: expected {expected}"
+
+
+def test_a_value_inside_the_declared_range_comes_back_as_declared():
+    assert spec.checked("learning.gamma", 1) == 1.0 and type(spec.checked("learning.gamma", 1)) is float
+    assert spec.checked("sessions", 10000) == 10000 and type(spec.checked("sessions", 7)) is int
+    assert spec.checked("tutor.pump_gain", None, ("tutor=energy",)) is None
+    assert spec.checked("tutor.action", "continuous") == "continuous"
+    assert spec.checked("env.theta0", -7.5, ("env=cartpole",)) == -7.5  # an initial state: any finite number
+    assert spec.find("env.theta0", ("env=cartpole",)).read_by == "the cartpole"
+    assert spec.find("env.theta0", ("env=pendulum",)).read_by == "the pendulum"
+
+
+def test_a_default_is_read_from_its_file_when_an_instance_is_made_without_it():
+    """spec.default: a field whose default is conf/'s, read (and converted) at the instance's making; a given
+    value wins; the field keeps its metadata."""
+    yaml_dqn = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "learner" / "dqn.yaml"))
+    made = dataclasses.make_dataclass("Made", [
+        ("batch", int, spec.default("learner.batch", ("learner=dqn",))),
+        ("hidden", tuple, spec.default("learner.hidden", ("learner=dqn",), convert=tuple)),
+        ("m", float, spec.default("env.m", ("env=pendulum",), metadata={"doc": "mass"}))])
+    x = made()
+    assert (x.batch, x.hidden, x.m) == (yaml_dqn["batch"], tuple(yaml_dqn["hidden"]), 1.0)
+    assert made(batch=3).batch == 3 and dataclasses.fields(made)[2].metadata == {"doc": "mass"}
+
+
+def test_conf_default_reads_nested_keys_and_hands_out_copies():
+    assert spec.conf_default("tutor.model.l", ("tutor=energy",)) is None  # a key below a section's key
+    assert spec.conf_default("learning.q_init") == 0.0  # a section of config.yaml that is not a group
+    q = spec.conf_default("tutor.q", ("tutor=lqr",))
+    q[0][0] = 99.0  # a caller's change to a nested default reaches no other caller
+    assert spec.conf_default("tutor.q", ("tutor=lqr",))[0][0] != 99.0
+
+
+@pytest.mark.parametrize("s", [s for s in SETTINGS if s.type in ("int", "float") and (s.lo is not None
+                                                                                     or s.hi is not None)],
+                         ids=lambda s: f"{s.key}@{','.join(s.where)}")
+def test_checked_refuses_just_outside_each_bound_and_accepts_the_closed_bounds(s):
+    for value in _just_outside(s):
+        with pytest.raises(ConfigError):
+            spec.checked(s.key, int(value) if s.type == "int" else value, s.where)
+    for bound, is_open in ((s.lo, s.lo_open), (s.hi, s.hi_open)):
+        if bound is not None and not is_open:
+            assert spec.checked(s.key, int(bound) if s.type == "int" else float(bound), s.where) == bound
