@@ -261,6 +261,7 @@ def test_a_setting_reaches_its_kernel_parameter(s):
     ("learning.gamma", (), 0, "a number in (0, 1]"),
     ("learning.gamma", (), 1.5, "a number in (0, 1]"),
     ("sessions", (), 0, "an integer in [1, 10000]"),
+    ("episodes", (), 10_000_001, "an integer in [1, 10000000]"),  # as typed, not 1e+07
     ("sessions", (), 2.5, "an integer in [1, 10000]"),  # a float is not an integer
     ("sessions", (), True, "an integer in [1, 10000]"),  # nor is a bool
     ("learner.learning_starts", ("learner=dqn",), -1, "an integer >= 0"),
