@@ -120,8 +120,7 @@ class Setup:
               f"{len(plant.state)} gains, one per state variable {list(plant.state)}")
         check(tuple(self.grid.dims) == plant.grid_names, "discretization",
               list(self.grid.dims), f"the {plant.name}'s grid: {list(plant.grid_names)}")
-        check(self.tutor_action in ("nearest", "continuous"), "tutor.action", self.tutor_action,
-              "nearest or continuous")
+        checked("tutor.action", self.tutor_action)
         checked("agent.state_threshold", self.state_threshold)
         checked("learning.q_init", self.q_init)
         if self.tutor != "linear":

@@ -12,6 +12,7 @@ import dataclasses
 import os
 import re
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -19,7 +20,6 @@ from omegaconf import DictConfig, OmegaConf
 from . import CONF_DIR, hydra_compat, spec
 from .agents import REWARDS, Reward, Setup
 from .dqn import DQN, check_installed
-from .dqn import KEYS as DQN_KEYS
 from .errors import ConfigError, check, number
 from .evaluation import check_perturbation
 from .grid import Grid
@@ -240,18 +240,19 @@ def unread(c: dict, key: str) -> str | None:
         reads = spec.reward_reads(reward["name"], plant.gym_reward_weights)  # what the store keys
         if part[1] not in reads:
             return f"a key the {reward.get('name')} reward reads here: {sorted({'name', *reads})}"
-    learner = (c.get("learner") or {}).get("name")
-    if part[0] == "learner" and len(part) > 1 and part[1] in DQN_KEYS and learner != "dqn":
-        return "learner=dqn: the Q-network's settings (the tabular learners have none)"
-    if learner == "dqn" and key in ("learning.alpha_scale", "learning.q_init"):
-        return "a tabular learner (learner=q, sarsa or expected_sarsa): DQN's step size is learner.learning_rate"
-    if learner == "dqn" and part[0] == "discretization" and len(part) > 1 and part[1] != "actions":
-        return "a tabular learner: DQN sees the state itself and reads only discretization.actions"
-    if key == "omega" and agent != "pctql":
-        return "agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"
-    if key == "agent.state_threshold" and agent != "ctql":
-        return "agent=ctql: the threshold of CTQL's state rule"
+    # the rest as spec.py declares it: a setting whose readers (``reads``) exclude this set-up, with what they are
+    if part[0] == "discretization" and len(part) > 1 and part[1] != "actions":
+        key = "discretization.<state>"
+    s = spec.find(key)
+    if s is not None and s.needs and not s.reads(_what_reads(c)):
+        return s.needs
     return None
+
+
+def _what_reads(c: dict) -> SimpleNamespace:
+    """What the declarations' readers (spec.Setting.reads) ask of a set-up, from its config: its scheme and learner
+    (the readers of the settings with a ``needs`` read nothing else; tests/test_spec.py holds that)."""
+    return SimpleNamespace(agent=(c.get("agent") or {}).get("name"), learner=(c.get("learner") or {}).get("name"))
 
 
 def unused_keys(c: dict) -> dict[str, str]:

@@ -59,6 +59,7 @@ class Setting:
     omitted: object = ALWAYS  # left out of the identity at this value (added after the paper's keys were fixed)
     kernel: str = ""  # the tabular kernel's parameter it is (kernel.FLOATS / INTS), "" if none as itself
     packed: Callable | None = None  # setup -> its value there; None: its identity value (``value``, ``at``)
+    needs: str = ""  # what a set-up that reads it is (config.unread's refusal of an override no set-up reads)
 
     def kernel_value(self, setup):
         if self.packed is not None:
@@ -171,6 +172,9 @@ def _energy(s) -> bool:
     return s.agent != "ql" and s.tutor == "energy"
 
 
+TABULAR = "a tabular learner (learner=q, sarsa or expected_sarsa)"
+
+
 def _tabular(s) -> bool:
     return s.learner != "dqn"
 
@@ -276,9 +280,11 @@ def settings() -> tuple[Setting, ...]:
            hi=1, hi_open=True, required=True, at="eps_rl", kernel="eps_rl"),
         _s("agent.state_threshold", "float", "CTQL's state rule: the RL policy where max_u Q(x, u) > this (the "
            "paper: 0)", read_by=ctql, where=("agent=ctql",), at="state_threshold",
-           reads=lambda s: s.agent == "ctql", omitted=0.0, kernel="state_threshold"),
+           reads=lambda s: s.agent == "ctql", omitted=0.0, kernel="state_threshold",
+           needs="agent=ctql: the threshold of CTQL's state rule"),
         _s("omega", "float", "pCTQL's probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]", lo=0,
-           hi=1, read_by=pctql, required=True, at="omega", reads=lambda s: s.agent == "pctql"),
+           hi=1, read_by=pctql, required=True, at="omega", reads=lambda s: s.agent == "pctql",
+           needs="agent=pctql: omega is pCTQL's probability of the tutor; QL and CTQL have none"),
         _s("learner.name", "str", "the update: q (max_u Q), sarsa (the action taken), expected_sarsa (E under the "
            "epsilon-greedy policy): tabular; dqn (a Q-network, docs/dqn.md)", choices=tuple(LEARNERS), required=True,
            at="learner", omitted="q", kernel="learner", packed=lambda s: LEARNERS[s.learner]),
@@ -287,9 +293,10 @@ def settings() -> tuple[Setting, ...]:
            kernel="gamma"),
         _s("learning.alpha_scale", "float", "the learning rate alpha_e = (1 + e / alpha_scale)^(-1/2)", lo=0,
            lo_open=True, required=True, read_by="the tabular learners", at="alpha_scale", reads=_tabular,
-           kernel="alpha_scale"),
+           kernel="alpha_scale", needs=f"{TABULAR}: DQN's step size is learner.learning_rate"),
         _s("learning.q_init", "float", "every Q-value at the start of a session (the paper: 0)",
-           read_by="the tabular learners", at="q_init", reads=_tabular, omitted=0.0),
+           read_by="the tabular learners", at="q_init", reads=_tabular, omitted=0.0,
+           needs=f"{TABULAR}: DQN has no table to start from"),
         _s("reward.name", "str", "distance (r^a: the decrease of theta^2 + w theta_dot^2, a prize near the top) or "
            "gym (r^g: Gym's cost; the cart-pole's +1 a step)", choices=tuple(REWARDS), required=True,
            at="reward.name", value=lambda s, *_: s.reward.name, kernel="reward",
@@ -347,7 +354,8 @@ def settings() -> tuple[Setting, ...]:
            "fraction of nominal", lo=0, hi=1, hi_open=True, required=True, at="robustness.perturbation",
            value=lambda s, seed, r: float(r["perturbation"])),
         _s("discretization.<state>", "list", "the grid of a state variable (null: the plant's default); increasing",
-           nullable=True, identity="via grid", at="grid", value=lambda s, *_: s.grid.named(), reads=_tabular),
+           nullable=True, identity="via grid", at="grid", value=lambda s, *_: s.grid.named(), reads=_tabular,
+           needs="a tabular learner: DQN sees the state itself and reads only discretization.actions"),
         _s("discretization.actions", "list", "the actions (null: the plant's default), within the plant's bound",
            nullable=True, identity="via grid", at="grid.actions", value=lambda s, *_: s.grid.actions.tolist()),
         _s("episodes", "int", "E: episodes per session", lo=1, hi=10_000_000, required=True, at="episodes"),
@@ -406,6 +414,7 @@ def _dqn_settings() -> list[Setting]:
     """learner=dqn's hyper-parameters (dqn.DQN checks them)."""
     def dqn(name: str) -> dict:
         return {"read_by": "DQN", "where": ("learner=dqn",), "at": f"dqn.{name}", "reads": _dqn,
+                "needs": "learner=dqn: the Q-network's settings (the tabular learners have none)",
                 "value": lambda s, *_: getattr(s.dqn, name)}
 
     return [

@@ -327,3 +327,18 @@ def test_checked_refuses_just_outside_each_bound_and_accepts_the_closed_bounds(s
     for bound, is_open in ((s.lo, s.lo_open), (s.hi, s.hi_open)):
         if bound is not None and not is_open:
             assert spec.checked(s.key, int(bound) if s.type == "int" else float(bound), s.where) == bound
+
+
+def test_what_an_unread_override_needs_is_declared_and_its_readers_read_a_config():
+    """config.unread refuses an override no set-up reads with the declaration's ``needs``: each such setting's
+    readers are answered from a config's scheme and learner alone."""
+    from itertools import product
+
+    from ctrl_exp.config import _what_reads
+
+    needs = [s for s in SETTINGS if s.needs]
+    assert {s.key for s in needs} >= {"omega", "agent.state_threshold", "learning.alpha_scale", "learning.q_init",
+                                      "discretization.<state>", "learner.batch"}
+    for s, agent, learner in product(needs, ("ql", "ctql", "pctql"), ("q", "sarsa", "dqn")):
+        assert s.reads is not None
+        assert s.reads(_what_reads({"agent": {"name": agent}, "learner": {"name": learner}})) in (True, False)

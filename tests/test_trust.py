@@ -125,6 +125,15 @@ def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
     (["-m", "agent=ql", "omega=0.02,0.05"], "omega=0.02,0.05 is not allowed: it reaches no set-up"),  # as written
     (["-m", "experiment=ctql_ablation", "omega=0.05"], "omega=0.05 is not allowed: it reaches no set-up of this "
                                                        "command (its grid sets each set-up's agent, reward and omega)"),
+    (["learner=dqn", "learning.q_init=0.5"], "learning.q_init=0.5 is not allowed: it reaches no set-up of this "
+                                             "command; expected a tabular learner (learner=q, sarsa or "
+                                             "expected_sarsa): DQN has no table to start from"),
+    (["learner=dqn", "learning.alpha_scale=10"], "expected a tabular learner (learner=q, sarsa or expected_sarsa): "
+                                                 "DQN's step size is learner.learning_rate"),
+    (["learner=dqn", "discretization.velocities=[-8,0,8]"], "expected a tabular learner: DQN sees the state "
+                                                            "itself and reads only discretization.actions"),
+    (["+learner.batch=32"], "+learner.batch=32 is not allowed: it reaches no set-up of this command; expected "
+                            "learner=dqn: the Q-network's settings (the tabular learners have none)"),
 ])
 def test_an_override_no_set_up_reads_is_refused(args, needle, capsys, tmp_path):
     """Before, each of these ran and gave the set-up without it, under the same identity as without it."""
