@@ -262,6 +262,8 @@ def test_a_learner_with_more_set_ups_than_fit_gets_an_axes_per_tutor_each_with_i
                       for t in ("energy", "energy_wrong_model", "near_top", "paper")]
     of = {sd.label: sd for sd in setups}
     for ax in drawn:
+        for line in ax.get_lines():  # two integrators in one axes: forward Euler's dashed
+            assert line.get_linestyle() == ("--" if of[line.get_label()].meta["integrator"] == "euler" else "-")
         mine = [of[line.get_label()] for line in ax.get_lines()]
         assert sorted(sd.label for sd in mine if sd.meta["agent"] == "ql") == ["QL (euler)", "QL (semi_implicit)"]
         assert len({json.dumps(sd.meta["identity"]["tutor"]) for sd in mine if sd.meta["agent"] != "ql"}) == 1

@@ -430,3 +430,14 @@ def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_cla
         assert str(store) in command and len(select) == 2
         page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
         assert "several set-ups of CTQL" not in page and "different tutors" not in page
+
+
+def test_a_metric_of_one_value_says_it_has_no_spread():
+    """E_t where one session of four holds the goal: its mean and "1 session: no spread", never "± n/a"."""
+    from ctrl_exp.report.html import mean_sd
+
+    assert str(mean_sd({"n": 4, "n_value": 1, "mean": 8999.0, "sd": float("nan")})) == \
+        '<span class="nowrap">8999 (1 session: no spread)</span>'
+    assert str(mean_sd({"n": 4, "n_value": 0, "mean": float("nan"), "sd": float("nan")})) == "censored (4/4)"
+    two = '<span class="nowrap">10 &plusmn; 1.5</span>'
+    assert str(mean_sd({"n": 4, "n_value": 2, "mean": 10.0, "sd": 1.5})) == two

@@ -132,11 +132,13 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
             ax.set_axis_off()
             continue
         name, mine = panels[reward][i]
+        both = len({sd.meta["integrator"] for sd in mine}) > 1  # then forward Euler's curves dashed
         for sd in mine:
             table = sd.episodes.pivot(index="episode", columns="session", values=column) * scale
             mean = table.mean(axis=1).rolling(WINDOW, min_periods=1).mean()
             spread = table.std(axis=1, ddof=1).fillna(0).rolling(WINDOW, min_periods=1).mean()
-            ax.plot(mean.index, mean, color=col[sd.key], lw=1.2, label=sd.label)
+            ax.plot(mean.index, mean, color=col[sd.key], lw=1.2, label=sd.label,
+                    ls="--" if both and sd.meta["integrator"] == "euler" else "-")
             lo, hi = mean - spread, mean + spread
             if column == "tutor_fraction":  # a share (times scale) cannot leave [0, scale]
                 lo, hi = lo.clip(0, scale), hi.clip(0, scale)
