@@ -84,6 +84,11 @@ def build_setup_of(plant: str, path):
     return build_setup(setup_configs(option_config(plant, path), overrides)[0])
 
 
+def stored_tutor(sd) -> str:
+    """A set-up's tutor as its identity stores it, as one string: set-ups with one tutor have the same."""
+    return json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True)
+
+
 def tutor_name(sd) -> str | None:
     """The conf/tutor option whose tutor a set-up stores (None: untutored, or a tutor of the user's own)."""
     tutor = sd.meta["identity"].get("tutor")

@@ -21,7 +21,7 @@ from .. import claims as cl
 from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
 from ..grid import Grid
-from ..labels import tutor_name
+from ..labels import stored_tutor, tutor_name
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, baseline_word, learner_of, session_metrics, summarise, tutor_competence, tutor_effects
@@ -241,7 +241,7 @@ def _one_tutor_each(group, results_dir) -> list[str]:
     by = {}  # a tutor as stored -> its set-ups
     for sd in group:
         if sd.meta["agent"] != "ql":
-            by.setdefault(json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
+            by.setdefault(stored_tutor(sd), []).append(sd)
     if len(by) < 2:
         return []
     plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]

@@ -82,8 +82,7 @@ def _panels(setups) -> list[tuple[str, list]]:
     """(what the axes holds, its set-ups): one axes where MAX_CURVES set-ups fit; beyond, one per learner (its
     untutored baseline beside the tutored set-ups compared with it); a learner's beyond that, one per tutor (the
     baseline drawn again beside each); split by family only where even that does not fit."""
-    import json
-
+    from ..labels import stored_tutor, tutor_name
     from .analysis import tutor_description
 
     if len(setups) <= MAX_CURVES:
@@ -96,9 +95,9 @@ def _panels(setups) -> list[tuple[str, list]]:
         tutors = {}  # a tutor as stored -> its set-ups
         for sd in mine:
             if sd.meta["agent"] != "ql":
-                tutors.setdefault(json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True), []).append(sd)
+                tutors.setdefault(stored_tutor(sd), []).append(sd)
         groups = [(base, mine)] if len(mine) <= MAX_CURVES or len(tutors) < 2 else \
-            [(f"{base}, tutor {tutor_description(group[0]).split(' (')[0]}", plain + group)
+            [(f"{base}, tutor {tutor_name(group[0]) or tutor_description(group[0])}", plain + group)
              for group in tutors.values()]
         for name, group in groups:
             chunks = _packed(group)

@@ -58,11 +58,10 @@ class SetupData:
         """The page's order: by reward, learner (QL's first), scheme, omega, tutor (by its conf/tutor option),
         integrator."""
         from ..codes import LEARNERS
-        from ..labels import tutor_name
+        from ..labels import stored_tutor, tutor_name
 
         learner = list(LEARNERS).index(self.meta["identity"].get("learner", "q"))
-        tutor = "" if self.meta["agent"] == "ql" else (
-            tutor_name(self) or "~" + json.dumps(self.meta["identity"].get("tutor"), sort_keys=True))
+        tutor = "" if self.meta["agent"] == "ql" else (tutor_name(self) or "~" + stored_tutor(self))
         return (REWARD_ORDER.get(self.reward, 9), learner, AGENT_ORDER.get(self.meta["agent"], 9),
                 self.meta.get("omega") or 0.0, tutor, self.meta.get("integrator", ""), self.key)
 
