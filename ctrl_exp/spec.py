@@ -72,8 +72,8 @@ class Setting:
         if self.choices:
             text = "one of " + ", ".join(f"`{c}`" for c in self.choices)
         elif self.lo is not None or self.hi is not None:
-            lo = "-inf" if self.lo is None else _number(self.lo)
-            hi = "inf" if self.hi is None else _number(self.hi)
+            lo = "-inf" if self.lo is None else _plain(self.lo, grouped=True)
+            hi = "inf" if self.hi is None else _plain(self.hi, grouped=True)
             left = "(" if self.lo_open or self.lo is None else "["
             right = ")" if self.hi_open or self.hi is None else "]"
             text = f"{left}{lo}, {hi}{right}"
@@ -138,21 +138,13 @@ def checked(key: str, value, where: tuple = ()):
     return float(value) if s.type == "float" else value
 
 
-def _plain(x: float) -> str:
-    """A bound as a message writes it: 1, 0.5, 1e-06, pi, 2^63 - 1."""
+def _plain(x: float, grouped: bool = False) -> str:
+    """A bound as a refusal writes it: 1, 0.5, 1e-06, pi, pi/2, 2^63 - 1; grouped (the reference): 10,000."""
     if x in (math.pi, math.pi / 2):
         return "pi" if x == math.pi else "pi/2"
     if float(x).is_integer() and abs(x) >= 2**31:
         return f"2^{round(math.log2(x + 1))} - 1"
-    return str(int(x)) if float(x).is_integer() else f"{x:g}"
-
-
-def _number(x: float) -> str:
-    if x == math.pi:
-        return "pi"
-    if float(x).is_integer() and abs(x) >= 2**31:
-        return f"2^{round(math.log2(x + 1))} - 1"
-    return f"{int(x):,}" if float(x).is_integer() else f"{x:g}"
+    return (f"{int(x):,}" if grouped else str(int(x))) if float(x).is_integer() else f"{x:g}"
 
 
 def _s(key, type_, doc, **kw) -> Setting:
