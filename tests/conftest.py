@@ -12,7 +12,7 @@ import pytest
 
 import ctrl_exp  # noqa: F401 - before any test module imports numpy: the loops ctrl-exp's processes use
 
-from . import zygote  # noqa: F401 - its BASE_ENV: the environment before any test module's imports (jax sets some)
+from . import zygote  # its BASE_ENV: the environment before any test module's imports (jax sets some)
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -56,6 +56,15 @@ def _environment_restored():
 # hands out whole modules in collection order (``--no-loadscope-reorder`` in pyproject's addopts: by default it
 # orders them by their number of tests), and one of these last keeps one worker busy after the other is done.
 FIRST = ("test_slurm.py", "test_launcher.py", "test_runner.py", "test_dvc.py", "test_store.py", "test_trust.py")
+
+
+def pytest_configure(config):
+    """The kernels compiled once, before pytest-xdist starts its workers (this is the controller, or a run without
+    workers): otherwise, on a cold cache (a fresh clone, as in CI), every process the first minutes start compiles
+    them itself. Not under mutmut, whose tests do not run the kernel."""
+    if not hasattr(config, "workerinput") and not os.environ.get("MUTANT_UNDER_TEST") \
+            and not config.option.collectonly:
+        zygote.compile_kernels()
 
 
 def pytest_collection_finish(session):

@@ -35,11 +35,8 @@ IMPORTED: dict = {}  # what their imports set in it (conftest's pytest_collectio
 CALL_TIME = {"HYDRA_FULL_ERROR", "CTRL_EXP_CACHE_DIR", "CTRL_EXP_HYDRA_SHORTCUTS", "PYTEST_CURRENT_TEST"}
 
 
-SERVER = r'''
-import json, os, runpy, sys, threading
-
-import hydra  # noqa: F401 - what every command imports (ctrl_exp.__main__ itself runpy runs afresh)
-import ctrl_exp.hydra_compat, ctrl_exp.preflight, ctrl_exp.runner  # noqa: F401, E401
+# One tiny session per plant: numba loads its cached kernels (compiling and caching those it has not cached yet).
+KERNELS = r'''
 import numpy as np
 from ctrl_exp.agents import Setup
 from ctrl_exp.config import _grid
@@ -47,11 +44,37 @@ from ctrl_exp.evaluation import nominal_setup
 from ctrl_exp.plants import PLANTS
 from ctrl_exp.session import run_session
 
-for cls in PLANTS.values():  # numba loads the cached kernels (its first load sets up numba's own registries)
-    plant = cls()
+for name in PLANT_NAMES:
+    plant = PLANTS[name]()
     setup = Setup(agent="ql", plant=plant, grid=_grid(plant, None), k=(0.0,) * len(plant.state), episodes=1,
                   steps=1, n_minus=0)
     run_session(setup, 0, 0, np.empty((0, nominal_setup(setup).shape[-1])))
+'''
+
+
+def compile_kernels() -> None:
+    """Each plant's kernels compiled into numba's cache, the plants in parallel, before the suite starts its
+    processes: a kernel not yet cached is compiled by every process that finds it missing (~10 s a plant), and a
+    cold suite starts dozens at once (the workers' fork servers, the launchers' workers, the Slurm tasks). With the
+    cache warm this only loads it (~1 s)."""
+    from ctrl_exp.plants import PLANTS
+
+    procs = [subprocess.Popen([sys.executable, "-c", f"PLANT_NAMES = [{name!r}]\n" + KERNELS], cwd=ROOT, env=BASE_ENV)
+             for name in PLANTS]
+    for proc in procs:
+        if proc.wait() != 0:
+            raise RuntimeError(f"compiling the kernels failed: {proc.args}")
+
+
+SERVER = r'''
+import json, os, runpy, sys, threading
+
+import hydra  # noqa: F401 - what every command imports (ctrl_exp.__main__ itself runpy runs afresh)
+import ctrl_exp.hydra_compat, ctrl_exp.preflight, ctrl_exp.runner  # noqa: F401, E401
+from ctrl_exp.plants import PLANTS
+
+PLANT_NAMES = list(PLANTS)  # numba's first load of the kernels also sets up its own registries
+''' + KERNELS + r'''
 assert threading.active_count() == 1, "a thread before fork"
 for module in ("pandas", "jax", "matplotlib"):  # imported by some commands only: a fresh process would not have them
     assert module not in sys.modules, module
