@@ -207,15 +207,6 @@ def _tutor_kind(tutor: dict) -> tuple[str, bool, str]:
     return method, shaped, tutor.get("inner", "gain") if shaped else method
 
 
-def _tutor_uses(tutor: dict) -> set[str]:
-    """The keys of a tutor's config that its set-up reads (build_setup; the store's identity has them)."""
-    method, shaped, inner = _tutor_kind(tutor)
-    uses = {"method", "eps_c", "action"} | {"gain": {"k"}, "poles": {"poles"}, "lqr": {"q", "r"}}.get(inner, set())
-    if shaped:
-        uses |= {"inner", "switch_angle"} | ({"pump_gain", "model"} if method == "energy" else set())
-    return uses
-
-
 def unread(c: dict, key: str) -> str | None:
     """Why the set-up of config c never reads ``key`` (a dotted key or a group), or None where it may: QL asks no
     tutor, omega is pCTQL's, the state threshold CTQL's, a tutor reads only its method's keys, a reward only its
@@ -227,9 +218,9 @@ def unread(c: dict, key: str) -> str | None:
         if agent == "ql":
             return "a scheme with a tutor (agent=ctql or agent=pctql): QL never asks the tutor"
         tutor = c.get("tutor") or {}
-        uses = _tutor_uses(tutor)
+        method, shaped, inner = _tutor_kind(tutor)
+        uses = spec.tutor_keys(method, inner)
         if len(part) > 1 and part[1] not in uses:
-            method, shaped, inner = _tutor_kind(tutor)
             name = f"{method} tutor with inner={inner}" if shaped else f"{method} tutor"
             return f"a key the {name} reads: {sorted(uses)} (another tutor reads this one: tutor=...)"
     if part[0] == "reward" and len(part) > 1 and part[1] != "name":

@@ -35,6 +35,7 @@ from .codes import AGENTS, LEARNERS, REWARDS, TUTORS
 
 KEY, RUN = "key", "run"
 ALWAYS = object()  # ``omitted``'s default: never left out
+SHAPED = ("method", ("energy", "near_top"))  # Setting.by_tutor of the keys the shaped tutors alone read
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,9 @@ class Setting:
     kernel: str = ""  # the tabular kernel's parameter it is (kernel.FLOATS / INTS), "" if none as itself
     packed: Callable | None = None  # setup -> its value there; None: its identity value (``value``, ``at``)
     needs: str = ""  # what a set-up that reads it is (config.unread's refusal of an override no set-up reads)
+    # a tutor key: which tutors' configs read it, by their method or their inner (how their -K x is obtained: a
+    # linear tutor's own method, the shaped tutors' tutor.inner): ("inner", ("gain",)); () every tutor's
+    by_tutor: tuple = ()
 
     def kernel_value(self, setup):
         if self.packed is not None:
@@ -101,6 +105,10 @@ class Setting:
             else:
                 text = kind
         return ("null or " if self.nullable else "") + text
+
+    def read_by_tutor(self, method: str, inner: str) -> bool:
+        """Whether a tutor of this method and inner reads this key."""
+        return not self.by_tutor or {"method": method, "inner": inner}[self.by_tutor[0]] in self.by_tutor[1]
 
     @property
     def changes_numbers(self) -> bool:
@@ -149,6 +157,23 @@ def _plain(x: float, grouped: bool = False) -> str:
 
 def _s(key, type_, doc, **kw) -> Setting:
     return Setting(key, type_, doc, **kw)
+
+
+def _t(key, type_, doc, by=(), **kw) -> Setting:
+    """A tutor key, read by the tutors ``by`` names (Setting.by_tutor) in CTQL and pCTQL, which its reference's
+    "read by" says."""
+    if not by:
+        text = "CTQL and pCTQL"
+    elif by[0] == "inner":
+        text = f"CTQL and pCTQL with tutor.method={by[1][0]} or tutor.inner={by[1][0]}"
+    else:
+        text = "the " + " and ".join(by[1]) + f" tutor{'s' if len(by[1]) > 1 else ''}"
+    return Setting(f"tutor.{key}", type_, doc, read_by=text, by_tutor=by, **kw)
+
+
+def tutor_keys(method: str, inner: str) -> set[str]:
+    """The keys of a tutor's config that its set-up reads (config.unread: any other is refused)."""
+    return {s.name for s in settings() if s.section == "tutor" and s.read_by_tutor(method, inner)}
 
 
 # which set-ups read a setting (``reads``)
@@ -263,7 +288,7 @@ def _plant_settings() -> list[Setting]:
 @functools.cache
 def settings() -> tuple[Setting, ...]:
     """Every declared setting, in the reference's order."""
-    pctql, ctql, tutored = "pCTQL", "CTQL", "CTQL and pCTQL"
+    pctql, ctql = "pCTQL", "CTQL"
     return (
         _s("agent.name", "str", "the tutoring scheme: never the tutor (ql), where max_u Q(x, u) <= the threshold "
            "(ctql), with probability omega (pctql)", choices=tuple(AGENTS), required=True, at="agent",
@@ -301,37 +326,36 @@ def settings() -> tuple[Setting, ...]:
            read_by="the distance reward", **_reward("prize")),
         _s("reward.prize_radius", "float", "||x|| below which the prize is paid", read_by="the distance reward",
            **_reward("prize_radius")),
-        _s("tutor.method", "str", "how the tutor acts: -K x with K given (gain), placed (poles) or LQR (lqr); energy "
+        _t("method", "str", "how the tutor acts: -K x with K given (gain), placed (poles) or LQR (lqr); energy "
            "pumping far from the top (energy); -K x near the top only (near_top)",
            choices=("gain", "poles", "lqr", "energy", "near_top"), identity="via tutor.k and tutor.kind",
-           read_by=tutored, at="tutor.kind", value=lambda s, *_: s.tutor, reads=_shaped, kernel="tutor",
+           at="tutor.kind", value=lambda s, *_: s.tutor, reads=_shaped, kernel="tutor",
            packed=lambda s: TUTORS[s.tutor]),
-        _s("tutor.k", "list", "the gain K of v(x) = -K x, one entry per state variable", read_by=tutored + " (gain)",
+        _t("k", "list", "the gain K of v(x) = -K x, one entry per state variable", by=("inner", ("gain",)),
            at="tutor.k", value=lambda s, *_: list(s.k), reads=_tutored),
-        _s("tutor.poles", "list", "closed-loop poles of the linearised plant (pole placement)",
-           identity="via tutor.k", read_by=tutored + " (poles)", where=("tutor=poles",)),
-        _s("tutor.q", "matrix", "LQR state weight Q (positive semi-definite)", identity="via tutor.k",
-           read_by=tutored + " (lqr)", where=("tutor=lqr",)),
-        _s("tutor.r", "float", "LQR input weight r", lo=0, lo_open=True, identity="via tutor.k",
-           read_by=tutored + " (lqr)", where=("tutor=lqr",)),
-        _s("tutor.eps_c", "float", "the tutor's exploration: a random action with this probability", lo=0, hi=1,
-           hi_open=True, read_by=tutored, required=True, at="tutor.eps_c", value=lambda s, *_: s.eps_c,
+        _t("poles", "list", "closed-loop poles of the linearised plant (pole placement)",
+           identity="via tutor.k", by=("inner", ("poles",)), where=("tutor=poles",)),
+        _t("q", "matrix", "LQR state weight Q (positive semi-definite)", identity="via tutor.k",
+           by=("inner", ("lqr",)), where=("tutor=lqr",)),
+        _t("r", "float", "LQR input weight r", lo=0, lo_open=True, identity="via tutor.k",
+           by=("inner", ("lqr",)), where=("tutor=lqr",)),
+        _t("eps_c", "float", "the tutor's exploration: a random action with this probability", lo=0, hi=1,
+           hi_open=True, required=True, at="tutor.eps_c", value=lambda s, *_: s.eps_c,
            reads=_tutored, kernel="eps_c"),
-        _s("tutor.inner", "str", "how the energy and near_top tutors' K near the top is obtained",
-           choices=("gain", "poles", "lqr"), identity="via tutor.k", read_by="the energy and near_top tutors",
-           where=("tutor=energy",)),
-        _s("tutor.switch_angle", "float", "|theta| within which -K x acts", unit="rad", lo=0, hi=math.pi,
-           lo_open=True, read_by="the energy and near_top tutors", where=("tutor=energy",),
+        _t("inner", "str", "how the energy and near_top tutors' K near the top is obtained",
+           choices=("gain", "poles", "lqr"), identity="via tutor.k", by=SHAPED, where=("tutor=energy",)),
+        _t("switch_angle", "float", "|theta| within which -K x acts", unit="rad", lo=0, hi=math.pi,
+           lo_open=True, by=SHAPED, where=("tutor=energy",),
            at="tutor.switch_angle", value=lambda s, *_: s.switch_angle, reads=_shaped, kernel="switch_angle"),
-        _s("tutor.pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
-           lo=0, lo_open=True, nullable=True, read_by="the energy tutor", where=("tutor=energy",),
+        _t("pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
+           lo=0, lo_open=True, nullable=True, by=("method", ("energy",)), where=("tutor=energy",),
            at="tutor.pump_gain", value=lambda s, *_: s.pump_gain, reads=_energy, kernel="pump_gain",
            packed=lambda s: s.pump_gain or 0.0),  # 0: bang-bang
-        _s("tutor.model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
-           nullable=True, read_by="the energy tutor", where=("tutor=energy",), at="tutor.model",
+        _t("model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
+           nullable=True, by=("method", ("energy",)), where=("tutor=energy",), at="tutor.model",
            value=lambda s, *_: list(s.believed), reads=_energy),
-        _s("tutor.action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
-           "its nearest index credited", choices=("nearest", "continuous"), read_by=tutored, at="tutor.action",
+        _t("action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
+           "its nearest index credited", choices=("nearest", "continuous"), at="tutor.action",
            value=lambda s, *_: s.tutor_action, reads=_tutored, omitted="nearest", kernel="continuous_tutor",
            packed=lambda s: int(s.tutor_action == "continuous")),
         _s("metrics.eta_fraction", "float", "the goal set ||x|| <= eta, eta = eta_fraction x_max", lo=0,

@@ -342,3 +342,33 @@ def test_what_an_unread_override_needs_is_declared_and_its_readers_read_a_config
     for s, agent, learner in product(needs, ("ql", "ctql", "pctql"), ("q", "sarsa", "dqn")):
         assert s.reads is not None
         assert s.reads(_what_reads({"agent": {"name": agent}, "learner": {"name": learner}})) in (True, False)
+
+
+@pytest.mark.parametrize("option", sorted(p.stem for p in (CONF_DIR / "tutor").glob("*.yaml")))
+def test_each_tutor_option_holds_exactly_the_keys_its_tutor_reads(option):
+    """The declarations' readers of the tutor keys (Setting.by_tutor) against the shipped options: each option's file
+    writes what its tutor needs and nothing more, so its keys are the ones its set-up reads, and every other tutor
+    key is refused (config.unread) with that list."""
+    from ctrl_exp.config import _tutor_kind, unread
+
+    c = _config("agent=ctql", f"tutor={option}")
+    method, _, inner = _tutor_kind(c["tutor"])
+    assert spec.tutor_keys(method, inner) == set(c["tutor"])
+    tutor_keys = {s.name for s in SETTINGS if s.section == "tutor"}
+    for key in sorted(tutor_keys - set(c["tutor"])):
+        assert f"reads: {sorted(c['tutor'])}" in unread(c, f"tutor.{key}")
+    assert all(unread(c, f"tutor.{key}") is None for key in c["tutor"])
+
+
+@pytest.mark.parametrize("method, inner, reads", [
+    ("gain", "gain", {"method", "eps_c", "action", "k"}),
+    ("poles", "poles", {"method", "eps_c", "action", "poles"}),
+    ("lqr", "lqr", {"method", "eps_c", "action", "q", "r"}),
+    ("energy", "lqr", {"method", "eps_c", "action", "q", "r", "inner", "switch_angle", "pump_gain", "model"}),
+    ("energy", "poles", {"method", "eps_c", "action", "poles", "inner", "switch_angle", "pump_gain", "model"}),
+    ("near_top", "lqr", {"method", "eps_c", "action", "q", "r", "inner", "switch_angle"}),
+    ("near_top", "gain", {"method", "eps_c", "action", "k", "inner", "switch_angle"}),
+])
+def test_a_tutor_reads_its_methods_keys_and_its_inner_gains(method, inner, reads):
+    """Written out by hand (the shipped options do not combine a shaped tutor with poles or LQR)."""
+    assert spec.tutor_keys(method, inner) == reads
