@@ -7,7 +7,7 @@ sessions: null       # S
 episodes: null       # E
 steps: null          # N
 seed: null
-learner: null        # a config group: q, sarsa, expected_sarsa
+learner: null        # a config group: q, sarsa, expected_sarsa, dqn (the deep extra)
 learning:
   gamma: null
   alpha_scale: null

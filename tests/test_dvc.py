@@ -347,3 +347,32 @@ def test_exp_run_set_param_reaches_the_run_and_exp_show_lists_it(pipeline_repo):
     assert params["params.yaml"] == {"sessions": {"old": None, "new": 2}}
     store = repo / "outputs" / "store" / "smoke"
     assert len([p for p in store.iterdir() if not p.name.startswith(".")]) == 5  # the baseline's were replaced
+
+
+@pytest.mark.slow
+@needs_dvc
+def test_exp_run_with_learner_dqn_runs_the_pipeline_on_dqn_and_reports_ct_dqn(pipeline_repo):
+    """The same pipeline on the deep learner: `dvc exp run -S learner=dqn` trains the smoke grid's schemes as DQN,
+    CT-DQN and pCT-DQN, stores network parameters, and DVC's metrics name the DQN set-ups (after the experiment
+    above: the work tree holds the last experiment)."""
+    pytest.importorskip("jax")
+    repo = pipeline_repo
+    res = _ok(["dvc", "exp", "run", "-S", "learner=dqn", "-S", "sessions=2", "-S", "episodes=10", "-S", "steps=50",
+               "-S", "metrics.n_minus=20", "report@smoke"], repo)
+    assert " learner=dqn " in res.stderr, res.stderr[-2000:]
+    metrics = json.loads((repo / "reports" / "smoke.metrics.json").read_text())
+    assert len(metrics) == 5 and all(m["sessions"] == 2 for m in metrics.values())
+    store = repo / "outputs" / "store" / "smoke"
+    folders = [p for p in store.iterdir() if not p.name.startswith(".")]
+    assert len(folders) == 5
+    hidden = (64, 64)  # learner=dqn's default network over the pendulum's 3 inputs and 25 actions
+    parameters = 3 * hidden[0] + hidden[0] + hidden[0] * hidden[1] + hidden[1] + hidden[1] * 25 + 25
+    for folder in folders:
+        assert yaml.safe_load((folder / "config.yaml").read_text())["learner"] == "dqn"
+        for session in (0, 1):
+            assert np.load(folder / "sessions" / f"{session:05d}" / "q.npy").shape == (parameters,)
+    page = (repo / "reports" / "smoke.html").read_text()
+    assert "CT-DQN" in page and "pCT-DQN" in page
+    shown = json.loads(_ok(["dvc", "exp", "show", "--json"], repo).stdout)
+    exps = [e["revs"][0] for r in shown for e in (r.get("experiments") or [])]
+    assert any(e["data"]["params"]["params.yaml"]["data"]["learner"] == "dqn" for e in exps)
