@@ -372,3 +372,40 @@ def test_each_tutor_option_holds_exactly_the_keys_its_tutor_reads(option):
 def test_a_tutor_reads_its_methods_keys_and_its_inner_gains(method, inner, reads):
     """Written out by hand (the shipped options do not combine a shaped tutor with poles or LQR)."""
     assert spec.tutor_keys(method, inner) == reads
+
+
+def test_the_top_level_keys_flags_and_required_keys_are_the_composed_configs():
+    """What config.TOP_LEVEL, its true/false checks and its refusal of a deleted key are built from, at import (so
+    checked here directly): the keys of the config Hydra composes, its true/false values, and the keys written out
+    by hand that every set-up needs."""
+    c = _config()
+    assert spec.top_level() == set(c)
+    assert sorted(spec.flags()) == sorted(k for k, v in c.items() if isinstance(v, bool))
+    assert spec.required() == {"sessions", "episodes", "steps", "seed", "omega"}
+    assert spec.required("tutor") == {"eps_c"} and spec.required("agent") == {"name", "eps_rl"}
+    assert spec.required("env") == set()
+
+
+def test_dotted_flattens_nested_mappings_and_keeps_lists_whole():
+    nested = {"omega": 0.1, "tutor": {"k": [1.0, 2.0], "model": {"m": None, "l": 1.3}}, "empty": {}}
+    assert spec.dotted(nested) == {"omega": 0.1, "tutor.k": [1.0, 2.0], "tutor.model.m": None,
+                                   "tutor.model.l": 1.3}
+    assert spec.dotted({"a": {"b": 1}}, "x.") == {"x.a.b": 1}
+
+
+def test_a_plant_field_declared_at_test_time_carries_its_doc_unit_choices_and_the_conf_default():
+    """spec.declared runs when the plants' dataclasses are defined, at import: called here, it is reached at test
+    time."""
+    field = spec.declared("cartpole", "gravity", "the acceleration", "m/s^2", ("a", "b"))
+    assert dict(field.metadata) == {"doc": "the acceleration", "unit": "m/s^2", "choices": ("a", "b")}
+    assert field.default_factory() == 9.8  # conf/env/cartpole.yaml
+    plain = spec.declared("pendulum", "g", "gravity")
+    assert plain.default_factory() == 10.0 and dict(plain.metadata) == {"doc": "gravity", "unit": "", "choices": ()}
+
+
+def test_a_dqn_key_under_a_tabular_learner_is_refused_naming_the_learner_it_needs():
+    from ctrl_exp.config import unread
+
+    c = {"agent": {"name": "ql"}, "learner": {"name": "q"}}
+    assert unread(c, "learner.batch") == "learner=dqn: the Q-network's settings (the tabular learners have none)"
+    assert unread({**c, "learner": {"name": "dqn"}}, "learner.batch") is None
