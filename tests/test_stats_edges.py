@@ -91,3 +91,72 @@ def test_welch_says_why_when_scipy_gives_no_p():
 def test_a_bootstrap_whose_every_resample_gives_one_value_is_that_point():
     x = np.array([3.1, 4.7, 2.2, 5.9, 4.4])  # BCa of a constant statistic is NaN; the interval is the point
     assert stats.bootstrap_interval(lambda a: 1.0, x, method="BCa") == (1.0, 1.0, None)
+
+
+_SUBNORMAL = [0.0, 0.0, 5e-324, 5e-324]  # the mean (half the smallest subnormal) rounds to 0: no resample's is below
+_ULP = [1.0, 1.0, 1.0, float(np.nextafter(1.0, 2.0))]  # the mean rounds to 1.0: the same at an ordinary scale
+# the same, 19 ones and one 7 ulp above: at 90% its percentile interval's upper end is 2 ulp above 1 with 999
+# resamples and 1 ulp with 9999 (found by a scan), so the number of resamples is seen to reach the fallback
+_BORDERLINE = [1.0] * 19 + [1.0 + 7 * float(np.spacing(1.0))]
+
+
+@pytest.mark.parametrize("x, confidence, seed", [(_SUBNORMAL, 0.95, 0), (_SUBNORMAL, 0.5, 3), (_ULP, 0.95, 0),
+                                                 (_ULP, 0.5, 3), (_BORDERLINE, 0.9, 0)])
+def test_a_sample_whose_bca_interval_is_nan_gets_scipys_percentile_interval(x, confidence, seed):
+    """BCa's bias correction is infinite when no resample's mean falls below the sample's (here by rounding): scipy
+    gives NaN bounds, and bootstrap_ci falls back to the percentile interval of the same resamples."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bca = scipy.stats.bootstrap((np.array(x),), np.mean, confidence_level=confidence, n_resamples=999,
+                                    method="BCa", rng=np.random.default_rng(seed)).confidence_interval
+    assert math.isnan(bca.low) and math.isnan(bca.high)
+    percentile = scipy.stats.bootstrap((np.array(x),), np.mean, confidence_level=confidence, n_resamples=999,
+                                       method="percentile", rng=np.random.default_rng(seed)).confidence_interval
+    got = stats.bootstrap_ci(x, confidence=confidence, n_resamples=999, seed=seed)
+    assert got == (percentile.low, percentile.high) and min(x) <= got[0] <= got[1] <= max(x)
+
+
+def _two_pairs(d: float) -> tuple[list, list]:
+    """Two groups of two, each of variance 1 (ddof = 1), their means d apart."""
+    s = math.sqrt(0.5)
+    return [-s, s], [d - s, d + s]
+
+
+def _smallest(a, b, power=0.8, alpha=0.05) -> bool:
+    """welch_power_n's n is the smallest n >= 2 with that power, by welch_power at n and n - 1."""
+    n, why = stats.welch_power_n(a, b, power=power, alpha=alpha)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    diff, va, vb = a.mean() - b.mean(), a.var(ddof=1), b.var(ddof=1)
+    return why is None and stats.welch_power(n, diff, va, vb, alpha) >= power and \
+        (n == 2 or stats.welch_power(n - 1, diff, va, vb, alpha) < power)
+
+
+@pytest.mark.parametrize("a, b, power, alpha, n", [
+    (*_two_pairs(3.25), 0.8, 0.05, 3),  # power at 2 short of 0.8, at 3 beyond it: the first step of the search
+    (*_two_pairs(6.0), 0.8, 0.01, 3),  # at alpha 0.05 two would do; at 0.01 they do not
+    (*_two_pairs(0.5), 0.8, 0.01, 96),  # at alpha 0.05 the doubling would stop at 64, short of 0.01's answer
+    ([0.0, 0.001], [100.0, 200.0], 0.8, 0.05, None),  # a wide second group: its variance decides
+])
+def test_the_sessions_needed_are_the_smallest_n_at_the_boundaries_of_the_search(a, b, power, alpha, n):
+    assert _smallest(a, b, power, alpha)
+    if n is not None:
+        assert stats.welch_power_n(a, b, power=power, alpha=alpha)[0] == n
+    else:
+        assert stats.welch_power_n(a, b, power=power, alpha=alpha)[0] > 2
+
+
+def test_an_observed_difference_of_exactly_one_is_a_difference_and_a_relative_1e_12_is_none():
+    assert _smallest([1.0, 2.0], [0.0, 1.0])  # diff = 1.0
+    big = [1e6, 1e6 + 1.0]
+    n, why = stats.welch_power_n(big, [v + 1e-7 for v in big])  # 1e-13 of the means: rounding, not a difference
+    assert math.isnan(n) and why == "no observed difference: no number of sessions detects it"
+
+
+def test_a_bca_interval_that_is_not_finite_over_a_spread_distribution_is_refused_not_a_point():
+    """The rounding sample above through bootstrap_interval with method BCa: its resamples' means take two values, so
+    the interval is refused with the reason, not reported as the first resample's value."""
+    lo, hi, why = stats.bootstrap_interval(np.mean, _ULP, method="BCa", n_resamples=999)
+    assert math.isnan(lo) and math.isnan(hi)
+    assert why == "the BCa interval is not finite (degenerate bootstrap distribution)"
