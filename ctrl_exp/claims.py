@@ -379,7 +379,7 @@ def _missing_values(rows_by: dict[tuple, pd.DataFrame], column: str, why: str) -
 
 
 def _against_ql(inp: ClaimInputs, column: str, reward: str, who: list[tuple], expect: str,
-                missing_why: str = "") -> Verdict:
+                missing_why: str = "no value stored") -> Verdict:
     """Each set-up in who = [(agent, omega)] against QL with the same reward, on one metric."""
     wanted = [("ql", reward, None)] + [(a, reward, o) for a, o in who]
     rows = _need(inp, wanted)
@@ -389,8 +389,7 @@ def _against_ql(inp: ClaimInputs, column: str, reward: str, who: list[tuple], ex
                                censored=(int(rows[(a, reward, o)].censored.sum()), int(base.censored.sum()))
                                if column == "E_t" else None, decision=_decided(inp, rows[(a, reward, o)], base, column))
                 for a, o in who]
-    notes = _censored(rows, column) if column in ("E_t", "J_avg_t") else (
-        _missing_values(rows, column, missing_why) if missing_why else [])
+    notes = _censored(rows, column) if column in ("E_t", "J_avg_t") else _missing_values(rows, column, missing_why)
     return _combine(outcomes, notes)
 
 

@@ -819,3 +819,28 @@ def test_censored_sessions_bias_only_e_t_comparisons():
     """QL's censored sessions lack E_t, not J_avg: a J_avg comparison stands whatever the censoring."""
     v = verdict("distance.J_avg.ctql", inputs(centres={(*CTQL_D, "J_avg"): 1100}, censor={QL_D: 3}))
     assert v.verdict == HOLDS and "censored" not in v.note
+
+
+def test_a_p_of_exactly_0_05_is_not_significant_in_welchs_paired_and_combined_rules(monkeypatch):
+    """The rule is p < 0.05: a p of 0.05 itself is on par, in a Welch comparison, a paired t-test and the choice of a
+    claim's deciding comparison (p injected: no sample gives exactly 0.05)."""
+    x, y = np.linspace(0.0, 1.0, 10), np.linspace(0.5, 1.5, 10)
+    monkeypatch.setattr(stats, "welch", lambda a, b: (0.05, None))
+    assert claims._welch_outcome("CTQL", x, y, "par").verdict == HOLDS
+    assert claims._welch_outcome("CTQL", x, y, "lower").verdict == FAILS
+    monkeypatch.setattr(stats, "paired", lambda a, b, test: stats.Paired(0.05, 0.1, 0.1, 10, None))
+    rows = pd.DataFrame({"rob_e_g": x, "e_g": y})
+    assert claims._paired_outcome("QL", rows, "par").verdict == HOLDS
+    on_par, significant = (claims.Outcome(HOLDS, "a", 0.05, 10, "", name="a"),
+                           claims.Outcome(HOLDS, "b", 0.01, 10, "", name="b"))
+    v = claims._combine([on_par, significant])
+    assert (v.p, v.p_of) == (0.01, "b")  # the largest significant p, not 0.05's
+
+
+def test_a_metric_every_session_should_have_names_the_sessions_without_a_value():
+    """J_avg has a value in every stored session; one missing (a store read wrong) is said, not silently left out."""
+    f = frame()
+    f.loc[(f.key == key_of(CTQL_D)) & (f.session == 3), "J_avg"] = math.nan
+    v = verdict("distance.J_avg.ctql", ClaimInputs(f))
+    assert "CTQL: 1/10 sessions without a value (no value stored)" in v.note
+    assert "without a value" not in verdict("distance.J_avg.ctql", ClaimInputs(frame())).note

@@ -160,3 +160,18 @@ def test_a_bca_interval_that_is_not_finite_over_a_spread_distribution_is_refused
     lo, hi, why = stats.bootstrap_interval(np.mean, _ULP, method="BCa", n_resamples=999)
     assert math.isnan(lo) and math.isnan(hi)
     assert why == "the BCa interval is not finite (degenerate bootstrap distribution)"
+
+
+def test_a_power_exactly_at_the_target_is_enough_at_each_step_of_the_search():
+    """The target set to the power welch_power itself gives at n = 2, 3 (found by the bisection) and 4 (where the
+    doubling stops): that n is the answer, since 'reaches the power' is >=."""
+    a, b = _two_pairs(1.5)
+    diff, va, vb = np.mean(a) - np.mean(b), np.var(a, ddof=1), np.var(b, ddof=1)
+    for n in (2, 3, 4):
+        assert stats.welch_power_n(a, b, power=stats.welch_power(n, diff, va, vb))[0] == n
+
+
+def test_a_difference_of_exactly_1e_12_of_the_larger_mean_is_no_difference():
+    a, b = [1e12 - 1.0, 1e12 + 1.0], [1e12 - 2.0, 1e12]  # means 1e12 and 1e12 - 1: 1e-12 * 1e12 is 1.0 exactly
+    n, why = stats.welch_power_n(a, b)
+    assert math.isnan(n) and why == "no observed difference: no number of sessions detects it"
