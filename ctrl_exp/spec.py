@@ -259,10 +259,28 @@ def default(key: str, where: tuple = (), convert: Callable | None = None, **fiel
     return dataclasses.field(default_factory=read, **field_kw)
 
 
-def declared(plant: str, name: str, doc: str, unit: str = "", choices: tuple = ()):
-    """A plant's field, declared where it lives: one line of doc, its unit and choices (its default is
-    conf/env/<plant>.yaml's; its range the plant module's RANGES, which its checks read)."""
-    return default(f"env.{name}", (f"env={plant}",), metadata={"doc": doc, "unit": unit, "choices": choices})
+@dataclass(frozen=True)
+class _Declared:
+    doc: str
+    unit: str
+    choices: tuple
+
+
+def declared(doc: str, unit: str = "", choices: tuple = ()):
+    """A plant's field, declared where it lives: one line of doc, its unit and choices. ``plant_fields`` gives it
+    its default, conf/env/<plant>.yaml's value of the field's own name; its range is the plant module's RANGES,
+    which its checks read."""
+    return _Declared(doc, unit, choices)
+
+
+def plant_fields(cls):
+    """A plant class's ``declared`` fields made dataclass fields (apply it below ``@dataclass``): each reads its
+    default from conf/env/<cls.name>.yaml by its own name, and carries its doc, unit and choices as metadata."""
+    for name, value in list(vars(cls).items()):
+        if isinstance(value, _Declared):
+            setattr(cls, name, default(f"env.{name}", (f"env={cls.name}",),
+                                       metadata={"doc": value.doc, "unit": value.unit, "choices": value.choices}))
+    return cls
 
 
 def _plant_settings() -> list[Setting]:

@@ -394,13 +394,23 @@ def test_dotted_flattens_nested_mappings_and_keeps_lists_whole():
 
 
 def test_a_plant_field_declared_at_test_time_carries_its_doc_unit_choices_and_the_conf_default():
-    """spec.declared runs when the plants' dataclasses are defined, at import: called here, it is reached at test
-    time."""
-    field = spec.declared("cartpole", "gravity", "the acceleration", "m/s^2", ("a", "b"))
-    assert dict(field.metadata) == {"doc": "the acceleration", "unit": "m/s^2", "choices": ("a", "b")}
-    assert field.default_factory() == 9.8  # conf/env/cartpole.yaml
-    plain = spec.declared("pendulum", "g", "gravity")
-    assert plain.default_factory() == 10.0 and dict(plain.metadata) == {"doc": "gravity", "unit": "", "choices": ()}
+    """spec.declared and spec.plant_fields run when the plants' dataclasses are defined, at import: a class of their
+    own made here reaches them at test time. Each field's default is its plant's YAML value of the field's name."""
+    from typing import ClassVar
+
+    @dataclasses.dataclass(frozen=True)
+    @spec.plant_fields
+    class Plant:
+        name: ClassVar[str] = "cartpole"
+        gravity: float = spec.declared("the acceleration", "m/s^2", ("a", "b"))
+        masspole: float = spec.declared("pole mass")
+        extra: int = 3  # not declared: left as it is
+
+    fields = {f.name: f for f in dataclasses.fields(Plant)}
+    assert dict(fields["gravity"].metadata) == {"doc": "the acceleration", "unit": "m/s^2", "choices": ("a", "b")}
+    assert dict(fields["masspole"].metadata) == {"doc": "pole mass", "unit": "", "choices": ()}
+    assert (Plant().gravity, Plant().masspole, Plant().extra) == (9.8, 0.1, 3)  # conf/env/cartpole.yaml
+    assert Plant(gravity=1.0).gravity == 1.0
 
 
 def test_a_dqn_key_under_a_tabular_learner_is_refused_naming_the_learner_it_needs():

@@ -29,7 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import as_declared, check
-from ..spec import checked, declared
+from ..spec import checked, declared, plant_fields
 
 RANGES = {"gravity": (1e-3, 1e3), "masscart": (1e-3, 1e3), "masspole": (1e-4, 1e3), "length": (1e-3, 1e2),
           "force_mag": (1e-3, 1e4), "tau": (1e-4, 1.0), "x_threshold": (1e-2, 1e3),
@@ -39,6 +39,7 @@ DESIGN_BOX = {"x0": (-1.0, 1.0), "x_dot0": (-0.5, 0.5), "theta0": (-0.1, 0.1), "
 
 
 @dataclass(frozen=True)
+@plant_fields
 class CartPole:
     """Physical constants, bounds and the learning episodes' initial state (``env=cartpole``).
 
@@ -61,21 +62,20 @@ class CartPole:
     perturbed: ClassVar[tuple] = ("masspole", "length")
     design_names: ClassVar[tuple] = ("masspole", "length", "x0", "x_dot0", "theta0", "theta_dot0")
 
-    gravity: float = declared("cartpole", "gravity", "gravity", "m/s^2")
-    masscart: float = declared("cartpole", "masscart", "cart mass", "kg")
-    masspole: float = declared("cartpole", "masspole", "pole mass", "kg")
-    length: float = declared("cartpole", "length", "half the pole's length", "m")
-    force_mag: float = declared("cartpole", "force_mag", "|u| <= force_mag", "N")
-    tau: float = declared("cartpole", "tau", "sampling time", "s")
-    x_threshold: float = declared("cartpole", "x_threshold", "an episode ends at |x| > this", "m")
-    theta_threshold: float = declared("cartpole", "theta_threshold", "an episode ends at |theta| > this (12 degrees)",
-                                      "rad")
-    x_dot_scale: float = declared("cartpole", "x_dot_scale", "distances scale x_dot by this", "m/s")
-    theta_dot_scale: float = declared("cartpole", "theta_dot_scale", "distances scale theta_dot by this", "rad/s")
-    x0: float = declared("cartpole", "x0", "initial cart position of every learning episode", "m")
-    x_dot0: float = declared("cartpole", "x_dot0", "initial cart velocity", "m/s")
-    theta0: float = declared("cartpole", "theta0", "initial pole angle", "rad")
-    theta_dot0: float = declared("cartpole", "theta_dot0", "initial pole angular velocity", "rad/s")
+    gravity: float = declared("gravity", "m/s^2")
+    masscart: float = declared("cart mass", "kg")
+    masspole: float = declared("pole mass", "kg")
+    length: float = declared("half the pole's length", "m")
+    force_mag: float = declared("|u| <= force_mag", "N")
+    tau: float = declared("sampling time", "s")
+    x_threshold: float = declared("an episode ends at |x| > this", "m")
+    theta_threshold: float = declared("an episode ends at |theta| > this (12 degrees)", "rad")
+    x_dot_scale: float = declared("distances scale x_dot by this", "m/s")
+    theta_dot_scale: float = declared("distances scale theta_dot by this", "rad/s")
+    x0: float = declared("initial cart position of every learning episode", "m")
+    x_dot0: float = declared("initial cart velocity", "m/s")
+    theta0: float = declared("initial pole angle", "rad")
+    theta_dot0: float = declared("initial pole angular velocity", "rad/s")
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value

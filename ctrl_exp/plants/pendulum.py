@@ -22,7 +22,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import as_declared
-from ..spec import checked, declared
+from ..spec import checked, declared, plant_fields
 
 INTEGRATORS = {"semi_implicit": 0, "euler": 1}
 # physically meaningful ranges (docs/model.md#plant): outside them the dynamics overflow or are not a pendulum
@@ -49,6 +49,7 @@ def mirrored(negative_half: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+@plant_fields
 class Pendulum:
     """Physical constants and bounds; every field is configuration (``env`` group).
 
@@ -72,17 +73,16 @@ class Pendulum:
     perturbed: ClassVar[tuple] = ("m", "l")
     design_names: ClassVar[tuple] = ("m", "l", "theta0", "theta_dot0")
 
-    m: float = declared("pendulum", "m", "mass", "kg")
-    l: float = declared("pendulum", "l", "rod length", "m")
-    g: float = declared("pendulum", "g", "gravity", "m/s^2")
-    dt: float = declared("pendulum", "dt", "sampling time T", "s")
-    max_speed: float = declared("pendulum", "max_speed", "velocity bound: theta_dot is clipped to it", "rad/s")
-    max_torque: float = declared("pendulum", "max_torque", "torque bound: u is clipped to it", "N m")
-    theta0: float = declared("pendulum", "theta0", "initial angle of every learning episode (0 = upright)", "rad")
-    theta_dot0: float = declared("pendulum", "theta_dot0", "initial angular velocity of every learning episode",
-                                 "rad/s")
-    integrator: str = declared("pendulum", "integrator", "semi_implicit (Gym's: the angle steps with the new velocity) "
-                               "or euler (the paper's wording)", choices=tuple(INTEGRATORS))
+    m: float = declared("mass", "kg")
+    l: float = declared("rod length", "m")
+    g: float = declared("gravity", "m/s^2")
+    dt: float = declared("sampling time T", "s")
+    max_speed: float = declared("velocity bound: theta_dot is clipped to it", "rad/s")
+    max_torque: float = declared("torque bound: u is clipped to it", "N m")
+    theta0: float = declared("initial angle of every learning episode (0 = upright)", "rad")
+    theta_dot0: float = declared("initial angular velocity of every learning episode", "rad/s")
+    integrator: str = declared("semi_implicit (Gym's: the angle steps with the new velocity) or euler (the paper's "
+                               "wording)", choices=tuple(INTEGRATORS))
 
     def __post_init__(self):
         as_declared(self)  # 1 and 1.0 are one value
