@@ -130,22 +130,19 @@ def features(plant, o, P):
 
 # ---- the tutor: kernel.tutor_action, then the nearest grid action ------------------------------------------------
 def tutor_action(c: Constants, o):
+    """v(x) of the set-up's tutor; which tutor (c.tutor, c.pumped) is an argument of the compiled program, so every
+    kind is computed and the set-up's is selected."""
     ndims = c.ndims
     linear = -(c.k[0] * o[0] + c.k[1] * o[1]) if ndims == 2 else -(c.k[0] * o[0] + c.k[1] * o[1] + c.k[2] * o[2]
                                                                      + c.k[3] * o[3])
-    if c.tutor == codes.TUTORS["linear"]:
-        return linear
-    if c.tutor == codes.TUTORS["near_top"]:
-        far = jnp.float64(0.0)
-    else:
-        m, l, g = c.model
-        short = m * g * l / 2 - (0.5 * (m * l * l / 3) * o[1] * o[1] + m * g * l / 2 * jnp.cos(o[0]))
-        bound = c.action_bound
-        if c.pumped:
-            far = jnp.minimum(jnp.maximum(c.pump_gain * short * o[1], -bound), bound)
-        else:
-            far = jnp.where(short * o[1] >= 0, bound, -bound)
-    return jnp.where(jnp.abs(o[0]) <= c.switch_angle, linear, far)
+    m, l, g = c.model
+    short = m * g * l / 2 - (0.5 * (m * l * l / 3) * o[1] * o[1] + m * g * l / 2 * jnp.cos(o[0]))
+    bound = c.action_bound
+    pumped = jnp.minimum(jnp.maximum(c.pump_gain * short * o[1], -bound), bound)
+    bang = jnp.where(short * o[1] >= 0, bound, -bound)
+    far = jnp.where(c.tutor == codes.TUTORS["near_top"], 0.0, jnp.where(c.pumped, pumped, bang))
+    return jnp.where(c.tutor == codes.TUTORS["linear"], linear, jnp.where(jnp.abs(o[0]) <= c.switch_angle, linear,
+                                                                          far))
 
 
 def nearest(actions, v):
@@ -273,35 +270,29 @@ def act(c: Constants, st, k, t, P, actions):
     x = features(c.plant, o, P)
     q = q_values(st["params"], x)
     best = jnp.argmax(q)  # the lowest index among equal values, as the kernel's
-    if c.scheme == codes.AGENTS["ctql"]:
-        by_tutor = ~(q[best] > c.threshold)
-    elif c.scheme == codes.AGENTS["pctql"]:
-        by_tutor = ~(draw[0] < c.beta)
-    else:
-        by_tutor = jnp.bool_(False)
+    by_tutor = jnp.where(c.scheme == codes.AGENTS["ctql"], ~(q[best] > c.threshold),
+                         (c.scheme == codes.AGENTS["pctql"]) & ~(draw[0] < c.beta))
     n_actions = actions.shape[0]
     uniform = jnp.floor(draw[2] * n_actions).astype(jnp.int32)
-    v = tutor_action(c, o) if c.scheme != codes.AGENTS["ql"] else jnp.float64(0.0)
+    v = tutor_action(c, o)  # read only where the tutor acts (never under DQN)
     a_tutor = nearest(actions, v).astype(jnp.int32)
     a = jnp.where(by_tutor, jnp.where(draw[1] < c.eps_c, uniform, a_tutor),
                   jnp.where(draw[1] < epsilon(c, t), uniform, best.astype(jnp.int32)))
-    u = actions[a]
-    if c.continuous_tutor:  # the tutor's own saturated action acts, its nearest grid action is credited
-        u = jnp.where(by_tutor & ~(draw[1] < c.eps_c), jnp.minimum(jnp.maximum(v, -c.action_bound), c.action_bound),
-                      u)
+    # a continuous tutor's own saturated action acts where the tutor acts, its nearest grid action is credited
+    u = jnp.where(c.continuous_tutor & by_tutor & ~(draw[1] < c.eps_c),
+                  jnp.minimum(jnp.maximum(v, -c.action_bound), c.action_bound), actions[a])
     s = pendulum_step(st["s"], u, P) if c.plant == codes.PLANTS["pendulum"] else cartpole_step(st["s"], u, P)
     o_new = observe(c.plant, s)
     done = terminal(c.plant, s, P)
     n_k = norm(c.plant, o_new, P)
-    if c.reward == codes.REWARDS["distance"]:
-        d = distance(c.plant, o_new, P, c.velocity_weight)
-        r = st["d_prev"] - d + jnp.where(n_k < c.prize_radius, c.prize, 0.0)
-    elif c.plant == codes.PLANTS["pendulum"]:
-        d = st["d_prev"]
-        r = -(o_new[0] * o_new[0] + c.velocity_weight * o_new[1] * o_new[1] + c.torque_weight * u * u)
+    shaped = c.reward == codes.REWARDS["distance"]
+    d_new = distance(c.plant, o_new, P, c.velocity_weight)
+    d = jnp.where(shaped, d_new, st["d_prev"])
+    if c.plant == codes.PLANTS["pendulum"]:
+        r_gym = -(o_new[0] * o_new[0] + c.velocity_weight * o_new[1] * o_new[1] + c.torque_weight * u * u)
     else:
-        d = st["d_prev"]
-        r = jnp.float64(1.0)
+        r_gym = jnp.float64(1.0)
+    r = jnp.where(shaped, st["d_prev"] - d_new + jnp.where(n_k < c.prize_radius, c.prize, 0.0), r_gym)
     live = ~st["dead"]
     pos = st["pos"]
 
@@ -385,22 +376,29 @@ def per_session(P, n: int):
     return jax.lax.optimization_barrier(jnp.broadcast_to(P, (n, P.shape[0])))
 
 
-# the numbers of a set-up: arguments of its compiled programs, not constants in them
-NUMBERS = ("gamma", "eps_start", "eps_end", "decay_steps", "eps_c", "beta", "threshold", "eta", "velocity_weight",
-           "torque_weight", "prize", "prize_radius", "k", "switch_angle", "pump_gain", "model", "action_bound",
-           "learning_rate", "max_grad_norm", "huber_delta")
+# the numbers of a set-up: arguments of its compiled programs, not constants in them, so that set-ups differing
+# only in them (the scheme, the reward, the tutor, omega, a gain, the schedule, ...) share one compiled program
+CHOICES = ("scheme", "reward", "tutor", "n_minus", "train_every", "learning_starts", "target_period")  # int64
+FLAGS = ("continuous_tutor", "pumped")
+NETWORK_NUMBERS = ("gamma", "learning_rate", "max_grad_norm", "huber_delta")  # they meet float32: float32 too
+NUMBERS = (*CHOICES, *FLAGS, *NETWORK_NUMBERS, "eps_start", "eps_end", "decay_steps", "eps_c", "beta", "threshold",
+           "eta", "velocity_weight", "torque_weight", "prize", "prize_radius", "k", "switch_angle", "pump_gain",
+           "model", "action_bound")
 
 
 def structure(c: Constants) -> Constants:
-    """What the compiled program depends on: c without its numbers (the key of the programs made)."""
+    """What the compiled program depends on: c without its numbers (the key of the programs made): the plant, the
+    sizes of the network, the buffer and the batch, the episodes and their steps."""
     return dataclasses.replace(c, **{n: None for n in NUMBERS})
 
 
-NETWORK_NUMBERS = ("gamma", "learning_rate", "max_grad_norm", "huber_delta")  # they meet float32: float32 too
-
-
 def numbers(c: Constants) -> dict:
-    return {n: jnp.asarray(getattr(c, n), jnp.float32 if n in NETWORK_NUMBERS else jnp.float64) for n in NUMBERS}
+    def typed(n):
+        dtype = jnp.int64 if n in CHOICES else jnp.bool_ if n in FLAGS else jnp.float32 if n in NETWORK_NUMBERS \
+            else jnp.float64
+        return jnp.asarray(getattr(c, n), dtype)
+
+    return {n: typed(n) for n in NUMBERS}
 
 
 _PROGRAMS: dict = {}

@@ -66,6 +66,25 @@ def test_dqn_never_asks_the_tutor_and_ctdqn_asks_it_where_max_q_is_at_most_the_t
     assert (dt.train(Setup(agent="ctql", state_threshold=-1e9, **base), 0, [0]).tutor_fraction == 0).all()
 
 
+def test_set_ups_of_one_plant_and_size_share_one_compiled_program_and_keep_their_own_numbers():
+    """The scheme, the reward and the tutor are arguments of the compiled session loop (a grid of them compiles
+    once per plant and size); a set-up trained after others in the same program gets the bits it gets alone."""
+    base = dict(learner="dqn", dqn=SMALL, episodes=2, steps=30, n_minus=20)
+    setups = [Setup(agent="ql", reward=Reward(name="distance"), **base),
+              Setup(agent="ctql", reward=Reward(name="gym"), **base),
+              Setup(agent="pctql", omega=0.3, tutor="energy", reward=Reward(name="gym"), **base),
+              Setup(agent="pctql", omega=0.3, tutor="energy", pump_gain=None, reward=Reward(name="distance"), **base)]
+    assert len({id(dt.program(dt.constants(s))) for s in setups}) == 1
+    other = Setup(agent="ql", reward=Reward(name="distance"), **{**base, "steps": 31})
+    assert dt.program(dt.constants(other)) is not dt.program(dt.constants(setups[0]))
+    together = [dt.train(s, 0, [0]) for s in setups]
+    assert together[0].tutor_fraction.max() == 0 < together[2].tutor_fraction.min()
+    assert not np.array_equal(together[2].params[0], together[3].params[0])  # the pumping gain reached the run
+    dt._PROGRAMS.clear()
+    alone = dt.train(setups[3], 0, [0])
+    assert np.array_equal(alone.j, together[3].j) and np.array_equal(alone.params[0], together[3].params[0])
+
+
 def _replay_pendulum(traj, plant):
     env = gym.make("Pendulum-v1", g=plant.g).unwrapped
     env.reset(seed=0)
