@@ -36,6 +36,7 @@ from .codes import AGENTS, LEARNERS, REWARDS, TUTORS
 KEY, RUN = "key", "run"
 ALWAYS = object()  # ``omitted``'s default: never left out
 SHAPED = ("method", ("energy", "near_top"))  # Setting.by_tutor of the keys the shaped tutors alone read
+ENERGY = ("method", ("energy",))  # ... and of the keys the energy tutor alone reads
 
 
 @dataclass(frozen=True)
@@ -366,11 +367,11 @@ def settings() -> tuple[Setting, ...]:
            lo_open=True, by=SHAPED, where=("tutor=energy",),
            at="tutor.switch_angle", value=lambda s, *_: s.switch_angle, reads=_shaped, kernel="switch_angle"),
         _t("pump_gain", "float", "null: bang-bang pumping; a number: u = gain (E* - E) theta_dot, saturated",
-           lo=0, lo_open=True, nullable=True, by=("method", ("energy",)), where=("tutor=energy",),
+           lo=0, lo_open=True, nullable=True, by=ENERGY, where=("tutor=energy",),
            at="tutor.pump_gain", value=lambda s, *_: s.pump_gain, reads=_energy, kernel="pump_gain",
            packed=lambda s: s.pump_gain or 0.0),  # 0: bang-bang
         _t("model", "mapping", "what the energy tutor believes (m, l, g); null entries: the plant's",
-           nullable=True, by=("method", ("energy",)), where=("tutor=energy",), at="tutor.model",
+           nullable=True, by=ENERGY, where=("tutor=energy",), at="tutor.model",
            value=lambda s, *_: list(s.believed), reads=_energy),
         _t("action", "str", "nearest: the grid action nearest to v(x); continuous: v(x) saturated is applied, "
            "its nearest index credited", choices=("nearest", "continuous"), at="tutor.action",

@@ -190,6 +190,21 @@ def test_the_tutor_studys_markers_say_what_they_mark(figures):
     assert any("SARSA" in t for t in legend)  # the schemes of every learner, not CTQL/pCTQL only
 
 
+def test_the_tutor_studys_share_axis_spans_0_to_100_percent_and_no_tick_passes_it(figures):
+    """The points of one share sit side by side (an offset per scheme); the axis is the share's whole range, so a
+    tutor that always reaches the goal does not read as 103%."""
+    assert "tutor_study" in figures["cartpole"]  # two tutors
+    for study in [s for s in figures if "tutor_study" in figures[s]]:
+        for ax in figures[study]["tutor_study"].axes:
+            if not ax.axison:
+                continue
+            lo, hi = ax.get_xlim()
+            assert lo < 0 and hi > 100, (study, lo, hi)
+            assert [float(t) for t in ax.get_xticks()] == [0, 20, 40, 60, 80, 100]
+            xs = [x for line in ax.lines for x in line.get_xdata()]
+            assert xs and lo < min(xs) and max(xs) < hi
+
+
 def test_a_store_of_both_plants_states_each_plants_x_max_and_eta(stores, tmp_path):
     import shutil
 

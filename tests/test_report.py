@@ -293,7 +293,7 @@ def test_report_bad_input_in_its_own_process_is_one_line_and_exit_2(synthetic, t
     assert len(res.stderr.strip().splitlines()) == 1 and res.stdout == "" and not (tmp_path / "r").exists()
 
 
-def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integrator(tmp_path):
+def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integrator(tmp_path, monkeypatch):
     """The claims need one tutor: the page gives a command per tutor of each integrator's group, each with a page
     name of its own (the integrators' groups have the same tutors), selecting that tutor's set-ups and the QL
     baseline of its group; the command's report then checks the claims without that advice."""
@@ -317,6 +317,24 @@ def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integra
     alone = pd.read_csv(tmp_path / "reports" / "two" / "tutor_competence.csv")  # read tutor by tutor
     assert list(alone.tutor) == sorted(alone.tutor) and len(set(alone.tutor)) == 2
     assert list(alone.integrator) == ["euler", "semi_implicit"] * 2
+    # the claims n/a for the mix are folded apart from those checked, one fold per integrator's group
+    folds = re.findall(r"<summary>(\d+) more claims? n/a here: (?:they need|it needs) one set-up where this store "
+                       r"has one per tutor", text)
+    assert len(folds) == 2 and len(set(folds)) == 1 and int(folds[0]) >= 1
+    tables = [m for m in re.finditer(r"<table.*?</table>", text, re.S) if "several set-ups of" in m.group()]
+    assert len(tables) >= 2 and all(text[:m.start()].rstrip().endswith("</summary>") for m in tables)
+    # a plant line per integrator, its set-ups named (three each); the censored sessions as k of n, set-ups without
+    # one left out
+    plants = re.findall(r"<li>(pendulum: [^<]*)</li>", text)
+    assert len(plants) == 2 and all(p.count(" (distance)") == 3 for p in plants), plants
+    assert "<p>." not in text and "<p>Plants:</p>" in text
+    line = re.search(r"Censored sessions \(no E_t\): ([^<]*)\.</p>", text).group(1)
+    # 30 episodes: no session closes the 31 goal episodes in a row that E_t needs, so every session is censored
+    assert re.findall(r"\(distance\): (\d+) of (\d+)", line) == [("2", "2")] * 6, line
+    monkeypatch.setattr(report, "LISTED", 2)  # more set-ups than are named: counted
+    counted = report.build(store, tmp_path / "reports", name="counted", figures=[]).read_text()
+    assert re.findall(r"<li>pendulum: [^<]*integrator (\w+)[^<]* \((\d) set-ups\)</li>", counted) == [
+        ("euler", "3"), ("semi_implicit", "3")]
     name, select, _ = commands[0]
     apart = report.build(store, tmp_path / "reports", name=name, select=select.split(","), figures=[]).read_text()
     assert "A report per tutor" not in apart and "different tutors" not in apart

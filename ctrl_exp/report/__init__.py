@@ -75,7 +75,12 @@ def _plants(setups) -> list[str]:
         lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
     if len(lines) == 1:
         return [next(iter(lines))]
-    return [f"{text}: {', '.join(who)}" for text, who in lines.items()]
+    # which set-ups: by name when a few, else by count (the table above has each one's integrator and sizes)
+    return [f"{text}: {', '.join(who)}" if len(who) <= LISTED else f"{text} ({len(who)} set-ups)"
+            for text, who in lines.items()]
+
+
+LISTED = 4  # set-ups named after a plant line; more are counted
 
 
 def _setup_rows(setups):
@@ -231,7 +236,9 @@ def _folded(row: dict) -> dict:
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
             # n/a for set-ups the store does not have: folded together below the claims that were checked
-            "needs": row["verdict"] == "n/a" and str(row["note"]).startswith("needs ")}
+            "needs": row["verdict"] == "n/a" and str(row["note"]).startswith("needs "),
+            # n/a because the store holds several set-ups where the claim needs one (several tutors): folded too
+            "mixed": row["verdict"] == "n/a" and str(row["note"]).startswith("several set-ups ")}
 
 
 def _one_tutor_each(group, results_dir) -> list[str]:
@@ -361,8 +368,11 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                 tables.append({"reward": reward, "metric": m, "rows": part.to_dict("records")})
     versions = setups[0].meta["versions"]
     mixed = sorted({k for sd in setups for k, v in sd.meta["versions"].items() if versions.get(k) != v})
-    censored = {sd.label + f" ({sd.reward})": int(per_session[per_session.key == sd.key].censored.sum())
-                for sd in setups}
+    censored = {}  # the set-ups with a censored session: (censored, sessions); the page says "none" without one
+    for sd in setups:
+        mine = per_session[per_session.key == sd.key]
+        if mine.censored.sum():
+            censored[f"{sd.label} ({sd.reward})"] = (int(mine.censored.sum()), len(mine))
     html = env().get_template("report.html").render(
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,

@@ -323,7 +323,10 @@ def tutor_study(effects: pd.DataFrame) -> str | None:
             ax.errorbar([x], [r.diff], yerr=[[lo], [hi]], fmt=marks[r.tutor], color=colour, capsize=2, ms=6,
                         mfc=colour if _filled(r.integrator) else "white", alpha=0.9)
         ax.axhline(0, color="#999", lw=0.8, ls="--")
-        ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]")
+        # the whole range of a share, whatever the tutors reach: no tick past 100% for the offsets' sake
+        ax.set_xlim(-5 - 0.4 * len(schemes), 105 + 0.4 * len(schemes))
+        ax.set_xticks(range(0, 101, 20))
+        ax.set_xlabel("tutor alone reaches the goal [% of nominal + design starts]; the schemes side by side")
         ax.set_ylabel(f"{m.label} minus baseline [{m.unit}]")
         ax.set_title(f"{m.label}: set-up minus its baseline ({m.better} is better)\n95% bootstrap interval",
                      fontsize=9)
