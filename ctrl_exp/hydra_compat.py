@@ -208,11 +208,14 @@ def configs_read_once() -> bool:
             source = registry.instance().resolve(scheme)
         except Exception:  # noqa: BLE001 (another Hydra's registry: its own reading)
             return False
+        if getattr(source.load_config, "read_once", False):
+            return True  # a second call in the process (a command line run in-process again): already so
         if tuple(inspect.signature(source.load_config).parameters) != ("self", "config_path"):
             return False
         sources.append(source)
     for source, identity in zip(sources, (of_file, of_package)):
         source.load_config = once(source.load_config, identity)
+        source.load_config.read_once = True
     return True
 
 

@@ -65,6 +65,11 @@ def pytest_configure(config):
     if not hasattr(config, "workerinput") and not os.environ.get("MUTANT_UNDER_TEST") \
             and not config.option.collectonly:
         zygote.compile_kernels()
+    # the suite's in-process compositions (preflights, refusals, run_in_process) read conf/ as the command line
+    # does: each YAML file parsed once per process (hydra_compat; CTRL_EXP_HYDRA_SHORTCUTS=0 leaves Hydra's reading)
+    from ctrl_exp import hydra_compat
+
+    hydra_compat.configs_read_once()
 
 
 def pytest_collection_finish(session):

@@ -147,13 +147,18 @@ def counted(self, config_path):
     return pkg_read(self, config_path)
 Pkg.load_config = counted  # Hydra's own files (pkg://hydra.conf), as read before the patch
 app.hydra_compat.configs_read_once()
+from hydra._internal.sources_registry import SourcesRegistry
+installed = [SourcesRegistry.instance().resolve(s).load_config for s in ("file", "pkg")]
+twice = app.hydra_compat.configs_read_once()  # a command line run in-process again: no second layer
+layered = [SourcesRegistry.instance().resolve(s).load_config for s in ("file", "pkg")] != installed
 first, again = composed(), composed()
 ql = conf / "agent" / "ql.yaml"
 ql.write_text(ql.read_text() + "\nedited_in_place: 1\n")  # a larger file: read anew
 with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
     edited = OmegaConf.select(compose("config", overrides=["agent=ql"]), "agent.edited_in_place")
 print(json.dumps({"same": before == first == again, "edited": edited,
-                  "hydra's read once": bool(reads) and set(reads.values()) == {1}}))
+                  "hydra's read once": bool(reads) and set(reads.values()) == {1}, "twice": twice,
+                  "layered": layered}))
 """
 
 
@@ -168,7 +173,8 @@ def test_configs_read_once_compose_as_hydra_does(tmp_path):
     out = subprocess.run([sys.executable, "-c", _READ_ONCE, str(tmp_path)], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1, "hydra's read once": True}
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"same": True, "edited": 1, "hydra's read once": True,
+                                                                  "twice": True, "layered": False}
 
 
 _RUN_REUSED = r"""
