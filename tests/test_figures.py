@@ -72,8 +72,10 @@ def _drawn(store) -> dict:
 
 def drawn_texts(fig) -> list:
     """(text artist, its rendered box) of every text the figure draws; tick labels only of the ticks inside the
-    view (matplotlib keeps labels of the others, undrawn)."""
-    fig.canvas.draw()
+    view (matplotlib keeps labels of the others, undrawn). Laid out as drawn (constrained layout included) without
+    rasterising: the boxes are those of a full draw to within a thousandth of a pixel (two full draws differ as much),
+    in half the time."""
+    fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     ticks, shown = set(), []
     for ax in fig.axes:
