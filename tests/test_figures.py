@@ -128,6 +128,17 @@ def test_no_two_texts_of_any_figure_overlap(figures, study):
         assert overlapping(fig) == [], name
 
 
+def test_a_reward_of_few_set_ups_gets_a_short_row_of_panels(figures):
+    """The cart-pole study: 2 set-ups with the distance reward, 14 with gym's; in the figures of a row per reward,
+    each row is as tall as its set-ups need (about the same height per set-up), not as the longest row."""
+    for name in ("learning", "control", "robustness"):
+        fig = figures["cartpole"][name]
+        fig.draw_without_rendering()
+        tall = {reward: max(ax.get_position().height for ax in fig.axes if f"({reward})" in ax.get_title())
+                for reward in ("distance", "gym")}
+        assert tall["distance"] < 0.4 * tall["gym"], (name, tall)
+
+
 def test_at_most_eight_curves_share_an_axes_and_every_set_up_is_drawn_once(stores, figures):
     setups, _ = report.load(stores["cartpole"])
     assert len(setups) == 16
