@@ -368,11 +368,10 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
                 tables.append({"reward": reward, "metric": m, "rows": part.to_dict("records")})
     versions = setups[0].meta["versions"]
     mixed = sorted({k for sd in setups for k, v in sd.meta["versions"].items() if versions.get(k) != v})
-    censored = {}  # the set-ups with a censored session: (censored, sessions); the page says "none" without one
-    for sd in setups:
-        mine = per_session[per_session.key == sd.key]
-        if mine.censored.sum():
-            censored[f"{sd.label} ({sd.reward})"] = (int(mine.censored.sum()), len(mine))
+    counts = per_session.groupby("key").censored.agg(["sum", "size"])
+    # the set-ups with a censored session: (censored, sessions); the page says "none" without one
+    censored = {f"{sd.label} ({sd.reward})": (int(counts.at[sd.key, "sum"]), int(counts.at[sd.key, "size"]))
+                for sd in setups if counts.at[sd.key, "sum"]}
     html = env().get_template("report.html").render(
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
         setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,

@@ -155,11 +155,10 @@ def curves(setups, all_setups, column: str, ylabel: str, scale: float = 1.0) -> 
     return png(fig)
 
 
-def _rows_height(setups, rw) -> tuple[float, dict]:
-    """Inches for a figure of one row of panels per reward, each listing that reward's set-ups down its y axis, and
-    the rows' height ratios (a reward of few set-ups gets a short row: the same space per set-up in every row)."""
-    rows = [0.26 * len([sd for sd in setups if sd.reward == reward]) + 1.3 for reward in rw]
-    return sum(rows), {"height_ratios": rows}
+def _rows_heights(setups, rw) -> list[float]:
+    """Inches of each row of panels of a figure with one row per reward, each listing that reward's set-ups down its
+    y axis (a reward of few set-ups gets a short row: the same space per set-up in every row)."""
+    return [0.26 * len([sd for sd in setups if sd.reward == reward]) + 1.3 for reward in rw]
 
 
 def _filled(integrator: str) -> bool:
@@ -182,9 +181,9 @@ def points(setups, summary: pd.DataFrame, columns: list[str]) -> str:
     from matplotlib.transforms import blended_transform_factory
     rw = rewards(setups)
     col = colors(setups)
-    height, rows = _rows_height(setups, rw)
-    fig, axes = plt.subplots(len(rw), len(columns), figsize=(3.6 * len(columns) + 1.8, height), squeeze=False,
-                             layout=LAYOUT, gridspec_kw=rows)
+    rows = _rows_heights(setups, rw)
+    fig, axes = plt.subplots(len(rw), len(columns), figsize=(3.6 * len(columns) + 1.8, sum(rows)), squeeze=False,
+                             layout=LAYOUT, height_ratios=rows)
     for r, reward in enumerate(rw):
         for c, metric in enumerate(columns):
             ax = axes[r][c]
@@ -234,8 +233,8 @@ def robustness(setups) -> str | None:
     df = pd.concat(frames)
     rw = rewards(setups)
     col = colors(setups)
-    height, rows = _rows_height(setups, rw)
-    fig, axes = plt.subplots(len(rw), 3, figsize=(14, height), squeeze=False, layout=LAYOUT, gridspec_kw=rows)
+    rows = _rows_heights(setups, rw)
+    fig, axes = plt.subplots(len(rw), 3, figsize=(14, sum(rows)), squeeze=False, layout=LAYOUT, height_ratios=rows)
     for r, reward in enumerate(rw):
         part = df[df.reward == reward]
         mine = [sd for sd in setups if sd.reward == reward]
