@@ -1,11 +1,13 @@
 """What tells set-ups of one label apart, read off their store identities: "CTQL (E=2000)", "CTQL (euler,
 action=continuous)", "CTQL (tutor=cartpole_lqr)". The report's labels and the command's result lines both say it
-this way. A set-up here is anything with ``key``, ``meta`` (its meta.json), ``reward`` and a ``label`` to set."""
+this way; a tutor that a conf/tutor option sets is called by the option's name ("CTQL [energy_wrong_model tutor]").
+A set-up here is anything with ``key``, ``meta`` (its meta.json), ``reward`` and a ``label`` to set."""
 
 from __future__ import annotations
 
 import functools
 import json
+import re
 
 from . import identity
 from .spec import dotted
@@ -106,15 +108,40 @@ def _tutor_names(group: list) -> dict[str, str] | None:
     return names
 
 
+# a tutor's part of a stored label (agents.Setup.label): its kind, and the model it believes where that is not the
+# plant's: "CTQL [energy tutor, l=1.3] ω=0.05"
+_TUTOR_PART = re.compile(r"\[(\w+) tutor(, [^\]]*)?\]")
+
+
+def with_tutor_part(label: str) -> bool:
+    """Whether a stored label names its tutor's kind (which ``named`` may replace by an option's name)."""
+    return _TUTOR_PART.search(label) is not None
+
+
+def named(sd) -> str:
+    """The stored label with the tutor's kind and model replaced by the conf/tutor option that sets that tutor, where
+    the option's name is not the kind's ("CTQL [energy tutor, l=1.3]" -> "CTQL [energy_wrong_model tutor]"); the
+    label as stored where no option sets it (a tutor overridden on the command line says what differs) or the
+    option is the kind's own (tutor=energy: "CTQL [energy tutor]")."""
+    label = sd.meta["label"]
+    part = _TUTOR_PART.search(label)
+    name = tutor_name(sd) if part else None
+    if name is None or name == part.group(1):
+        return label
+    return label[:part.start()] + f"[{name} tutor]" + label[part.end():]
+
+
 def unique(setups: list) -> None:
-    """Two set-ups with one label (and reward) get what tells them apart, read off their identities:
-    "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
+    """Each set-up's label, its tutor by name (``named``); two set-ups with one label (and reward) get what tells them
+    apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
     from .grid import Grid
     paper = Grid.paper()
     paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
     groups: dict[tuple, list] = {}
+    base = {sd.key: named(sd) for sd in setups}
     for sd in setups:
-        groups.setdefault((sd.meta["label"], sd.reward), []).append(sd)
+        sd.label = base[sd.key]
+        groups.setdefault((base[sd.key], sd.reward), []).append(sd)
     for group in groups.values():
         if len(group) < 2:
             continue
@@ -145,4 +172,4 @@ def unique(setups: list) -> None:
         for sd in group:
             if list(labels.values()).count(labels[sd.key]) > 1:
                 labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
-            sd.label = f"{sd.meta['label']} ({labels[sd.key]})"
+            sd.label = f"{base[sd.key]} ({labels[sd.key]})"

@@ -317,14 +317,16 @@ def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
 
 
 def _labels(p: Plan) -> dict[str, str]:
-    """The set-ups' labels in the result lines: where two of this command's set-ups share a label and reward, what
-    tells them apart, as the report says it (labels.unique: "CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)")."""
+    """The set-ups' labels in the result lines as the report says them (labels.unique): a tutor by its option's name
+    ("CTQL [energy_wrong_model tutor]"); where two of this command's set-ups share a label and reward, what tells
+    them apart ("CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)")."""
     from types import SimpleNamespace
 
+    from .labels import unique, with_tutor_part
+
     seen = [(s.label, s.reward.name) for s in p.setups.values()]  # the labels meta.json stores
-    if len(set(seen)) == len(seen):
+    if len(set(seen)) == len(seen) and not any(with_tutor_part(label) for label, _ in seen):
         return {}
-    from .labels import unique
 
     metas = {k: store.read_meta(p.results_dir / k) for k in p.setups}
     shown = [SimpleNamespace(key=k, meta=m, reward=m.get("reward"), label=m["label"]) for k, m in metas.items()]

@@ -400,6 +400,28 @@ def test_set_ups_that_differ_in_their_tutor_are_labelled_by_its_option_name(tmp_
         assert labels == sorted(f"CTQL (tutor={t})" for t in tutors), labels
 
 
+def test_a_tutor_an_option_sets_is_called_by_that_option_in_the_result_lines_page_and_exports(tmp_path, capsys):
+    """energy_wrong_model is the energy tutor believing a rod 1.3 m long: it is called by its option's name, not
+    "[energy tutor, l=1.3]"; the energy option is its kind's namesake; a model that no option sets says what
+    differs from the plant's."""
+    from .helpers import TINY, run_in_process
+
+    store = tmp_path / "s"
+    runs = [["agent=ctql", "tutor=energy_wrong_model"], ["agent=pctql", "omega=0.05", "tutor=energy_wrong_model"],
+            ["agent=ctql", "tutor=energy"], ["agent=ctql", "tutor=energy", "tutor.model.l=1.2"]]
+    for extra in runs:
+        run_in_process([*extra, *TINY, "metrics.n_minus=10", "baseline=false", f"results_dir={store}"])
+    lines = [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in capsys.readouterr().out.splitlines()]
+    named = ["CTQL [energy_wrong_model tutor]", "pCTQL [energy_wrong_model tutor] ω=0.05", "CTQL [energy tutor]",
+             "CTQL [energy tutor, l=1.2]"]
+    assert lines == named
+    report.build(store, tmp_path / "r", name="s", figures=[])
+    page = (tmp_path / "r" / "s.html").read_text()
+    assert "l=1.3" not in page and all(label in page for label in named)
+    exported = pd.read_csv(tmp_path / "r" / "s.setups.csv")
+    assert set(exported.label) == set(named)
+
+
 def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_path, capsys):
     from .helpers import TINY, run_in_process
 
