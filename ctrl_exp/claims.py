@@ -35,6 +35,8 @@ from .metrics import settling_step
 from .plants.pendulum import Pendulum, wrap_angle
 
 HOLDS, FAILS, NA = "holds", "does not hold", "n/a"
+# why a claim is n/a for what its inputs hold: a set-up (or its table) they lack, or several set-ups where it needs one
+ABSENT, SEVERAL = "absent", "several"
 PAPER_OMEGAS = (0.001, 0.005, 0.01, 0.05, 0.1)
 POWER = 0.8
 MIN_SIGNED_RANK = 6  # two-sided exact signed-rank p >= 2 / 2^n: below 6 pairs it never reaches 0.05
@@ -59,8 +61,8 @@ class ClaimInputs:
       ``robustness_pairs`` reads it.
     plant, tutor_k, actions: the plant, the tutor's gain K and the torque grid of the group, for the
       tutor-alone rollout (None: that claim is n/a; actions None: the paper's 25 torques).
-    problems: why the group is not one comparable group (set by from_setups); any problem makes the
-      claims it concerns n/a.
+    problems: why the group is not one comparable group, or lacks what a claim needs (set by from_setups, each a
+      Missing); any problem makes the claims it concerns n/a.
     """
 
     sessions: pd.DataFrame
@@ -69,7 +71,7 @@ class ClaimInputs:
     plant: Pendulum | None = None
     tutor_k: tuple[float, float] | None = None
     actions: np.ndarray | None = None
-    problems: dict[str, str] = field(default_factory=dict)  # "plant" / "tutor" -> why it is not known
+    problems: dict[str, Missing] = field(default_factory=dict)  # "plant" / "tutor" -> why it is not known
     sequential: dict[str, dict] = field(default_factory=dict)  # key -> its sessions=auto decisions (see _decided)
 
     @classmethod
@@ -87,17 +89,19 @@ class ClaimInputs:
         if len(plants) == 1:
             plant = Pendulum(**json.loads(plants.pop()))
         elif plants:
-            problems["plant"] = f"the set-ups have {len(plants)} different plants: pass one comparable group"
+            problems["plant"] = Missing(f"the set-ups have {len(plants)} different plants: pass one comparable "
+                                        "group", SEVERAL)
         if len(grids) == 1:
             actions = np.asarray(json.loads(grids.pop()), dtype=float)
         elif grids:
-            problems["plant"] = f"the set-ups have {len(grids)} different torque grids: pass one comparable group"
+            problems["plant"] = Missing(f"the set-ups have {len(grids)} different torque grids: pass one "
+                                        "comparable group", SEVERAL)
         if len(tutors) == 1:
             k = tutors.pop()
         elif len(tutors) > 1:
-            problems["tutor"] = f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}"
+            problems["tutor"] = Missing(f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}", SEVERAL)
         else:
-            problems["tutor"] = "no CTQL or pCTQL set-up, so no tutor gain K"
+            problems["tutor"] = Missing("no CTQL or pCTQL set-up, so no tutor gain K")
         decided = {sd.key: sd.sequential for sd in setups if getattr(sd, "sequential", None)}
         return cls(rows, {sd.key: sd.episodes for sd in setups}, {sd.key: sd.control for sd in setups},
                    plant, k, actions, problems, decided)
@@ -119,7 +123,8 @@ class Verdict:
     """verdict: HOLDS, FAILS or NA; statistic: the numbers that decide it; p: the p-value of the
     deciding comparison (the first that fails, else the weakest that holds; NaN when the claim has
     none); n: the fewest sessions with a value in any group compared; note: why n/a, censored or
-    missing values, power; p_of: for a claim over several comparisons, the one whose p is shown."""
+    missing values, power; p_of: for a claim over several comparisons, the one whose p is shown; missing: for a
+    claim n/a for what its inputs hold, ABSENT or SEVERAL (Missing.kind), else ""."""
 
     verdict: str
     statistic: str = ""
@@ -127,6 +132,7 @@ class Verdict:
     n: int | None = None
     note: str = ""
     p_of: str = ""
+    missing: str = ""
 
 
 @dataclass(frozen=True)
@@ -155,7 +161,8 @@ class Claim:
 
 
 CLAIMS: list[Claim] = []
-COLUMNS = ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind", "rule", "note"]
+COLUMNS = ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind", "rule", "note",
+           "missing"]
 
 
 def claim(id: str, where: str, text: str, statistic: str, kind: str, rule: str):
@@ -170,13 +177,13 @@ def claim(id: str, where: str, text: str, statistic: str, kind: str, rule: str):
 
 def check_all(inputs: ClaimInputs, claims: Iterable[Claim] | None = None) -> pd.DataFrame:
     """One row per claim: id, where, claim, verdict, statistic, p, p_of (which comparison's p, for a claim over
-    several), n, test (the whole description), test_kind (a key of TESTS), rule, note."""
+    several), n, test (the whole description), test_kind (a key of TESTS), rule, note, missing (Verdict.missing)."""
     rows = []
     for c in (CLAIMS if claims is None else claims):
         v = c.check(inputs)
         rows.append({"id": c.id, "where": c.where, "claim": c.claim, "verdict": v.verdict,
                      "statistic": v.statistic, "p": v.p, "p_of": v.p_of, "n": v.n, "test": c.test,
-                     "test_kind": c.kind, "rule": c.rule, "note": v.note})
+                     "test_kind": c.kind, "rule": c.rule, "note": v.note, "missing": v.missing})
     out = pd.DataFrame(rows, columns=COLUMNS)
     out["p"] = out["p"].astype(float)
     out["n"] = out["n"].astype("Int64")
@@ -194,7 +201,13 @@ def _short(agent: str, omega: float | None = None) -> str:
 
 
 class Missing(Exception):
-    """A set-up a claim needs is not (uniquely) in the inputs: the claim is n/a with this reason."""
+    """A set-up a claim needs is not (uniquely) in the inputs: the claim is n/a with this reason. kind: ABSENT (the
+    inputs lack the set-up, or a table of it) or SEVERAL (they hold several where the claim needs one)."""
+
+    def __init__(self, note: str, kind: str = ABSENT):
+        assert kind in (ABSENT, SEVERAL), kind
+        super().__init__(note)
+        self.kind = kind
 
 
 def _rows(inp: ClaimInputs, agent: str, reward: str, omega: float | None = None) -> pd.DataFrame:
@@ -208,22 +221,22 @@ def _rows(inp: ClaimInputs, agent: str, reward: str, omega: float | None = None)
         raise Missing(f"needs {_label(agent, reward, omega)}")
     if len(keys) > 1:
         raise Missing(f"several set-ups of {_label(agent, reward, omega)} ({', '.join(keys)}): pass one "
-                      "comparable group at a time")
+                      "comparable group at a time", SEVERAL)
     return part.sort_values("session")
 
 
 def _need(inp: ClaimInputs, wanted: list[tuple]) -> dict[tuple, pd.DataFrame]:
-    """Rows of each wanted (agent, reward, omega); Missing naming every set-up that is absent."""
-    found, why = {}, []
+    """Rows of each wanted (agent, reward, omega); Missing naming every set-up that is absent, then those the inputs
+    hold several of (ABSENT where any is absent: running it is the first step)."""
+    found, absent, several = {}, [], []
     for w in wanted:
         try:
             found[w] = _rows(inp, *w)
         except Missing as err:
-            why.append(str(err))
-    if why:
-        needs = [w.removeprefix("needs ") for w in why if w.startswith("needs ")]
-        other = [w for w in why if not w.startswith("needs ")]
-        raise Missing("; ".join(([f"needs {', '.join(needs)}"] if needs else []) + other))
+            (absent if err.kind == ABSENT else several).append(w if err.kind == ABSENT else str(err))
+    if absent or several:
+        needs = [f"needs {', '.join(_label(*w) for w in absent)}"] if absent else []
+        raise Missing("; ".join(needs + several), ABSENT if absent else SEVERAL)
     return found
 
 
@@ -233,7 +246,7 @@ def _na(fn):
         try:
             return fn(inp)
         except Missing as err:
-            return Verdict(NA, note=str(err))
+            return Verdict(NA, note=str(err), missing=err.kind)
     wrapper.__name__, wrapper.__doc__ = fn.__name__, fn.__doc__
     return wrapper
 
@@ -768,10 +781,10 @@ def tutor_rollout(plant: Pendulum, k, actions=None, x0=(math.pi, 0.0), steps: in
        "not met")
 def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
     if inp.plant is None or inp.tutor_k is None:
-        why = [inp.problems[p] for p in ("plant", "tutor") if p in inp.problems]
-        if not why:
-            why = ["needs the plant and the tutor gain K of the set-ups"]
-        return Verdict(NA, note="; ".join(why))
+        why = [inp.problems[p] for p in ("plant", "tutor") if p in inp.problems] or [
+            Missing("needs the plant and the tutor gain K of the set-ups")]
+        kind = ABSENT if any(w.kind == ABSENT for w in why) else SEVERAL  # as _need: running one is the first step
+        return Verdict(NA, note="; ".join(map(str, why)), missing=kind)
     r = tutor_rollout(inp.plant, inp.tutor_k, inp.actions)
     tail = float(r.norms[ROLLOUT_N_MINUS:].min())
     text = (f"K = [{inp.tutor_k[0]:.4g}, {inp.tutor_k[1]:.4g}], integrator {inp.plant.integrator}: "

@@ -120,6 +120,7 @@ def test_claim_holds_fails_and_is_na(claim_id, hold, fail, needed):
     agent, reward, omega = needed
     who = f"pCTQL ω={omega:g}" if agent == "pctql" else {"ql": "QL", "ctql": "CTQL"}[agent]
     assert missing.note.startswith("needs ") and f"{who} ({reward})" in missing.note
+    assert missing.missing == claims.ABSENT and held.missing == failed.missing == ""
 
 
 def test_every_claim_has_cases():
@@ -191,6 +192,7 @@ def test_several_baselines_are_refused():
     other = f[f.key == key_of(QL_D)].assign(key="ql-distance-other")
     v = verdict("distance.E_t.ctql", ClaimInputs(pd.concat([f, other])))
     assert v.verdict == NA and "several set-ups of QL (distance)" in v.note and "one comparable group" in v.note
+    assert v.missing == claims.SEVERAL
 
 
 def test_robustness_claims_need_the_robustness_evaluation():
@@ -199,6 +201,7 @@ def test_robustness_claims_need_the_robustness_evaluation():
     for cid in ("distance.rob_k_g", "distance.rob_e_g.centred"):
         v = verdict(cid, ClaimInputs(f))
         assert v.verdict == NA and "needs the robustness evaluation" in v.note and "CTQL" in v.note, cid
+        assert v.missing == claims.ABSENT
     assert verdict("gym.rob_k_g", ClaimInputs(f)).verdict == HOLDS
 
 
@@ -257,8 +260,9 @@ def test_tutor_share_falls():
     # five sessions can never reach p < 0.05 with this test (2 / 2^5 at best): n/a, said so
     v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(falling[:5]), sessions=5))
     assert v.verdict == NA and "cannot reach p < 0.05" in v.note and v.p == pytest.approx(2 / 2**5)
+    assert v.missing == ""  # n/a for the test's power: the set-ups are there
     v = verdict("distance.tutor_share.ctql", ClaimInputs(frame()))
-    assert v.verdict == NA and "needs the episodes table of CTQL (distance)" in v.note
+    assert v.verdict == NA and "needs the episodes table of CTQL (distance)" in v.note and v.missing == claims.ABSENT
     v = verdict("distance.tutor_share.ctql", ClaimInputs(frame(drop=(CTQL_D,))))
     assert v.verdict == NA and v.note == "needs CTQL (distance)"
 
@@ -294,7 +298,9 @@ def test_tutor_rollout_follows_the_plant_by_hand():
 def test_check_all_one_row_per_claim():
     t = check_all(ClaimInputs(frame(), plant=Pendulum(), tutor_k=(5.83, 1.83)))
     assert list(t.columns) == ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind",
-                               "rule", "note"]
+                               "rule", "note", "missing"]
+    # a claim checked (held, failed, or n/a for its statistics) is missing nothing
+    assert set(t.missing) <= {"", claims.ABSENT} and (t.missing[t.verdict != NA] == "").all()
     # each row's test is its kind's description (said once, in the report's glossary) and the claim's rule
     for c in claims.CLAIMS:
         assert c.kind in claims.TESTS and c.test == f"{claims.TESTS[c.kind].text}; {c.rule}" and c.rule
@@ -464,19 +470,33 @@ def test_claim_inputs_from_set_ups_name_what_makes_a_group_not_one():
     # two plants, two torque grids, two tutors, no tutored set-up: each said, the claims that need it n/a
     two_plants = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", plant={**_sd("x", "ql").meta["identity"]
                                                                                   ["plant"], "m": 1.5})], rows)
-    assert two_plants.plant is None and two_plants.problems == {
-        "plant": "the set-ups have 2 different plants: pass one comparable group"}
+    def said(inp):
+        return {k: (str(v), v.kind) for k, v in inp.problems.items()}
+
+    assert two_plants.plant is None and said(two_plants) == {
+        "plant": ("the set-ups have 2 different plants: pass one comparable group", claims.SEVERAL)}
     two_grids = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ctql", actions=(-1.0, 1.0))], rows)
-    assert two_grids.actions is None and two_grids.problems == {
-        "plant": "the set-ups have 2 different torque grids: pass one comparable group"}
+    assert two_grids.actions is None and said(two_grids) == {
+        "plant": ("the set-ups have 2 different torque grids: pass one comparable group", claims.SEVERAL)}
     two_tutors = ClaimInputs.from_setups([_sd("a", "ql", k=(0, 0)), _sd("b", "ctql"), _sd("c", "pctql", k=(1, 2))],
                                          rows)
-    assert two_tutors.tutor_k is None and two_tutors.problems == {
-        "tutor": "the set-ups have 2 different tutors [(1, 2), (5.83, 1.83)]"}  # QL's stored K is never read
+    assert two_tutors.tutor_k is None and said(two_tutors) == {  # QL's stored K is never read
+        "tutor": ("the set-ups have 2 different tutors [(1, 2), (5.83, 1.83)]", claims.SEVERAL)}
     untutored = ClaimInputs.from_setups([_sd("a", "ql")], rows)
-    assert untutored.problems == {"tutor": "no CTQL or pCTQL set-up, so no tutor gain K"}
+    assert said(untutored) == {"tutor": ("no CTQL or pCTQL set-up, so no tutor gain K", claims.ABSENT)}
     v = verdict("tutor.no_swing_up", two_tutors)
     assert v.verdict == NA and v.note == "the set-ups have 2 different tutors [(1, 2), (5.83, 1.83)]"
+    assert v.missing == claims.SEVERAL
+    v = verdict("tutor.no_swing_up", untutored)
+    assert v.note == "no CTQL or pCTQL set-up, so no tutor gain K" and v.missing == claims.ABSENT
+    # a group of two plants and no tutored set-up: both said; absent first, as running it is the first step
+    both = ClaimInputs.from_setups([_sd("a", "ql"), _sd("b", "ql", plant={**_sd("x", "ql").meta["identity"]
+                                                                          ["plant"], "m": 1.5})], rows)
+    v = verdict("tutor.no_swing_up", both)
+    assert v.note == ("the set-ups have 2 different plants: pass one comparable group; no CTQL or pCTQL set-up, so "
+                      "no tutor gain K") and v.missing == claims.ABSENT
+    v = verdict("tutor.no_swing_up", ClaimInputs(rows))  # inputs made without from_setups: what they lack said
+    assert v.note == "needs the plant and the tutor gain K of the set-ups" and v.missing == claims.ABSENT
 
 
 def test_a_claim_on_a_decided_comparison_uses_the_sequential_decision_not_a_fixed_sample_test():
@@ -638,6 +658,7 @@ def test_a_set_up_is_found_by_its_omega_to_nine_digits_and_two_of_one_name_are_n
     v = verdict("gym.J_avg.pctql_0.01", ClaimInputs(twice))
     assert v.verdict == NA and v.note == (f"several set-ups of pCTQL ω=0.01 (gym) ({key_of(P('gym', 0.01))}, "
                                           "pctql-gym-w0.01-other): pass one comparable group at a time")
+    assert v.missing == claims.SEVERAL
 
 
 def test_ranks_are_competition_ranks_with_ties_and_nan_last():
@@ -781,6 +802,9 @@ def test_a_claim_missing_one_set_up_and_holding_two_of_another_says_both():
     assert v.verdict == NA and v.note == ("needs CTQL (distance); several set-ups of QL (distance) "
                                           "(ql-distance-0123456789ab, ql-distance-other): pass one comparable group "
                                           "at a time")
+    assert v.missing == claims.ABSENT  # running the absent one comes first
+    twice_only = pd.concat([frame(), f[f.key == key_of(QL_D)].assign(key="ql-distance-other")], ignore_index=True)
+    assert verdict("distance.E_t.ctql", ClaimInputs(twice_only)).missing == claims.SEVERAL
 
 
 def test_combined_power_notes_list_each_comparison_and_an_na_decider_shows_no_p():

@@ -236,9 +236,9 @@ def _folded(row: dict) -> dict:
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
             # n/a for set-ups the store does not have: folded together below the claims that were checked
-            "needs": row["verdict"] == "n/a" and str(row["note"]).startswith("needs "),
+            "needs": row["missing"] == cl.ABSENT,
             # n/a because the store holds several set-ups where the claim needs one (several tutors): folded too
-            "mixed": row["verdict"] == "n/a" and str(row["note"]).startswith("several set-ups ")}
+            "mixed": row["missing"] == cl.SEVERAL}
 
 
 def _one_tutor_each(group, results_dir) -> list[str]:
