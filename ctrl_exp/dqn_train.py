@@ -208,6 +208,7 @@ class Constants:
     learning_rate: float
     max_grad_norm: float
     huber_delta: float
+    double: bool  # Double DQN's target (part of the program's structure: without it, the program is DQN's alone)
 
 
 def constants(setup) -> Constants:
@@ -226,7 +227,7 @@ def constants(setup) -> Constants:
         switch_angle=setup.switch_angle, pump_gain=setup.pump_gain or 0.0, model=tuple(setup.believed),
         action_bound=p.action_bound, batch=d.batch, buffer=d.buffer, train_every=d.train_every,
         learning_starts=d.learning_starts, target_period=d.target_period, learning_rate=d.learning_rate,
-        max_grad_norm=d.max_grad_norm, huber_delta=d.huber_delta)
+        max_grad_norm=d.max_grad_norm, huber_delta=d.huber_delta, double=d.double)
 
 
 def optimiser(c: Constants):
@@ -315,11 +316,18 @@ def act(c: Constants, st, k, t, P, actions):
 
 def update(c: Constants, st):
     """One gradient step of the Huber loss of Q(x, a) against r + gamma max_u Q_target(x', u) (r alone at a
-    terminal state) on a batch drawn uniformly from the buffer."""
+    terminal state) on a batch drawn uniformly from the buffer; with ``double``, against r + gamma Q_target(x', u*)
+    where u* = argmax_u Q(x', u), the network's own greedy action (Double DQN)."""
     key, sub = jax.random.split(st["key"])
     i = jax.random.randint(sub, (c.batch,), 0, jnp.maximum(st["count"], 1))
     obs, a, r, nxt, term = st["obs"][i], st["action"][i], st["r"][i], st["next_obs"][i], st["terminal"][i]
-    target = r + jnp.where(term, 0.0, c.gamma * q_values(st["target"], nxt).max(axis=1)).astype(F32)
+    q_next = q_values(st["target"], nxt)
+    if c.double:
+        greedy = jnp.argmax(q_values(st["params"], nxt), axis=1)
+        value = jnp.take_along_axis(q_next, greedy[:, None], axis=1)[:, 0]
+    else:
+        value = q_next.max(axis=1)
+    target = r + jnp.where(term, 0.0, c.gamma * value).astype(F32)
 
     def loss(params):
         q = jnp.take_along_axis(q_values(params, obs), a[:, None], axis=1)[:, 0]

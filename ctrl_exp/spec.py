@@ -92,6 +92,8 @@ class Setting:
         """What a refusal says is expected: "an integer in [1, 10000]", "a number > 0", "null or a number > 0"."""
         if self.choices:
             text = "one of " + str(list(self.choices))
+        elif self.type == "bool":
+            text = "true or false"
         else:
             kind = "an integer" if self.type == "int" else "a number" if self.lo is not None or self.hi is not None \
                 else "a finite number"
@@ -135,6 +137,9 @@ def checked(key: str, value, where: tuple = ()):
         return None
     if s.choices:
         check(value in s.choices, key, value, s.expected)
+        return value
+    if s.type == "bool":  # true or false alone: 1 or "yes" would be another store key for one configuration
+        check(isinstance(value, bool), key, value, s.expected)
         return value
     if s.type == "int":
         ok = isinstance(value, int) and not isinstance(value, bool)
@@ -472,6 +477,9 @@ def _dqn_settings() -> list[Setting]:
         _s("learner.max_grad_norm", "float", "the gradient's global norm is clipped to this", lo=0, lo_open=True,
            **dqn("max_grad_norm")),
         _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn("huber_delta")),
+        _s("learner.double", "bool", "Double DQN (van Hasselt et al. 2016): the target's action is the network's "
+           "greedy one, valued by the target network (false: the target network's max)", omitted=False,
+           **dqn("double")),
     ]
 
 

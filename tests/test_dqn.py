@@ -178,12 +178,14 @@ def test_the_plants_and_tutors_are_the_references():
         assert n[i] == reference.norm(setup, s), i
 
 
-def test_one_update_is_the_numpy_update_from_the_definitions():
-    """Forward pass, the Huber loss's gradient by hand, clipping to the global norm, Adam's first step."""
+@pytest.mark.parametrize("double", [False, True])
+def test_one_update_is_the_numpy_update_from_the_definitions(double):
+    """Forward pass, the target (DQN: the target network's max; Double DQN: the target network's value of the
+    network's greedy action), the Huber loss's gradient by hand, clipping to the global norm, Adam's first step."""
     import jax
     import jax.numpy as jnp
 
-    dqn = DQN(hidden=(5,), buffer=32, batch=8, learning_rate=0.01, max_grad_norm=0.5, huber_delta=1.0)
+    dqn = DQN(hidden=(5,), buffer=32, batch=8, learning_rate=0.01, max_grad_norm=0.2, huber_delta=1.0, double=double)
     setup = Setup(agent="ql", learner="dqn", dqn=dqn, episodes=1, steps=10, n_minus=5, gamma=0.9)
     c = dt.constants(setup)
     st = jax.jit(lambda k: dt.initial_state(c, k, jnp.zeros(4)))(dt.session_key(0, 0))
@@ -194,7 +196,7 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
           "action": jnp.asarray(rng.integers(0, n_a, 32), jnp.int32),
           "r": jnp.asarray(rng.normal(scale=3, size=32), jnp.float32),
           "terminal": jnp.asarray(rng.random(32) < 0.3), "count": jnp.int64(32),
-          "target": jax.tree_util.tree_map(lambda x: x * 0.5, st["params"])}
+          "target": dt.init_network(jax.random.PRNGKey(7), c.sizes)}  # another network: its greedy actions differ
     new = jax.jit(lambda st: dt.update(c, st))(st)
     # the batch the update drew (its key's first split), then everything in float64 numpy
     _, sub = jax.random.split(st["key"])
@@ -203,7 +205,12 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
     (t1, tb1), (t2, tb2) = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in st["target"]]
     x, a, r = np.asarray(st["obs"])[i].astype(float), np.asarray(st["action"])[i], np.asarray(st["r"])[i]
     nxt, term = np.asarray(st["next_obs"])[i].astype(float), np.asarray(st["terminal"])[i]
-    target = r + np.where(term, 0.0, 0.9 * (np.maximum(nxt @ t1 + tb1, 0) @ t2 + tb2).max(axis=1))
+    q_next = np.maximum(nxt @ t1 + tb1, 0) @ t2 + tb2
+    greedy = (np.maximum(nxt @ w1 + b1, 0) @ w2 + b2).argmax(axis=1)
+    if double:  # the two networks disagree on some of these actions: the test tells the targets apart
+        assert (greedy != q_next.argmax(axis=1)).any()
+    value = q_next[np.arange(8), greedy] if double else q_next.max(axis=1)
+    target = r + np.where(term, 0.0, 0.9 * value)
     z = x @ w1 + b1
     h = np.maximum(z, 0)
     q = (h @ w2 + b2)[np.arange(8), a]
@@ -215,7 +222,7 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
     g_w1, g_b1 = x.T @ dz, dz.sum(axis=0)
     grads = [g_w1, g_b1, g_w2, g_b2]
     total = math.sqrt(sum((g * g).sum() for g in grads))
-    scale = min(1.0, 0.5 / total)
+    scale = min(1.0, 0.2 / total)
     expected = []
     for p, g in zip([w1, b1, w2, b2], grads):
         g = g * scale
@@ -224,7 +231,7 @@ def test_one_update_is_the_numpy_update_from_the_definitions():
     got = [np.asarray(t) for pair in new["params"] for t in pair]
     for e, g in zip(expected, got):
         np.testing.assert_allclose(g, e, rtol=2e-5, atol=2e-6)
-    assert total > 0.5  # the clipping was exercised
+    assert total > 0.2  # the clipping was exercised
 
 
 def test_dqn_learns_the_swing_up_at_a_small_budget_and_a_random_policy_does_not():
