@@ -277,6 +277,10 @@ def test_a_setting_reaches_its_kernel_parameter(s):
     ("agent.state_threshold", ("agent=ctql",), math.inf, "a finite number"),
     ("tutor.action", (), "far", "one of ['nearest', 'continuous']"),
     ("env.integrator", ("env=pendulum",), "rk4", "one of ['semi_implicit', 'euler']"),
+    ("learner.double", ("learner=dqn",), 1, "true or false"),  # 1 == True, but another store key: refused
+    ("learner.double", ("learner=dqn",), 0, "true or false"),
+    ("learner.double", ("learner=dqn",), "yes", "true or false"),
+    ("learner.double", ("learner=dqn",), None, "true or false"),
 ])
 def test_a_refusal_names_the_key_the_value_and_the_declared_range(key, where, value, expected):
     """spec.checked against hand-written messages: the one line a user reads."""
@@ -291,6 +295,8 @@ def test_a_value_inside_the_declared_range_comes_back_as_declared():
     assert spec.checked("sessions", 10000) == 10000 and type(spec.checked("sessions", 7)) is int
     assert spec.checked("tutor.pump_gain", None, ("tutor=energy",)) is None
     assert spec.checked("tutor.action", "continuous") == "continuous"
+    assert spec.checked("learner.double", True, ("learner=dqn",)) is True
+    assert spec.checked("learner.double", False, ("learner=dqn",)) is False
     assert spec.checked("env.theta0", -7.5, ("env=cartpole",)) == -7.5  # an initial state: any finite number
     assert spec.find("env.theta0", ("env=cartpole",)).read_by == "the cartpole"
     assert spec.find("env.theta0", ("env=pendulum",)).read_by == "the pendulum"
