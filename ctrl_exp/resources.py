@@ -24,7 +24,6 @@ CONTROL_ROW = 96  # one greedy rollout's start (the design's columns), k_g, e_g,
 TRAJECTORY_ROW = 56  # a state, the action, k
 WORKER_BYTES = 180e6  # a session worker with the compiled kernel loaded (resident size measured on this machine)
 NOTE_BYTES = 1e9  # above this, a note says what the command will hold and write
-NOTE_SECONDS = 600
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,6 @@ from .errors import ConfigError
 
 SESSIONS = "sessions"  # a set-up's folder of session parts
 MANIFEST = "manifest.json"
-PART_TABLES = ("episodes", "control", "trajectories")
 Q_FILE = "q.npy"
 _DAMAGED = "rerun with force=true to recompute it (or delete the set-up folder)"
 
@@ -470,18 +469,6 @@ def read_sessions(setup_dir: Path, name: str, sessions: list[int], columns=None)
     return pa.concat_tables(parts)
 
 
-def read_q(setup_dir: Path, sessions: list[int]) -> np.ndarray:
-    """The final Q-tables of these sessions, stacked (session x grid x action)."""
-    out = []
-    for s in sessions:
-        path = part_dir(setup_dir, s) / Q_FILE
-        try:
-            out.append(np.load(path, allow_pickle=False))
-        except (OSError, ValueError) as err:
-            raise StoreError(path, f"not a readable .npy file ({err}); {_DAMAGED}") from None
-    return np.stack(out)
-
-
 def read_meta(setup_dir: Path, required=("label",)) -> dict:
     path = Path(setup_dir) / "meta.json"
     try:
@@ -510,11 +497,3 @@ def setup_sessions(setup_dir: Path, wanted: int | None = None, hashes: bool = Tr
                             "the missing ones")
     check_stored(d, range(n), hashes)
     return list(range(n))
-
-
-def list_setups(results_dir) -> list[Path]:
-    path = Path(results_dir)
-    if not path.is_dir():
-        raise ConfigError("results_dir", str(results_dir), "an existing results store folder")
-    return sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")
-                  and (p / "meta.json").is_file())
