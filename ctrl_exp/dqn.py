@@ -41,6 +41,7 @@ class DQN:
     eps_decay: float = _default("eps_decay")  # ... over this fraction of the session's steps
     max_grad_norm: float = _default("max_grad_norm")  # the gradient's global norm is clipped to this
     huber_delta: float = _default("huber_delta")  # the Huber loss's delta
+    tau: float = _default("tau")  # the target's step towards the network every target_period steps (1: a copy)
     double: bool = _default("double")  # Double DQN: the target's action by the network, its value by the target
 
     def __post_init__(self):

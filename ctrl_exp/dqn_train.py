@@ -208,6 +208,7 @@ class Constants:
     learning_rate: float
     max_grad_norm: float
     huber_delta: float
+    tau: float  # the target network's step (1: a copy; part of the structure, as double)
     double: bool  # Double DQN's target (part of the program's structure: without it, the program is DQN's alone)
 
 
@@ -227,7 +228,7 @@ def constants(setup) -> Constants:
         switch_angle=setup.switch_angle, pump_gain=setup.pump_gain or 0.0, model=tuple(setup.believed),
         action_bound=p.action_bound, batch=d.batch, buffer=d.buffer, train_every=d.train_every,
         learning_starts=d.learning_starts, target_period=d.target_period, learning_rate=d.learning_rate,
-        max_grad_norm=d.max_grad_norm, huber_delta=d.huber_delta, double=d.double)
+        max_grad_norm=d.max_grad_norm, huber_delta=d.huber_delta, tau=d.tau, double=d.double)
 
 
 def optimiser(c: Constants):
@@ -338,6 +339,14 @@ def update(c: Constants, st):
     return {**st, "key": key, "params": optax.apply_updates(st["params"], steps), "opt": opt}
 
 
+def towards(c: Constants, st):
+    """The target network after its update: the network itself (tau = 1, DQN's copy), else tau of the way to it."""
+    if c.tau == 1.0:
+        return st["params"]
+    return jax.tree_util.tree_map(lambda p, t: (c.tau * p + (1.0 - c.tau) * t).astype(t.dtype), st["params"],
+                                  st["target"])
+
+
 # ---- the session loop: episodes of N steps, every session of the block at once ---------------------------------
 def episodes_program(shape: Constants):
     """A jitted run(states, e0, e1, outputs, s0, P, actions, numbers) of episodes e0 .. e1 - 1 for a block of
@@ -358,8 +367,8 @@ def episodes_program(shape: Constants):
                 states = jax.vmap(lambda st, P: act(c, st, k, t, P, actions))(states, Ps)
                 states = jax.lax.cond((t + 1 >= c.learning_starts) & ((t + 1) % c.train_every == 0),
                                       jax.vmap(lambda st: update(c, st)), lambda st: st, states)
-                states = jax.lax.cond((t + 1) % c.target_period == 0,
-                                      lambda st: {**st, "target": st["params"]}, lambda st: st, states)
+                states = jax.lax.cond((t + 1) % c.target_period == 0, lambda st: {**st, "target": towards(c, st)},
+                                      lambda st: st, states)
                 return states, None
 
             states, _ = jax.lax.scan(one_step, states, jnp.arange(c.steps, dtype=jnp.int64))

@@ -477,6 +477,9 @@ def _dqn_settings() -> list[Setting]:
         _s("learner.max_grad_norm", "float", "the gradient's global norm is clipped to this", lo=0, lo_open=True,
            **dqn("max_grad_norm")),
         _s("learner.huber_delta", "float", "the Huber loss's delta", lo=0, lo_open=True, **dqn("huber_delta")),
+        _s("learner.tau", "float", "every learner.target_period steps the target network moves this fraction of the "
+           "way to the network: 1 copies it (DQN's), below 1 a soft (Polyak) update", lo=0, hi=1, lo_open=True,
+           omitted=1.0, **dqn("tau")),
         _s("learner.double", "bool", "Double DQN (van Hasselt et al. 2016): the target's action is the network's "
            "greedy one, valued by the target network (false: the target network's max)", omitted=False,
            **dqn("double")),

@@ -234,6 +234,31 @@ def test_one_update_is_the_numpy_update_from_the_definitions(double):
     assert total > 0.2  # the clipping was exercised
 
 
+def test_the_target_network_is_copied_at_tau_1_and_moved_tau_of_the_way_below():
+    """towards: tau = 1 is DQN's copy (the network's own arrays), tau = 0.25 is 0.25 p + 0.75 t per weight; and the
+    session loop uses it: a soft target (target_period 1, tau 0.1) learns other numbers than a copy every step."""
+    import jax.numpy as jnp
+
+    def constants(**kw):
+        return dt.constants(Setup(agent="ql", learner="dqn", dqn=DQN(learning_starts=50, target_period=1, **kw),
+                                  episodes=3, steps=50, n_minus=20))
+
+    rng = np.random.default_rng(3)
+    params = [(jnp.asarray(rng.normal(size=(3, 4)), jnp.float32), jnp.asarray(rng.normal(size=4), jnp.float32))]
+    target = [(jnp.asarray(rng.normal(size=(3, 4)), jnp.float32), jnp.asarray(rng.normal(size=4), jnp.float32))]
+    st = {"params": params, "target": target}
+    assert dt.towards(constants(), st) is params
+    moved = dt.towards(constants(tau=0.25), st)
+    for (w, b), (pw, pb), (tw, tb) in zip(moved, params, target):
+        assert w.dtype == jnp.float32
+        np.testing.assert_allclose(np.asarray(w), 0.25 * np.asarray(pw) + 0.75 * np.asarray(tw), rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(b), 0.25 * np.asarray(pb) + 0.75 * np.asarray(tb), rtol=1e-6)
+    setups = [Setup(agent="ql", learner="dqn", dqn=DQN(learning_starts=50, target_period=1, tau=tau, batch=16),
+                    episodes=3, steps=50, n_minus=20) for tau in (1.0, 0.1)]
+    copied, soft = (dt.train(s, 0, [0]) for s in setups)
+    assert not np.array_equal(copied.params, soft.params)
+
+
 def test_dqn_learns_the_swing_up_at_a_small_budget_and_a_random_policy_does_not():
     """60 episodes of 200 steps (gym reward): the last ten episodes' mean J of each of two sessions is above -800;
     a uniformly random policy's, on the plain-Python plant, below -1000."""
@@ -264,7 +289,8 @@ def test_dqn_learns_the_swing_up_at_a_small_budget_and_a_random_policy_does_not(
     ({"eps_start": 1.01}, "learner.eps_start"), ({"eps_start": -0.1}, "learner.eps_start"),
     ({"eps_decay": 0.0}, "learner.eps_decay"), ({"eps_decay": 1.5}, "learner.eps_decay"),
     ({"max_grad_norm": 0.0}, "learner.max_grad_norm"), ({"huber_delta": -1.0}, "learner.huber_delta"),
-    ({"batch": 2.5}, "learner.batch")])
+    ({"batch": 2.5}, "learner.batch"), ({"tau": 0.0}, "learner.tau"), ({"tau": 1.5}, "learner.tau"),
+    ({"double": 1}, "learner.double")])
 def test_settings_outside_their_ranges_are_refused_naming_the_parameter(kw, parameter):
     with pytest.raises(ConfigError) as err:
         DQN(**kw)

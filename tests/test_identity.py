@@ -82,11 +82,14 @@ def test_a_learner_other_than_q_is_named_and_dqn_trades_the_state_grid_and_step_
     assert d["learner"] == "dqn" and "alpha_scale" not in d
     assert d["grid"] == {"actions": Grid.paper().named()["actions"]}
     fields = dataclasses.asdict(DQN(hidden=(32,)))  # every hyper-parameter of the network, as itself ...
-    assert d["dqn"] == {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items() if k != "double"}
+    assert d["dqn"] == {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()
+                        if k not in ("double", "tau")}
     assert d["dqn"]["hidden"] == [32]
-    # ... but Double DQN's flag, added after DQN's keys were in stores: left out when false (the stored DQN set-ups
-    # keep their keys), there when true (another target: other numbers)
+    # ... but Double DQN's flag and the soft target's tau, added after DQN's keys were in stores: left out at DQN's
+    # own values (the stored DQN set-ups keep their keys), there otherwise (other numbers)
     assert of(learner="dqn", dqn=DQN(hidden=(32,), double=True))["dqn"] == {**d["dqn"], "double": True}
+    assert "tau" not in d["dqn"] and of(learner="dqn", dqn=DQN(hidden=(32,), tau=0.5))["dqn"] == {**d["dqn"],
+                                                                                                   "tau": 0.5}
 
 
 def test_the_gym_reward_holds_the_weights_its_plant_reads():

@@ -12,4 +12,5 @@ eps_start: 1.0         # exploration at the first step
 eps_decay: 0.5         # fraction of the session's steps over which it decays to agent.eps_rl
 max_grad_norm: 10.0    # gradients clipped to this global norm
 huber_delta: 1.0       # the Huber loss's delta
+tau: 1.0               # every target_period steps the target network moves this far to the network: 1 copies it, below 1 a soft (Polyak) update
 double: false          # Double DQN: the target's action chosen by the network, valued by the target network
