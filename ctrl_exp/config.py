@@ -93,7 +93,8 @@ def check_keys(c: dict) -> None:
 
 def _plant(env: dict):
     name = env.get("name", "pendulum")
-    check(name in PLANTS, "env", name, f"one of {list(PLANTS)}")
+    check(isinstance(name, str) and name in PLANTS, "env.name", name, f"one of {list(PLANTS)} (a plant is chosen "
+          "with env=<plant>)")
     cls = PLANTS[name]
     fields = {f.name for f in dataclasses.fields(cls)}
     extra = sorted(set(env) - fields - {"name"})

@@ -295,7 +295,9 @@ def _plant_settings() -> list[Setting]:
 
     from .plants import PLANTS
 
-    out = []
+    # the plant's name: in the identity of every plant but the pendulum, whose keys were fixed before there was another
+    out = [Setting("env.name", "str", "the plant (chosen with the config group: env=cartpole)", choices=tuple(PLANTS),
+                   read_by="every set-up", at="plant.name", value=lambda s, *_: s.plant.name, omitted="pendulum")]
     for name, cls in PLANTS.items():
         ranges = importlib.import_module(cls.__module__).RANGES  # every plant module has one
         for f in dataclasses.fields(cls):
@@ -304,7 +306,8 @@ def _plant_settings() -> list[Setting]:
             kind = "str" if meta["choices"] else "float"
             kw = {"choices": meta["choices"]} if meta["choices"] else {"lo": lo, "hi": hi}
             out.append(Setting(f"env.{f.name}", kind, meta["doc"], unit=meta["unit"], read_by=f"the {name}",
-                               where=(f"env={name}",), at="plant", value=lambda s, *_: s.plant.identity(),
+                               where=(f"env={name}",), at=f"plant.{f.name}",
+                               value=lambda s, *_, n=f.name: getattr(s.plant, n),
                                reads=lambda s, cls=cls: type(s.plant) is cls, **kw))
     return out
 
@@ -532,8 +535,6 @@ def section_keys(section: str) -> set[str]:
     keys = {s.name for s in settings() if s.section == section}
     if section == "discretization":
         keys = (keys - {"<state>"}) | {n for p in PLANTS.values() for n in p.grid_names}
-    if section == "env":
-        keys |= {"name"}
     return keys
 
 

@@ -121,6 +121,9 @@ def test_an_identity_decision_is_what_the_store_does(s):
     for part in s.key.split(".")[:-1]:
         node = node.get(part, {})
     default = node.get(s.name) if isinstance(node, dict) else None
+    if s.key == "env.name":  # the plant is chosen with its config group, which brings the plant's own keys
+        assert _identity(_config(*where, "env=cartpole")) != _identity(c) and s.changes_numbers
+        return
     other = _other(s, default)
     if other is None:
         pytest.skip(f"{s.key}: a preset's structure or a plant's grid name (tested by the presets and the grids)")

@@ -271,6 +271,9 @@ def test_an_unreadable_line_or_an_empty_sweep_is_one_line(config, args, needle, 
      "for the cartpole (tutor.method gain, poles or lqr: tutor=cartpole_lqr or cartpole_pole_only)"),
     ("config", ["env.name=cartpole"], "error: env.name=cartpole is not allowed: expected pendulum, the plant whose "
                                       "keys env has: a plant is chosen with env=cartpole"),  # not env.dt
+    ("config", ["env.name=[cartpole]"], "error: env.name=[cartpole] is not allowed: expected one of ['pendulum', "
+                                        "'cartpole'] (a plant is chosen with env=<plant>)"),  # not unhashable
+    ("config", ["env.name=foo"], "error: env.name=foo is not allowed: expected one of ['pendulum', 'cartpole']"),
     ("config", ["seed=${nope}"], "error: seed=${nope} is not allowed: expected an interpolation that resolves "
                                  "(Interpolation key 'nope' not found)"),
     ("config", ["+tutor=energy"], "error: +tutor=energy is not allowed: tutor has an option already; expected another "

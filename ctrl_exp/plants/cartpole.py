@@ -84,9 +84,6 @@ class CartPole:
         check(abs(self.x0) <= self.x_threshold and abs(self.theta0) <= self.theta_threshold, "env.x0/theta0",
               [self.x0, self.theta0], "an initial state inside the termination bounds")
 
-    def identity(self) -> dict:
-        return {"name": self.name, **dataclasses.asdict(self)}
-
     @property
     def integrator(self) -> str:
         return "euler"  # gymnasium's kinematics_integrator

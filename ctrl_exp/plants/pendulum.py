@@ -89,9 +89,6 @@ class Pendulum:
         for f in dataclasses.fields(self):  # each as spec.py declares it (its range: RANGES above, its choices)
             checked(f"env.{f.name}", getattr(self, f.name), ("env=pendulum",))
 
-    def identity(self) -> dict:
-        return dataclasses.asdict(self)  # the paper's identity: no name (the pendulum was the only plant)
-
     @property
     def inertia(self) -> float:
         return self.m * self.l**2 / 3
