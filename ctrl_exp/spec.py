@@ -297,7 +297,7 @@ def _plant_settings() -> list[Setting]:
 
     # the plant's name: in the identity of every plant but the pendulum, whose keys were fixed before there was another
     out = [Setting("env.name", "str", "the plant (chosen with the config group: env=cartpole)", choices=tuple(PLANTS),
-                   read_by="every set-up", at="plant.name", value=lambda s, *_: s.plant.name, omitted="pendulum")]
+                   at="plant.name", value=lambda s, *_: s.plant.name, omitted="pendulum")]
     for name, cls in PLANTS.items():
         ranges = importlib.import_module(cls.__module__).RANGES  # every plant module has one
         for f in dataclasses.fields(cls):
