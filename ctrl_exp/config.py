@@ -448,6 +448,36 @@ def _grid_keys(entry: dict) -> set[str]:
     return {k for k in entry if k != "set"} | {key_of(o) for o in entry.get("set") or []}
 
 
+def _cell(compose, user: list[str], grid: list, i: int, applied: dict[str, int]) -> dict:
+    """grid[i]'s config; an override of its own ``set`` that its set-up does not read (learner.tau on a QL cell) or
+    whose key its config does not have is refused in one line naming grid[i].set, never dropped without a word."""
+    from hydra.errors import ConfigCompositionException
+
+    own = list(grid[i].get("set") or [])
+    try:
+        c = _compose_cell(compose, user, cell_overrides(grid[i]), applied)
+    except ConfigCompositionException as err:
+        m = NOT_IN_STRUCT.search(str(err))
+        line = next((o for o in own if m and key_of(o) == m.group(1)), None)
+        if line is None:
+            raise
+        rest = {**grid[i], "set": [o for o in own if o != line]}
+        try:  # the cell without it: does its set-up read the key at all?
+            why = reaches(_compose_cell(compose, user, cell_overrides(rest), {}), line)
+        except (ConfigCompositionException, ConfigError):
+            why = None
+        raise ConfigError(f"grid[{i}].set", line, "", message=(
+            f"{line} in grid[{i}].set is not allowed: grid[{i}]'s set-up does not read it; expected {why}" if why else
+            f"{line} in grid[{i}].set is not allowed: expected a key that grid[{i}]'s config has (a key it lacks is "
+            f"added with a plus: +{line.lstrip('+')})")) from None
+    for line in own:
+        why = reaches(c, line)
+        if why:
+            raise ConfigError(f"grid[{i}].set", line, "", message=(
+                f"{line} in grid[{i}].set is not allowed: grid[{i}]'s set-up does not read it; expected {why}"))
+    return c
+
+
 def _compose_cell(compose, user: list[str], cell: list[str], applied: dict[str, int]) -> dict:
     """One grid cell: the user's overrides, then the cell's choices. A value override whose key the
     cell's config does not have (reward.prize on a gym-reward cell), or that its set-up does not read (a tutor on a
@@ -567,7 +597,7 @@ def _setup_configs(c: dict, overrides: list[str] | None, config_name: str) -> li
     chosen = range(len(grid)) if cell is None else [cell]
     applied: dict[str, int] = {}
     with composer(config_name) as compose:
-        configs = [_compose_cell(compose, user, cell_overrides(grid[i]), applied) for i in chosen]
+        configs = [_cell(compose, user, grid, i, applied) for i in chosen]
     if cell is None:
         for o in user:
             if not applied.get(o, 0):

@@ -592,3 +592,33 @@ def test_interrupts_keep_only_keyboard_interrupts_and_only_within():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout == "went on\n"
     assert "Exception ignored" in proc.stderr and "ValueError: mine" in proc.stderr
+
+
+@pytest.mark.parametrize("cells, needle", [
+    # a cell's own override its set-up does not read: refused, as on the command line, never dropped
+    ('[{agent: ql, set: ["+learner.tau=0.5"]}]', "error: +learner.tau=0.5 in grid[0].set is not allowed: grid[0]'s "
+                                                 "set-up does not read it; expected learner=dqn"),
+    ('[{agent: ql, set: ["learner.tau=0.5"]}]', "error: learner.tau=0.5 in grid[0].set is not allowed: grid[0]'s "
+                                                "set-up does not read it; expected learner=dqn"),
+    ('[{agent: ql}, {agent: ctql, set: ["+tutor.pump_gain=2"]}]', "error: +tutor.pump_gain=2 in grid[1].set is not "
+                                                                  "allowed: grid[1]'s set-up does not read it"),
+    ('[{agent: ql, set: ["+agent.state_threshold=0.5"]}]', "grid[0]'s set-up does not read it; expected agent=ctql"),
+    ('[{agent: ql, set: ["reward.nope=1"]}]', "error: reward.nope=1 in grid[0].set is not allowed: grid[0]'s set-up "
+                                              "does not read it; expected a key the distance reward reads here: "
+                                              "['name', 'prize', 'prize_radius', 'velocity_weight']"),
+])
+def test_a_grid_cells_own_override_that_its_set_up_does_not_read_is_refused_naming_the_cell(cells, needle, capsys,
+                                                                                            tmp_path):
+    err = _refused([f"grid={cells}", f"results_dir={tmp_path}/never"], capsys)
+    assert needle in err, err
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_grid_cells_own_override_that_its_set_up_reads_is_taken(tmp_path):
+    from ctrl_exp.config import setup_configs
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        overrides = ['grid=[{agent: ctql, tutor: energy, set: ["tutor.switch_angle=0.3"]}, {agent: ql, learner: dqn, '
+                     'set: ["learner.tau=0.5"]}]']
+        (energy, dqn) = setup_configs(compose(config_name="config", overrides=overrides), overrides)
+    assert energy["tutor"]["switch_angle"] == 0.3 and dqn["learner"]["tau"] == 0.5
