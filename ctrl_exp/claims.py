@@ -85,6 +85,9 @@ class ClaimInputs:
         plants = {json.dumps(sd.meta["identity"]["plant"], sort_keys=True) for sd in setups}
         grids = {json.dumps(sd.meta["identity"]["grid"]["actions"]) for sd in setups}
         tutors = {tuple(sd.meta["tutor_k"]) for sd in setups if sd.meta["agent"] != "ql"}
+        # the tutors as stored: one gain K may be several tutors (the energy tutors, near_top and the paper's share it)
+        stored = {json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True) for sd in setups
+                  if sd.meta["agent"] != "ql"}
         plant = actions = k = None
         if len(plants) == 1:
             plant = Pendulum(**json.loads(plants.pop()))
@@ -96,10 +99,13 @@ class ClaimInputs:
         elif grids:
             problems["plant"] = Missing(f"the set-ups have {len(grids)} different torque grids: pass one "
                                         "comparable group", SEVERAL)
-        if len(tutors) == 1:
+        if len(tutors) == 1 and len(stored) == 1:
             k = tutors.pop()
         elif len(tutors) > 1:
             problems["tutor"] = Missing(f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}", SEVERAL)
+        elif len(stored) > 1:
+            problems["tutor"] = Missing(f"the set-ups have {len(stored)} different tutors (one gain K, "
+                                        f"{list(tutors)[0]}, other kinds, models or actions)", SEVERAL)
         else:
             problems["tutor"] = Missing("no CTQL or pCTQL set-up, so no tutor gain K")
         decided = {sd.key: sd.sequential for sd in setups if getattr(sd, "sequential", None)}
@@ -211,6 +217,11 @@ class Missing(Exception):
 
 
 def _rows(inp: ClaimInputs, agent: str, reward: str, omega: float | None = None) -> pd.DataFrame:
+    """The sessions of the one set-up of (agent, reward, omega); a tutored one only where the group has one tutor (the
+    paper's claims are about one: a set-up of another tutor is no evidence for them)."""
+    tutors = inp.problems.get("tutor")
+    if agent != "ql" and tutors is not None and tutors.kind == SEVERAL:
+        raise Missing(f"{_label(agent, reward, omega)}: {tutors}", SEVERAL)
     s = inp.sessions
     part = s[(s.agent == agent) & (s.reward == reward)]
     if agent == "pctql":

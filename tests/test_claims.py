@@ -446,7 +446,7 @@ def test_a_paired_comparison_without_two_pairs_is_na_and_says_whose():
                                   f"{S} sessions), p {stats.p_text(p)}")
 
 
-def _sd(key, agent, plant=None, actions=(-2.0, 0.0, 2.0), k=(5.83, 1.83), sequential=None):
+def _sd(key, agent, plant=None, actions=(-2.0, 0.0, 2.0), k=(5.83, 1.83), sequential=None, tutor=None):
     """A set-up as the report hands it to the claims: key, meta (its identity's plant and grid, agent, tutor_k),
     its tables and its sessions=auto record."""
     from types import SimpleNamespace
@@ -454,8 +454,30 @@ def _sd(key, agent, plant=None, actions=(-2.0, 0.0, 2.0), k=(5.83, 1.83), sequen
     plant = plant or {"m": 1.0, "l": 1.0, "g": 10.0, "dt": 0.05, "max_speed": 8.0, "max_torque": 2.0,
                       "integrator": "semi_implicit"}
     meta = {"agent": agent, "tutor_k": list(k), "identity": {"plant": plant, "grid": {"actions": list(actions)}}}
+    if agent != "ql":  # the tutor as the identity stores it (a tutored set-up's)
+        meta["identity"]["tutor"] = tutor or {"k": list(k), "eps_c": 0.03}
     return SimpleNamespace(key=key, meta=meta, episodes=pd.DataFrame({"key": [key]}), control=pd.DataFrame(),
                            sequential=sequential)
+
+
+def test_a_group_of_one_gain_and_several_tutors_checks_no_tutored_claim():
+    """The energy tutors, near_top and the paper's tutor share K = [5.83, 1.83]: a group whose pCTQL omega = 0.05 is
+    the energy tutor's, beside a CTQL of the paper's, is no evidence for the paper's claims about one tutor; every
+    claim that needs a tutored set-up is n/a (several), the untutored ones are still checked."""
+    energy = {"k": [5.83, 1.83], "eps_c": 0.03, "kind": "energy", "switch_angle": 0.5}
+    f = frame()
+    setups = [_sd(k, a, tutor=energy if a == "pctql" else None)
+              for k, a in ((key_of(QL_D), "ql"), (key_of(CTQL_D), "ctql"), (key_of(P("distance", 0.05)), "pctql"))]
+    inp = ClaimInputs.from_setups(setups, f)
+    assert inp.tutor_k is None and inp.problems["tutor"].kind == claims.SEVERAL
+    assert str(inp.problems["tutor"]) == ("the set-ups have 2 different tutors (one gain K, (5.83, 1.83), other kinds, "
+                                          "models or actions)")
+    v = verdict("distance.E_t.pctql_0.05", inp)
+    assert v.verdict == NA and v.missing == claims.SEVERAL and v.note.startswith("pCTQL ω=0.05 (distance): the "
+                                                                                   "set-ups have 2 different tutors")
+    assert verdict("distance.E_t.ctql", inp).missing == claims.SEVERAL
+    same = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql")], f)  # one tutor: checked
+    assert same.problems == {} and verdict("distance.E_t.ctql", same).verdict != NA
 
 
 def test_claim_inputs_from_set_ups_name_what_makes_a_group_not_one():

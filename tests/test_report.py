@@ -321,7 +321,7 @@ def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integra
     folds = re.findall(r"<summary>(\d+) more claims? n/a here: (?:they need|it needs) one set-up where this store "
                        r"has one per tutor", text)
     assert len(folds) == 2 and len(set(folds)) == 1 and int(folds[0]) >= 1
-    tables = [m for m in re.finditer(r"<table.*?</table>", text, re.S) if "several set-ups of" in m.group()]
+    tables = [m for m in re.finditer(r"<table.*?</table>", text, re.S) if "different tutors" in m.group()]
     assert len(tables) >= 2 and all(text[:m.start()].rstrip().endswith("</summary>") for m in tables)
     # a plant line per integrator, its set-ups named (three each); the censored sessions as k of n, set-ups without
     # one left out

@@ -441,13 +441,13 @@ def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_cla
     mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
     commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]
-    assert "several set-ups of CTQL (distance)" in mixed
-    # every claim n/a for the two tutors (several set-ups of CTQL, two tutor gains) is folded under the one line that
-    # points to the commands, none left in the table of claims checked
+    assert "CTQL (distance): the set-ups have 2 different tutors" in mixed
+    # every claim n/a for the two tutors is folded under the one line that points to the commands, none left in the
+    # table of claims checked
     claims_part = mixed.split('id="claims"')[1].split("<h2")[0]
     checked, folded = claims_part.split("</div>", 1)[1].split("where this store has one per tutor")  # below the banner
     assert "several set-ups of" not in checked and "different tutors" not in checked
-    assert "several set-ups of CTQL (distance)" in folded and "the set-ups have 2 different tutors" in folded
+    assert "CTQL (distance): the set-ups have 2 different tutors" in folded
     # what was run: the tutors by option name beside their gains, QL with none
     run_rows = mixed.split('id="setups"')[1].split("</table>")[0]
     assert run_rows.count('<td class="l">none (untutored)</td>') == 1
