@@ -476,7 +476,11 @@ def test_a_group_of_one_gain_and_several_tutors_checks_no_tutored_claim():
     assert v.verdict == NA and v.missing == claims.SEVERAL and v.note.startswith("pCTQL ω=0.05 (distance): the "
                                                                                    "set-ups have 2 different tutors")
     assert verdict("distance.E_t.ctql", inp).missing == claims.SEVERAL
-    same = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql")], f)  # one tutor: checked
+    # one tutor, whatever the order of its stored keys: checked
+    same = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor={"k": [5.83, 1.83],
+                                                                                                 "eps_c": 0.03}),
+                                    _sd(key_of(P("distance", 0.05)), "pctql", tutor={"eps_c": 0.03,
+                                                                                     "k": [5.83, 1.83]})], f)
     assert same.problems == {} and verdict("distance.E_t.ctql", same).verdict != NA
 
 
