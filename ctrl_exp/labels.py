@@ -12,7 +12,7 @@ import re
 from . import identity
 from .spec import dotted
 
-SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed"}
+SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "", "seed": "seed", "plant": ""}
 
 
 
@@ -131,6 +131,15 @@ def named(sd) -> str:
     return label[:part.start()] + f"[{name} tutor]" + label[part.end():]
 
 
+def _by_plant(key: str, flat: dict, plants: dict) -> bool:
+    """Whether a key's value follows from the plant alone (one value per plant: its grid, its eta), so that naming
+    the plant says it."""
+    seen: dict[str, set] = {}
+    for k, f in flat.items():
+        seen.setdefault(plants[k], set()).add(json.dumps(f.get(key), sort_keys=True))
+    return all(len(v) == 1 for v in seen.values())
+
+
 def unique(setups: list) -> None:
     """Each set-up's label, its tutor by name (``named``); two set-ups with one label (and reward) get what tells them
     apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
@@ -155,6 +164,11 @@ def unique(setups: list) -> None:
             differ = [k for k in differ if k not in own] + ["tutor"]
             for sd in group:
                 flat[sd.key]["tutor"] = names[sd.key]
+        plants = {sd.key: sd.meta.get("plant", "pendulum") for sd in group}
+        if len(set(plants.values())) > 1:  # set-ups of two plants: the plant's name, not its every parameter
+            differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
+            for sd in group:
+                flat[sd.key]["plant"] = plants[sd.key]
         # each set-up says where it departs from the group's most common value (the baseline of a study)
         common = {}
         for k in differ:

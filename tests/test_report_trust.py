@@ -422,6 +422,22 @@ def test_a_tutor_an_option_sets_is_called_by_that_option_in_the_result_lines_pag
     assert set(exported.label) == set(named)
 
 
+def test_set_ups_of_two_plants_are_labelled_by_the_plant_not_by_its_every_parameter(tmp_path):
+    """QL on the pendulum and on the cart-pole: "QL (pendulum)" and "QL (cartpole)"; what follows from the plant (its
+    grid, eta, reward weights) is not listed; what differs within a plant still is (the cart-pole's two tutors)."""
+    from ctrl_exp.report.load import load
+
+    from .helpers import TINY, run_in_process
+
+    store = tmp_path / "s"
+    for extra in (["agent=ql"], ["agent=ql", "env=cartpole"], ["agent=ctql", "env=cartpole", "tutor=cartpole_lqr"],
+                  ["agent=ctql", "env=cartpole", "tutor=cartpole_pole_only"]):
+        run_in_process([*extra, *TINY, "metrics.n_minus=10", "baseline=false", f"results_dir={store}"])
+    labels = sorted(sd.label for sd in load(store)[0])
+    assert labels == ["CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL (cartpole)",
+                      "QL (pendulum)"], labels
+
+
 def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_path, capsys):
     from .helpers import TINY, run_in_process
 
