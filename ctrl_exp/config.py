@@ -454,6 +454,12 @@ def _cell(compose, user: list[str], grid: list, i: int, applied: dict[str, int])
     from hydra.errors import ConfigCompositionException
 
     own = list(grid[i].get("set") or [])
+
+    def refused(line: str, why: str | None) -> ConfigError:
+        expected = f"grid[{i}]'s set-up does not read it; expected {why}" if why else \
+            f"expected a key that grid[{i}]'s config has (a key it lacks is added with a plus: +{line.lstrip('+')})"
+        return ConfigError(f"grid[{i}].set", line, "", message=f"{line} in grid[{i}].set is not allowed: {expected}")
+
     try:
         c = _compose_cell(compose, user, cell_overrides(grid[i]), applied)
     except ConfigCompositionException as err:
@@ -466,15 +472,11 @@ def _cell(compose, user: list[str], grid: list, i: int, applied: dict[str, int])
             why = reaches(_compose_cell(compose, user, cell_overrides(rest), {}), line)
         except (ConfigCompositionException, ConfigError):
             why = None
-        raise ConfigError(f"grid[{i}].set", line, "", message=(
-            f"{line} in grid[{i}].set is not allowed: grid[{i}]'s set-up does not read it; expected {why}" if why else
-            f"{line} in grid[{i}].set is not allowed: expected a key that grid[{i}]'s config has (a key it lacks is "
-            f"added with a plus: +{line.lstrip('+')})")) from None
+        raise refused(line, why) from None
     for line in own:
         why = reaches(c, line)
         if why:
-            raise ConfigError(f"grid[{i}].set", line, "", message=(
-                f"{line} in grid[{i}].set is not allowed: grid[{i}]'s set-up does not read it; expected {why}"))
+            raise refused(line, why)
     return c
 
 
