@@ -78,7 +78,7 @@ def check_keys(c: dict) -> None:
     extra = sorted(set(c) - TOP_LEVEL)
     check(not extra, extra[0] if extra else "", c.get(extra[0]) if extra else None,
           f"a known key: {sorted(TOP_LEVEL)} (is it a typo?)")
-    for name in sorted(spec.required()):  # deleted with ~key: one line, not a KeyError
+    for name in sorted(spec.required()):  # missing from a config made by hand: one line, not a KeyError
         check(name in c, name, None, "a value (the key is required)")
     for name in SECTIONS:
         if name == "discretization" and c.get(name) is None:
@@ -186,7 +186,8 @@ def build_setup(c: dict) -> Setup:
     if learner["name"] == "dqn":
         check_installed()
         extra["dqn"] = DQN(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in learner.items() if k != "name"})
-    # a key the config lacks (deleted with ~key; the settings added after the paper) keeps agents.Setup's default
+    # a key a config made without conf/ lacks (one written before the settings added after the paper) keeps
+    # agents.Setup's default, which is conf/'s (a ~key on the command line is refused: config.deletion)
     extra.update(_given(tutor_action=tutor.get("action", _MISSING), q_init=c["learning"].get("q_init", _MISSING),
                         state_threshold=agent.get("state_threshold", _MISSING)))
     return Setup(learner=learner["name"], **extra, agent=agent["name"], omega=number("omega", c["omega"]), reward=rw,
@@ -277,6 +278,24 @@ def parse_overrides(overrides) -> list:
             (_PARSED[line],) = OverridesParser.create().parse_overrides([line])
         out.append(copy.copy(_PARSED[line]))
     return out
+
+
+def deletion(line: str) -> str | None:
+    """Why ``~key`` of a setting or config group cannot be a set-up's override (what is expected instead), or None
+    where it is not one (a key no section declares is Hydra's to refuse; hydra.* is Hydra's). Every setting a set-up
+    reads has a value, its default its option's YAML: a deleted one would be read as that default, or refused where
+    required, so that ``~learner.tau`` and ``~omega`` meant two things."""
+    if not line.startswith("~"):
+        return None
+    key = key_of(line).split("@", 1)[0].replace("/", ".")
+    part = key.split(".")
+    if key in GROUPS:
+        return f"{key}=<option> (a config group takes exactly one option)"
+    declared = part[0] in TOP_LEVEL - {"hydra"} and (len(part) == 1 or part[0] not in SECTIONS
+                                                      or part[1] in SECTIONS[part[0]][0])
+    if not declared:
+        return None
+    return f"{key}=<value> (every setting has a value, its option's by default: --cfg job shows it)"
 
 
 def key_of(override: str) -> str:
@@ -474,6 +493,9 @@ def _cell(compose, user: list[str], grid: list, i: int, applied: dict[str, int])
             why = None
         raise refused(line, why) from None
     for line in own:
+        if (instead := deletion(line)) is not None:
+            raise ConfigError(f"grid[{i}].set", line, "", message=f"{line} in grid[{i}].set is not allowed: "
+                              f"expected {instead}")
         why = reaches(c, line)
         if why:
             raise refused(line, why)

@@ -251,15 +251,16 @@ def _one_line(err: Exception) -> str:
 
 
 def _as_written(err: ConfigError, args: list[str]) -> str:
-    """The refusal with the value as the command line wrote it (omega=5, not omega=5.0; omega=true, not True):
-    where one plain override of the command line sets that key, and the message begins with the parsed value."""
+    """The refusal with the value as the command line wrote it (omega=5, not omega=5.0; omega=true, not True;
+    ++learner.tau=2, not learner.tau=2.0): where one override sets that key, on the command line or, for a job of a
+    sweep, in that job's own overrides (learner.tau=2 of learner.tau=0.5,2), and the message begins with the parsed
+    value."""
     from .config import key_of, parse_overrides
 
     parsed = f"{err.parameter}={err.value!r} "
-    try:  # a sweep's refused value is its own: not the line
-        lines = [o.input_line for o in parse_overrides(Args(args).overrides)
-                 if not (o.is_add() or o.is_force_add() or o.is_delete())
-                 and not o.is_sweep_override() and key_of(o.input_line) == err.parameter]
+    try:  # a sweep's refused value is its job's: not the line
+        lines = [o.input_line for o in parse_overrides(getattr(err, "job", None) or Args(args).overrides)
+                 if not o.is_delete() and not o.is_sweep_override() and key_of(o.input_line) == err.parameter]
     except Exception:  # noqa: BLE001 - the refusal as it is
         lines = []
     text = str(err)
@@ -311,7 +312,7 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
 
     from omegaconf import DictConfig, OmegaConf
 
-    from .config import NOT_IN_STRUCT, SECTIONS, is_group_override, key_of
+    from .config import GRID_KEYS, GROUPS, NOT_IN_STRUCT, SECTIONS, is_group_override, key_of
 
     found = NOT_IN_STRUCT.search(str(err))
     if not found or " not in " not in f"{err} {err.__cause__}":  # "not in struct", "not in 'JobConf'"
@@ -339,11 +340,16 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
     # a swept config group's other options have keys too (-m tutor=paper,energy tutor.swich_angle=0.3)
     swept = [o for o in map(parser.parse_override, a.overrides) if o.is_sweep_override() and o.input_line != line
              and is_group_override(o.input_line) and where.split(".")[0] == o.key_or_group.split("/")[0]]
-    for o in swept:
-        for v in o.sweep_string_iterator():
-            other = composed([*rest, f"{o.key_or_group}={v}"])
-            picked = (OmegaConf.select(other, where) if where else other) if other is not None else None
-            keys |= set(picked) if isinstance(picked, DictConfig) else set()
+    choices = [f"{o.key_or_group}={v}" for o in swept for v in o.sweep_string_iterator()]
+    # ... and so do the options a grid's cells choose (grid=[{agent: ql, learner: dqn}] learner.tau=0.5)
+    group = where.split(".")[0]
+    cells = cfg.get("grid") if group in set(GRID_KEYS) & set(GROUPS) else None
+    choices += [f"{group}={cell[group]}" for cell in cells or () if isinstance(cell, DictConfig)
+                and isinstance(cell.get(group), str)]
+    for choice in dict.fromkeys(choices):
+        other = composed([*rest, choice])
+        picked = (OmegaConf.select(other, where) if where else other) if other is not None else None
+        keys |= set(picked) if isinstance(picked, DictConfig) else set()
     keys = sorted(k for k in keys if where or k != "hydra")
     close = difflib.get_close_matches(parts[depth], keys, n=1)
     value = line.split("=", 1)[1]
@@ -355,8 +361,9 @@ def _not_in_config(err: Exception, args: list[str], config_name: str) -> str | N
         refused = _added_refused(a.config_name or config_name, extra + rest, line)
         if refused:  # ++ would be refused too: that line at once (the key the set-up does not read, the plant's)
             return refused
-    if parts[depth] in keys:  # another option of a swept group has it: ++ adds it where the key is missing
-        hint = f"another option of the sweep has it: ++{key}={value} sets it there and adds it to the others"
+    if parts[depth] in keys:  # another option of a swept group or grid cell has it: ++ adds it where it is missing
+        among = "sweep" if swept else "grid's cells"
+        hint = f"another option of the {among} has it: ++{key}={value} sets it there and adds it to the others"
     else:
         hint = f"is it a typo of {'.'.join([*parts[:depth], close[0]])}?" if close else \
             f"a key it does not have is added with ++ (add or override, also in a grid): ++{key}={value}" if known \
@@ -737,6 +744,9 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             if line.startswith(("=", "+=", "++=", "~=")):
                 raise ConfigError("override", line, "key=value", message=f"{line} is not allowed: expected key=value "
                                   "(the key is missing)")
+            from .config import deletion, key_of
+            if validate == "run" and (instead := deletion(line)) is not None:
+                raise ConfigError(key_of(line), line, "", message=f"{line} is not allowed: expected {instead}")
         if a.hands_off:
             return
         config_dir = CONF_DIR
@@ -812,7 +822,11 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
                         _mode_of_an_option(mode, RunMode.MULTIRUN, parsed, name, extra)
                     cfg = cached_compose(name, extra + overrides)
                 if validator is not None:
-                    validator(cfg, extra + overrides)
+                    try:
+                        validator(cfg, extra + overrides)
+                    except ConfigError as err:  # its value as this job's line writes it (a sweep's own value)
+                        err.job = overrides
+                        raise
                     if workers is not None:
                         pool.check_job(cfg)
                     checked.append((cfg, extra + overrides))

@@ -88,7 +88,23 @@ def _refused(args, capsys, config="config"):
     (["env.m=0"], "env.m=0 is not allowed: expected a number in [0.001, 1000]"),  # as for env.m=0.0001
     (["env=cartpole", "env.masscart=0"], "env.masscart=0 is not allowed: expected a number in [0.001, 1000]"),
     (["tutor=lqr", "tutor.r=-1"], "tutor.r=-1 is not allowed: expected a finite number > 0"),  # as written
-    (["agent=ctql", "~omega"], "omega=None is not allowed: expected a value (the key is required)"),
+    # a deleted setting would be read as its option's default (learner.tau) or refused as missing (omega): one rule
+    (["agent=pctql", "~omega"], "~omega is not allowed: expected omega=<value> (every setting has a value"),
+    (["learner=dqn", "~learner.tau"], "~learner.tau is not allowed: expected learner.tau=<value>"),
+    (["~env.m"], "~env.m is not allowed: expected env.m=<value>"),
+    (["env=cartpole", "~env.name"], "~env.name is not allowed: expected env.name=<value>"),  # not 'pendulum'
+    # the keys of the option a grid cell chooses, not only the base config's (learner=q: ['name'])
+    (["-m", "grid=[{agent: ql, learner: dqn}]", "learner.tau=0.5"], "expected a key of learner: ['batch', 'buffer', "),
+    (["-m", "grid=[{agent: ql, learner: dqn}]", "learner.tau=0.5"], "(another option of the grid's cells has it: "
+                                                                  "++learner.tau=0.5 sets it there"),
+    # the value as typed, not as parsed (2.0, 'maybe'), also with ++ and for a sweep's own value
+    (["learner=dqn", "++learner.tau=2"], "error: ++learner.tau=2 is not allowed: expected a number in (0, 1]\n"),
+    (["-m", "learner=dqn", "learner.tau=0.5,2"], "error: learner.tau=2 is not allowed: expected a number in (0, 1]\n"),
+    (["learner=dqn", "++learner.double=maybe"], "error: ++learner.double=maybe is not allowed: expected true or "
+                                                "false\n"),
+    (["agent=ql", "~tutor.action"], "~tutor.action is not allowed: expected tutor.action=<value>"),
+    (["-m", "agent=ql,ctql", "~learner"], "~learner is not allowed: expected learner=<option> (a config group "
+                                          "takes exactly one option)"),
     (["tutor=energy", "tutor.inner=lqr"], "tutor.q=None is not allowed: expected numbers; a tutor without the key "
                                           "gets it with ++tutor.q=..."),
     (["steps=100"], "metrics.n_minus=300 is not allowed: expected an integer in [0, steps) = [0, 100) (the goal "
@@ -121,7 +137,6 @@ def test_refused_before_anything_runs(args, needle, capsys, tmp_path):
     (["++reward.torque_weight=0.5"], "++reward.torque_weight=0.5 is not allowed: it reaches no set-up of this "
                                      "command; expected a key the distance reward reads here: ['name', 'prize', "),
     (["reward=gym", "++reward.prize=1"], "expected a key the gym reward reads here: ['name', 'torque_weight', "),
-    (["agent=ql", "~tutor.action"], "~tutor.action is not allowed: it reaches no set-up"),
     (["-m", "agent=ql", "omega=0.02,0.05"], "omega=0.02,0.05 is not allowed: it reaches no set-up"),  # as written
     (["-m", "experiment=ctql_ablation", "omega=0.05"], "omega=0.05 is not allowed: it reaches no set-up of this "
                                                        "command (its grid sets each set-up's agent, reward and omega)"),
@@ -201,8 +216,8 @@ def test_unused_keys_are_the_keys_the_store_identity_ignores():
     ("config", ["env.mass=2"], "'theta_dot0'] (is it a typo?)"),  # no key near it, none to add: no plus offered
     # a key ctrl-exp knows: ++ where it would reach a set-up, else at once what ++ would get
     ("config", ["-m", "experiment=smoke", "agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: "
-     "expected a key of agent: ['eps_rl', 'name'] (a key it does not have is added with ++ (add or override, also in "
-     "a grid): ++agent.state_threshold=0.1)"),
+     "expected a key of agent: ['eps_rl', 'name', 'state_threshold'] (another option of the grid's cells has it: "
+     "++agent.state_threshold=0.1 sets it there and adds it to the others)"),  # the smoke grid's CTQL cell has it
     ("config", ["agent.state_threshold=0.1"], "agent.state_threshold=0.1 is not allowed: it reaches no set-up of "
                                               "this command; expected agent=ctql"),
     ("config", ["tutor=paper", "tutor.inner=lqr"], "tutor.inner=lqr is not allowed: it reaches no set-up of this "
