@@ -1,7 +1,9 @@
 """What tells set-ups of one label apart, read off their store identities: "CTQL (E=2000)", "CTQL (euler,
-action=continuous)", "CTQL (tutor=cartpole_lqr)". The report's labels and the command's result lines both say it
-this way; a tutor that a conf/tutor option sets is called by the option's name ("CTQL [energy_wrong_model tutor]").
-A set-up here is anything with ``key``, ``meta`` (its meta.json), ``reward`` and a ``label`` to set."""
+tutor.action=continuous)", "CTQL (tutor=cartpole_lqr)", "DQN (learner.tau=0.5)"; the one that departs from the
+group's most common values nowhere, "CTQL (common settings)" (not "baseline": that is the untutored set-up). The
+report's labels and the command's result lines both say it this way; a tutor that a conf/tutor option sets is
+called by the option's name ("CTQL [energy_wrong_model tutor]"). A set-up here is anything with ``key``, ``meta``
+(its meta.json), ``reward`` and a ``label`` to set."""
 
 from __future__ import annotations
 
@@ -16,8 +18,34 @@ SHORT = {"episodes": "E", "sessions": "S", "steps": "N", "plant.integrator": "",
 
 
 
+@functools.cache
+def _declared(key: str):
+    """The one setting the declarations (spec.py) put at an identity path, or None (grid.angles, two plants' env.m)."""
+    from . import spec
+
+    found = [s for s in spec.settings() if s.at == key]
+    return found[0] if len(found) == 1 else None
+
+
+def _setting(key: str) -> str:
+    """An identity path by the config key that sets it (dqn.tau -> learner.tau, q_init -> learning.q_init)."""
+    s = _declared(key)
+    return s.key if s is not None else key
+
+
+def _value(flat: dict, key: str):
+    """A set-up's value at an identity path; where its identity leaves the path out at the setting's ``omitted``
+    value (learner.tau=1.0, added after the paper's keys were fixed), that value."""
+    from .spec import ALWAYS
+
+    s = _declared(key)
+    if key not in flat and s is not None and s.omitted is not ALWAYS:
+        return s.omitted
+    return flat.get(key)
+
+
 def _show(key: str, value, paper_grid: dict) -> str:
-    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else key)
+    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else _setting(key))
     if isinstance(value, list) and len(value) > 4:
         value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
     elif isinstance(value, list) and all(isinstance(v, float) for v in value):
@@ -142,7 +170,8 @@ def _by_plant(key: str, flat: dict, plants: dict) -> bool:
 
 def unique(setups: list) -> None:
     """Each set-up's label, its tutor by name (``named``); two set-ups with one label (and reward) get what tells them
-    apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, action=continuous)"."""
+    apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each setting by its
+    config key (``_setting``)."""
     from .grid import Grid
     paper = Grid.paper()
     paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
@@ -169,10 +198,10 @@ def unique(setups: list) -> None:
             differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
             for sd in group:
                 flat[sd.key]["plant"] = plants[sd.key]
-        # each set-up says where it departs from the group's most common value (the baseline of a study)
+        # each set-up says where it departs from the group's most common value (a study's reference set-up)
         common = {}
         for k in differ:
-            values = [json.dumps(f.get(k), sort_keys=True) for f in flat.values()]
+            values = [json.dumps(_value(f, k), sort_keys=True) for f in flat.values()]
             counts = sorted((values.count(v) for v in set(values)), reverse=True)
             top = max(dict.fromkeys(values), key=values.count)
             # a common value only where one value clearly is (ties: every set-up says its own)
@@ -180,9 +209,9 @@ def unique(setups: list) -> None:
         labels = {}
         for sd in group:
             f = flat[sd.key]
-            labels[sd.key] = ", ".join(_show(k, f.get(k), paper_grid) for k in differ
-                                       if json.dumps(f.get(k), sort_keys=True) != common[k]
-                                       and f.get(k) is not None) or "baseline"
+            labels[sd.key] = ", ".join(_show(k, _value(f, k), paper_grid) for k in differ
+                                       if json.dumps(_value(f, k), sort_keys=True) != common[k]
+                                       and _value(f, k) is not None) or "common settings"
         for sd in group:
             if list(labels.values()).count(labels[sd.key]) > 1:
                 labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]

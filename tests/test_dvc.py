@@ -151,8 +151,12 @@ def test_exports_are_the_report_s_numbers_and_the_same_bytes_twice(learned, tmp_
     expected = sd.episodes.groupby("episode").J.mean().rolling(100, min_periods=1).mean()
     assert np.allclose(ql.J, expected.loc[ql.episode].to_numpy(), rtol=1e-5)  # as the figure's curve
     table = pd.read_csv(files[2])
-    assert list(table.columns) == ["reward", "setup", "label", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
+    assert list(table.columns) == ["reward", "setup", "key", "label", "metric", "mean", "ci_low", "ci_high",
+                                   "n_value", "n"]
     assert all(table.label == table.setup.map(labels))
+    # the whole folder name joins the export with summary.csv, row for row
+    joined = table.merge(summary, on=["key", "metric"], suffixes=("", "_summary"), validate="one_to_one")
+    assert len(joined) == len(table) and np.allclose(joined["mean"], joined["mean_summary"], equal_nan=True)
     assert len(table) == 9 and set(table.metric) == {"E_t", "J_avg", "J_avg_t"}
     assert table[(table.setup == "ql-gym") & (table.metric == "E_t")].n_value.item() == 2
 

@@ -485,3 +485,50 @@ def test_a_metric_of_one_value_says_it_has_no_spread():
     assert str(mean_sd({"n": 4, "n_value": 0, "mean": float("nan"), "sd": float("nan")})) == "censored (4/4)"
     two = '<span class="nowrap">10 &plusmn; 1.5</span>'
     assert str(mean_sd({"n": 4, "n_value": 2, "mean": 10.0, "sd": 1.5})) == two
+
+
+def test_set_ups_of_one_label_are_told_apart_by_the_config_keys_that_set_what_differs():
+    """Two DQN set-ups that differ in learner.tau say so by that key (not the identity's path dqn.tau); CTQL
+    variants by learning.q_init and agent.state_threshold; the one that departs nowhere from the group's common
+    values is "common settings", never "baseline" (the untutored set-up is the baseline)."""
+    from ctrl_exp.labels import unique
+
+    def shown(*runs):
+        out = _as_stored(*runs)
+        unique(out)
+        return [sd.label for sd in out]
+
+    pytest.importorskip("jax")
+    dqn = ["learner=dqn", "agent=ql"]  # learner.tau=1.0 is left out of the identity: the label still says it
+    assert shown(dqn, [*dqn, "learner.tau=0.5"]) == ["DQN (learner.tau=1.0)", "DQN (learner.tau=0.5)"]
+    ctql = ["agent=ctql"]
+    assert shown(ctql, [*ctql, "learning.q_init=1.0"], [*ctql, "agent.state_threshold=0.05"]) == [
+        "CTQL (common settings)", "CTQL (learning.q_init=1.0)", "CTQL (agent.state_threshold=0.05)"]
+
+
+def _as_stored(*runs):
+    """Each override list's set-up as the report reads it (key, meta with its identity, label, reward), unrun."""
+    from types import SimpleNamespace
+
+    from ctrl_exp import identity
+    from ctrl_exp.config import build_setup, composer, setup_configs
+
+    out = []
+    with composer() as compose:
+        for overrides in runs:
+            (c,) = setup_configs(compose(list(overrides)), list(overrides))
+            s = build_setup(c)
+            meta = {"identity": identity.of(s, 0, c["robustness"]), "label": s.label, "plant": s.plant.name}
+            out.append(SimpleNamespace(key=f"{s.label}-{len(out)}", meta=meta, reward=s.reward.name, label=None))
+    return out
+
+
+def test_the_tutor_column_has_one_form_an_option_name_or_custom_then_what_the_tutor_is():
+    from ctrl_exp.report.analysis import tutor_description
+
+    paper, energy, own = _as_stored(["agent=ctql"], ["agent=ctql", "tutor=energy_wrong_model"],
+                                    ["agent=ctql", "tutor.k=[6,2]"])
+    assert tutor_description(paper) == "paper (linear, K = [5.83, 1.83])"
+    assert tutor_description(energy).startswith("energy_wrong_model (energy, K = [5.83, 1.83], switch ")
+    assert tutor_description(energy).endswith(", believes l = 1.3)")
+    assert tutor_description(own) == "custom (linear, K = [6, 2])"

@@ -2,7 +2,6 @@
 # Which modelling choice decides CTQL vs QL on E_t (distance reward, the paper's sizes, S = 20)?
 # The baseline (Gym's integrator, the nearest grid torque for the tutor, CTQL's rule max Q > 0, prize 5 within
 # 0.05, Q initialised to 0, the paper's angle grid) and each choice flipped one at a time; then a small factorial
-# of integrator x tutor action x threshold. Each configuration runs QL and CTQL (QL ignores the tutor's switches:
 # of integrator x tutor action x threshold. QL runs once per configuration it can see (it ignores the tutor's
 # switches and CTQL's threshold). The report shows CTQL - QL in E_t per configuration, with intervals.
 #   python -m ctrl_exp.report results_dir=outputs/store/ctql_ablation name=ctql_ablation

@@ -181,8 +181,8 @@ def tutor_description(sd: SetupData) -> str:
         wrong = [f"{n} = {b:g}" for n, b in zip("mlg", t.get("model", [])) if b != plant[n]]
         text += f", pumping {'bang-bang' if not t.get('pump_gain') else 'gain ' + format(t['pump_gain'], 'g')}"
         text += f", believes {', '.join(wrong)}" if wrong else ""
-    name = tutor_name(sd)  # the conf/tutor option, where it is one
-    return f"{name} ({text})" if name else text
+    # one form in every row: the conf/tutor option that sets it, or "custom" (a tutor overridden or of one's own)
+    return f"{tutor_name(sd) or 'custom'} ({text})"
 
 
 def tutor_competence(setups: list[SetupData]) -> pd.DataFrame:

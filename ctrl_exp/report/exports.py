@@ -8,13 +8,15 @@ Beside ``<report_dir>/<name>.html`` (frames in, files out; each written whole th
 - ``<name>.curves.csv``: the learning curves, tidy (reward, setup, label, episode, J): the trailing moving average
   over ``figures.WINDOW`` episodes of the mean J_e over sessions, as in the report's figure, thinned to at
   most ``CURVE_POINTS`` episodes per set-up. ``dvc plots`` draws it with ``.dvc/plots/ctrl_exp_curves.json``.
-- ``<name>.setups.csv``: E_t, J_avg and J_avg,t per set-up, tidy (reward, setup, label, metric, mean, ci_low,
+- ``<name>.setups.csv``: E_t, J_avg and J_avg,t per set-up, tidy (reward, setup, key, label, metric, mean, ci_low,
   ci_high, n_value, n), from the summary; drawn with ``.dvc/plots/ctrl_exp_setups.json``.
 
 A set-up is named by its store folder without the hash (``pctql-distance-w0.01``), so that the same set-up
 of two revisions or experiments (other sizes: another hash) lines up in ``dvc metrics diff``; two set-ups of
-one report that share that name keep their whole folder name. The CSV files also carry the page's label of each
-set-up ("CTQL (tutor=cartpole_lqr)", "pCTQL ω=0.01"), as the report names it.
+one report that share that name keep their whole folder name. setups.csv also carries the whole folder name
+(``key``, as summary.csv and the other tables of ``<name>/`` have it, so that they join; curves.csv, thousands of
+rows committed with dvc.lock, joins through setups.csv). Both carry the page's label of each set-up
+("CTQL (tutor=cartpole_lqr)", "pCTQL ω=0.01"), as the report names it.
 
 The bytes are a function of the frames: no time, host or path is written.
 """
@@ -89,7 +91,7 @@ def setup_metrics(setups, summary: pd.DataFrame) -> pd.DataFrame:
     part["label"] = part.key.map({sd.key: sd.label for sd in setups})
     part["_order"] = part.key.map(order) * len(HEADLINE) + part.metric.map(HEADLINE.index)
     part = part.sort_values("_order")
-    return part[["reward", "setup", "label", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
+    return part[["reward", "setup", "key", "label", "metric", "mean", "ci_low", "ci_high", "n_value", "n"]
                 ].reset_index(drop=True)
 
 
