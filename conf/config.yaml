@@ -11,6 +11,7 @@ defaults:
   - experiment: null
   - override hydra/launcher: cores
   - override hydra/job_logging: ctrl_exp  # log file per job; warnings on stderr, results alone on stdout
+  - override hydra/hydra_logging: ctrl_exp  # Hydra's own lines (a multirun's jobs) on stderr too
 
 omega: 0.01          # pCTQL: probability of the tutor's nominal action, in [0, 1 - tutor.eps_c]
 sessions: 10         # S: independent sessions per set-up; stored one by one: sessions=20 after 10 computes 10-19;

@@ -126,7 +126,10 @@ def test_the_hydra_compat_switch_off_and_refuse_an_internal_of_another_signature
 
 def test_smoke_multirun_through_cores(smoke_store):
     store, res = smoke_store
-    assert "ctrl-exp cores launcher: 5 jobs" in res.stdout  # the default launcher ran the jobs
+    assert "ctrl-exp cores launcher: 5 jobs" in res.stderr  # the default launcher ran the jobs
+    # stdout holds the result lines alone; Hydra's own lines (the launcher's, each job's "#3 : ...") are on stderr
+    assert [line.split()[0] for line in res.stdout.splitlines()] == ["computed"] * 5, res.stdout
+    assert "[HYDRA] \t#4 : cell=4 experiment=smoke" in res.stderr
     dirs = sorted(d for d in store.iterdir() if not d.name.startswith("."))
     assert len(dirs) == 5 and res.stdout.count("computed") == 5
     d = next(d for d in dirs if d.name.startswith("pctql-distance"))
