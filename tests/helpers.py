@@ -132,3 +132,9 @@ def assert_kernel_equals_reference(setup, seed: int, session: int):
         q_ref[key] = row
     assert np.array_equal(fast.q, q_ref)
     return fast, q_ref
+
+
+def own_lines(stderr: str) -> list[str]:
+    """A command's stderr without Hydra's own log lines (a multirun's "[...][HYDRA] #3 : ..."), which go there so
+    that stdout holds the result lines alone: what the command itself said, line by line."""
+    return [line for line in stderr.splitlines() if line.strip() and "][HYDRA] " not in line]

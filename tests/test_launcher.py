@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from ctrl_exp.config import CONF_DIR
 
-from .helpers import TINY, cli, store_digest
+from .helpers import TINY, cli, own_lines, store_digest
 
 _EVENTS = r"""
 import json, os, sys
@@ -207,7 +207,7 @@ def test_ctrl_c_after_the_preflights_pool_started_ends_at_once(tmp_path):
         children |= _children(proc.pid)
         time.sleep(0.02)
     err = proc.communicate(timeout=60)[1]
-    assert proc.returncode == 130 and err.strip().startswith("interrupted:") and len(err.strip().splitlines()) == 1, err
+    assert proc.returncode == 130 and len(own_lines(err)) == 1 and own_lines(err)[0].startswith("interrupted:"), err
     assert time.perf_counter() - t < 30  # the queued sessions need minutes of CPU
     time.sleep(0.5)
     assert not _alive(children)
@@ -361,7 +361,7 @@ def test_ctrl_c_of_a_cores_multirun_stops_its_workers(tmp_path, to_group):
     os.killpg(proc.pid, signal.SIGINT) if to_group else proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]  # returns only once no process holds the pipe: the workers are gone
     assert proc.returncode == 130, err
-    assert err.strip().splitlines() == [err.strip()] and err.startswith("interrupted:"), err
+    assert len(own_lines(err)) == 1 and own_lines(err)[0].startswith("interrupted:"), err
     # a set-up is written whole or not at all (sessions of ~3 s each: SIGINT comes before the first is written)
     assert not [p for p in results.iterdir() if not p.name.startswith(".")]
 

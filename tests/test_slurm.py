@@ -25,6 +25,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from .helpers import own_lines
+
 SLURM_DIR = Path(__file__).resolve().parent / "slurm"
 ROOT = SLURM_DIR.parent.parent  # the clone under test: commands and Slurm tasks import its ctrl_exp
 PARTITION = "ctrlexp"
@@ -360,7 +362,7 @@ def test_failed_task_is_one_line_naming_set_up_and_log_and_the_rest_land(slurm, 
     task1 = task_ids(sweep)[1]
     log = sweep / ".submitit" / task1 / f"{task1}_0_log.err"
     # that line alone: without Hydra's "Error executing job with overrides: [...]" and HYDRA_FULL_ERROR hint
-    assert [line for line in res.stderr.splitlines() if line.strip()] == [
+    assert own_lines(res.stderr) == [
         f"error: job 1 (set-up ctql-distance) failed in slurm task {task1}: IsADirectoryError: [Errno 21] Is a "
         f"directory: '{store / '.locks' / f'{ctql}.lock'}'; traceback in {log}"], res.stderr[-3000:]
     assert "Traceback (most recent call last)" in log.read_text()
