@@ -47,6 +47,11 @@ MODE_KNOWN, MODE = False, None  # hydra.mode as the command line's composition s
 # the command line's config as Hydra composes it for a run or a multirun's sweep (hydra_compat.run_config_known):
 # (search path, config name, overrides, frozen config, Hydra's run mode)
 RUN_CONFIG = None
+# every set-up the command's jobs compute (with the baselines they add), checked by this process's preflight: key ->
+# what its meta.json will say of it (identity, label, plant, reward). A job's result lines tell its set-ups apart
+# from the command's others as the report would (runner._labels): "DQN (learner.tau=0.5)" and "DQN
+# (learner.tau=1.0)" of two jobs, not "DQN" twice. Empty where the jobs run in other processes (joblib, Slurm)
+COMMAND_SETUPS: dict[str, dict] = {}
 
 
 def _bool(name, value):
@@ -507,6 +512,7 @@ class Validator:
                 continue
             self.seen.add(text)
             self.setups.append((build_setup(c), c))
+            _note_setup(self.setups[-1][0], options(c), c.get("baseline", True))
         note = check_sizes(configs[0], len(configs))
         if note:
             self.notes.append(note)
@@ -548,6 +554,17 @@ class Validator:
             prepare(d)
         for note in dict.fromkeys(self.notes):  # before Hydra configures logging: Python's last resort prints it
             logging.getLogger(__name__).warning(note)
+
+
+def _note_setup(s, opts, baseline: bool) -> None:
+    """A set-up of the command (and its untutored baseline, where the job adds it) in COMMAND_SETUPS."""
+    from . import identity
+    from .runner import baseline_key
+
+    for setup in (s, baseline_key(s, opts)[0]) if baseline and s.agent != "ql" else (s,):
+        ident = identity.of(setup, opts.seed, opts.robustness)
+        COMMAND_SETUPS[identity.key(setup, ident)] = {"identity": ident, "label": setup.label,
+                                                      "plant": setup.plant.name, "reward": setup.reward.name}
 
 
 def _check_output_dir(cfg, multirun: bool) -> None:
@@ -723,6 +740,7 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
     inside ``pool.early_closed``); job_name: Hydra's name for the job (the app's, so that a single run's composition
     here is the one Hydra makes: RUN_CONFIG)."""
     global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
+    COMMAND_SETUPS.clear()
     try:
         a = Args(args)
         if len(a.modes) > 1:  # Hydra: a ValueError traceback

@@ -319,19 +319,24 @@ def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
 def _labels(p: Plan) -> dict[str, str]:
     """The set-ups' labels in the result lines as the report says them (labels.unique): a tutor by its option's name
     ("CTQL [energy_wrong_model tutor]"); where two of this command's set-ups share a label and reward, what tells
-    them apart ("CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)")."""
+    them apart ("CTQL (tutor=cartpole_lqr)", "CTQL (E=2000)"), also from set-ups of the command's other jobs where
+    this process checked them (preflight.COMMAND_SETUPS: the cores launcher, a single run)."""
     from types import SimpleNamespace
 
     from .labels import unique, with_tutor_part
+    from .preflight import COMMAND_SETUPS
 
-    seen = [(s.label, s.reward.name) for s in p.setups.values()]  # the labels meta.json stores
+    command = COMMAND_SETUPS if all(k in COMMAND_SETUPS for k in p.setups) else {}
+    others = {k: m for k, m in command.items() if k not in p.setups}
+    seen = [(s.label, s.reward.name) for s in p.setups.values()] + [(m["label"], m["reward"])
+                                                                     for m in others.values()]
     if len(set(seen)) == len(seen) and not any(with_tutor_part(label) for label, _ in seen):
         return {}
 
-    metas = {k: store.read_meta(p.results_dir / k) for k in p.setups}
+    metas = {**{k: store.read_meta(p.results_dir / k) for k in p.setups}, **others}
     shown = [SimpleNamespace(key=k, meta=m, reward=m.get("reward"), label=m["label"]) for k, m in metas.items()]
     unique(shown)
-    return {s.key: s.label for s in shown}
+    return {s.key: s.label for s in shown if s.key in p.setups}
 
 
 def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:

@@ -448,6 +448,21 @@ def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_p
         "CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL"], lines
 
 
+def test_result_lines_of_a_multiruns_jobs_tell_their_set_ups_apart_across_jobs(tmp_path):
+    """Each job of a cores multirun prints its own lines; two jobs whose set-ups share a label say what differs
+    (E=20, E=30), as the report would, instead of "pCTQL ω=0.01" twice. The store's labels are unchanged."""
+    from .helpers import TINY, cli
+
+    tiny = [a for a in TINY if not a.startswith(("episodes=", "metrics.n_minus="))]
+    res = cli(["-m", "episodes=20,30", *tiny, "metrics.n_minus=10", f"results_dir={tmp_path}/s",
+               f"hydra.sweep.dir={tmp_path}/sw"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    shown = sorted(re.match(r"computed +(.*?) +E_t ", line).group(1) for line in res.stdout.splitlines())
+    assert shown == ["QL (E=20)", "QL (E=30)", "pCTQL ω=0.01 (E=20)", "pCTQL ω=0.01 (E=30)"], res.stdout
+    stored = sorted(json.loads(p.read_text())["label"] for p in (tmp_path / "s").glob("*/meta.json"))
+    assert stored == ["QL", "QL", "pCTQL ω=0.01", "pCTQL ω=0.01"]
+
+
 def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_claims(tmp_path):
     from .helpers import TINY, run_in_process
 
