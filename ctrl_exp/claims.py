@@ -33,6 +33,7 @@ from . import stats
 from .grid import Grid, nearest_index
 from .metrics import settling_step
 from .plants.pendulum import Pendulum, wrap_angle
+from .sequential import DECISIONS
 
 HOLDS, FAILS, NA = "holds", "does not hold", "n/a"
 # why a claim is n/a for what its inputs hold: a set-up (or its table) they lack, or several set-ups where it needs one
@@ -326,11 +327,10 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
     n = int(min((~np.isnan(x)).sum(), (~np.isnan(y)).sum()))
     text = f"{name} {_ms(x)} vs {base} {_ms(y)}, p {stats.p_text(p)}"
     if decision is not None:
-        what = {"rejected": "different (efficacy bound)", "futile": "futile (futility bound)",
-                "maximum": "not rejected at the maximum"}.get(decision["decision"], decision["decision"])
+        what = DECISIONS.get(decision["decision"], decision["decision"])
         text += (f"; sessions=auto: {what} at look {decision['look']} of {decision['looks']} "
                  f"({decision['sessions']} sessions)")
-    if why and decision is None:
+    if why:  # nothing to test: n/a, also where a sessions=auto run stopped at its maximum without a test
         return Outcome(NA, text, p, n, f"{name}: {why}", name=name)
     significant = p < stats.ALPHA if decision is None else decision["decision"] == "rejected"
     power = ""
@@ -562,8 +562,12 @@ def _mean(rows: pd.DataFrame, column: str) -> float:
 @_na
 def distance_best_omega(inp: ClaimInputs) -> Verdict:
     rows = _need(inp, [("pctql", "distance", o) for o in PAPER_OMEGAS])
-    ranks = pd.DataFrame({column: _rank({o: _mean(rows[("pctql", "distance", o)], column) for o in PAPER_OMEGAS},
-                                        better) for column, better in LEARNING})
+    means = {column: {o: _mean(rows[("pctql", "distance", o)], column) for o in PAPER_OMEGAS} for column, _ in LEARNING}
+    empty = [column for column, m in means.items() if all(math.isnan(v) for v in m.values())]
+    if empty:  # every ω would tie in it: a ranking by the other metrics alone is not the claim's
+        return Verdict(NA, "", math.nan, 0, f"{', '.join(empty)}: no value in any session of any ω (every session "
+                       "censored): nothing to rank")
+    ranks = pd.DataFrame({column: _rank(means[column], better) for column, better in LEARNING})
     mean_rank = ranks.mean(axis=1)
     best = mean_rank.min()
     winners = [o for o in PAPER_OMEGAS if _close(mean_rank[o], best)]
@@ -786,8 +790,9 @@ def tutor_rollout(plant: Pendulum, k, actions=None, x0=(math.pi, 0.0), steps: in
 @claim("tutor.no_swing_up", "Sec. 6.1 (feedback control law); Sec. 2",
        "The linear feedback tutor used on its own cannot swing the pendulum up from its downward position "
        "[π, 0].",
-       "a greedy rollout of the tutor alone (the grid torque nearest to −Kx, no exploration) of 400 steps from "
-       "[π, 0] on the set-ups' plant: its settling step k_g and its smallest ||x_k|| after step 300",
+       "a greedy rollout of the tutor alone (the grid torque nearest to −Kx, no exploration) of the paper's 400 "
+       "steps from [π, 0] on the set-ups' plant, whatever the store's N and n_minus (the page's table of the tutor "
+       "alone uses the store's): its settling step k_g and its smallest ||x_k|| after step 300",
        "rollout", "holds when the goal condition (||x_k|| <= 0.05 x_max for every k from some k_bar <= 300 on) is "
        "not met")
 def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
@@ -798,8 +803,9 @@ def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
         return Verdict(NA, note="; ".join(map(str, why)), missing=kind)
     r = tutor_rollout(inp.plant, inp.tutor_k, inp.actions)
     tail = float(r.norms[ROLLOUT_N_MINUS:].min())
-    text = (f"K = [{inp.tutor_k[0]:.4g}, {inp.tutor_k[1]:.4g}], integrator {inp.plant.integrator}: "
-            + (f"settles at k_g = {r.k_g}" if r.goal else "goal not reached")
+    # the paper's horizon, whatever the store's N and n_minus (the page's "tutor alone" table uses the store's)
+    text = (f"K = [{inp.tutor_k[0]:.4g}, {inp.tutor_k[1]:.4g}], integrator {inp.plant.integrator}, the paper's "
+            f"{ROLLOUT_STEPS} steps: " + (f"settles at k_g = {r.k_g}" if r.goal else "goal not reached")
             + f"; min ||x_k|| for k >= {ROLLOUT_N_MINUS}: {_num(tail)} (eta {_num(r.eta)})")
     return Verdict(FAILS if r.goal else HOLDS, text, math.nan, 1,
                    "the tutor alone swings the pendulum up" if r.goal else "")

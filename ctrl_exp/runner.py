@@ -381,7 +381,7 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
     """sessions=auto: the set-ups grow by sequential.batch sessions per look; after each look every comparison of a
     tutored set-up with its baseline (each metric of sequential.metrics) not yet decided is tested on the sessions so
     far (sequential.decide), until every one is decided or the maximum is reached (docs/sequential.md)."""
-    from .sequential import decide, z_of
+    from .sequential import DECISIONS, decide, z_of
 
     design, compared = p.opts.sequential, p.opts.compared
     bounds = design.bounds()
@@ -414,8 +414,8 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
                 z = z_of(*(np.array([r[m] for r in read[key]], dtype=float) for key in (k, b)))
                 d = decide(design, bounds, look, z)
                 futile = f", futile |z| < {a[look]:.2f}" if look < len(design.looks) - 1 else ""
-                verdict = {"rejected": "decided: different (efficacy bound)", "futile": "decided: futile "
-                           "(futility bound)", "maximum": "not rejected at the maximum", None: "go on"}[d]
+                verdict = "go on" if d is None else f"decided: {DECISIONS[d]}" if d in ("rejected", "futile") \
+                    else DECISIONS[d]
                 z_text = "n/a (fewer than 2 sessions of a group with a value)" if math.isnan(z) else f"{z:+.2f}"
                 _say(f"look {look + 1}/{len(design.looks)} ({n} sessions): {s.label} ({s.reward.name}) vs its "
                      f"baseline, {m}: z = {z_text} (reject |z| >= {c[look]:.2f}{futile}): {verdict}")

@@ -150,17 +150,24 @@ class Design:
         return total
 
 
+# what each decision says (the runner's look lines, the report's table, the claims' statistic)
+DECISIONS = {"rejected": "different (efficacy bound)", "futile": "futile (futility bound)",
+             "maximum": "not rejected at the maximum",
+             "undecided": "undecided at the maximum (nothing to test: a group without 2 values)"}
+
+
 def decide(design: Design, bounds: tuple[np.ndarray, np.ndarray], look: int, z: float,
            futility: bool = True) -> str | None:
-    """At look ``look`` (0-based) with statistic z: "rejected", "futile", "maximum" (the last look, not rejected)
-    or None (go on). A NaN z (too few values) goes on, or ends at the maximum. futility=False never stops for
-    futility (the bound is non-binding: the type I error holds either way)."""
+    """At look ``look`` (0-based) with statistic z: "rejected", "futile", "maximum" (the last look, not rejected),
+    "undecided" (the last look with no z: nothing was tested, so nothing is "not rejected") or None (go on). A NaN z
+    (too few values) goes on. futility=False never stops for futility (the bound is non-binding: the type I error
+    holds either way)."""
     c, a = bounds
     last = look == len(design.looks) - 1
     if not math.isnan(z) and abs(z) >= c[look]:
         return "rejected"
     if last:
-        return "maximum"
+        return "undecided" if math.isnan(z) else "maximum"
     if futility and not math.isnan(z) and abs(z) < a[look]:
         return "futile"
     return None

@@ -223,6 +223,13 @@ def test_best_omega_ties_hold_and_ranks_are_reported():
                                                         (*P("distance", 0.005), "J_avg_t"): 1150}))
     # ranks: omega=0.005 is first in E_t and J_avg_t, second in J_avg; omega=0.01 first in J_avg only
     assert v.verdict == FAILS and "ω=0.005 1.33" in v.statistic and "ω=0.01 is first in J_avg" in v.note
+    # every session censored (no E_t, no J_avg_t anywhere): every ω would tie first there and J_avg alone decide,
+    # which is not the claim's ranking: n/a, saying why
+    f = frame(centres={(*P("distance", 0.01), "J_avg"): 1050})
+    f.loc[f.agent == "pctql", ["E_t", "J_avg_t"]] = math.nan
+    f.loc[f.agent == "pctql", "censored"] = True
+    v = verdict("distance.best_omega", ClaimInputs(f))
+    assert v.verdict == NA and v.note.startswith("E_t, J_avg_t: no value in any session of any ω"), v
 
 
 # ---- the tutor share trend --------------------------------------------------------------------------
@@ -576,6 +583,13 @@ def test_a_welch_comparison_says_its_numbers_its_direction_and_the_sessions_its_
                                                                    "sessions": 8})
         assert o.text == f"{text.replace('pCTQL', 'CTQL')}; sessions=auto: {said} at look 2 of 3 (8 sessions)"
         assert o.power == ""  # a sequential design planned its own power
+    # a sessions=auto run that stopped at its maximum with no values to test (every session censored) decided
+    # nothing: n/a, not "does not hold", whichever decision it recorded
+    censored = np.full(4, np.nan)
+    for decision in ("maximum", "undecided"):
+        o = claims._welch_outcome("CTQL", censored, y, "lower", decision={"decision": decision, "look": 2,
+                                                                          "looks": 2, "sessions": 4})
+        assert (o.verdict, o.n) == (NA, 0) and o.note.startswith("CTQL: "), o
 
 
 def test_censored_sessions_that_could_make_the_result_are_na_and_say_which_way_they_lean():

@@ -196,3 +196,15 @@ def test_a_multirun_of_sessions_auto_without_a_tutored_job_is_one_line(tmp_path,
     err = capsys.readouterr().err
     assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
     assert "sessions=auto is not allowed here: expected a command with a tutored set-up" in err
+
+
+def test_a_comparison_without_a_statistic_at_the_last_look_is_undecided_not_not_rejected():
+    """z is NaN where a group has fewer than 2 values (every session censored): the looks go on, and at the last one
+    nothing was tested, so the decision is "undecided" (the claims say n/a), not "maximum" (not rejected)."""
+    design = sq.Design(batch=2, maximum=4)
+    bounds = design.bounds()
+    assert sq.decide(design, bounds, 0, math.nan) is None
+    assert sq.decide(design, bounds, 1, math.nan) == "undecided"
+    assert sq.decide(design, bounds, 1, 0.1) == "maximum"
+    assert sq.decide(design, bounds, 1, 10.0) == "rejected"
+    assert set(sq.DECISIONS) == {"rejected", "futile", "maximum", "undecided"}

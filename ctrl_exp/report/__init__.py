@@ -22,6 +22,7 @@ from ..deviations import DEVIATIONS
 from ..errors import ConfigError, check
 from ..grid import Grid
 from ..labels import stored_tutor, tutor_name
+from ..sequential import DECISIONS
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, baseline_word, learner_of, session_metrics, summarise, tutor_competence, tutor_effects
@@ -128,8 +129,6 @@ def deviations(setups) -> list[str]:
     return out
 
 
-DECISIONS = {"rejected": "different (efficacy bound)", "futile": "futile (futility bound)",
-             "maximum": "not rejected at the maximum"}
 
 
 def _sequential_rows(results_dir, setups) -> list[dict]:
