@@ -218,9 +218,25 @@ def test_claims_section_and_index_side_by_side(mixed, tmp_path):
     (tmp_path / "euler_int.html").write_text("<html></html>")
     (other / "report.json").write_text(json.dumps({"name": "euler_int", "html": "euler_int.html",
                                                    "results_dir": "x", "setups": [], "sizes": []}))
-    from ctrl_exp.report.html import write_index
+    from ctrl_exp.report.html import claims_side_by_side, write_index
     index = write_index(tmp_path).read_text()
     assert "side by side" in index and "gym_int (semi_implicit)" in index and "euler_int (euler)" in index
+    # one report of a store with both integrators: a table (group) per integrator, each its own column and verdicts
+    both = tmp_path / "both"
+    both.mkdir()
+    pd.concat([claims.assign(group=0), flipped.assign(group=1)]).to_csv(both / "claims.csv", index=False)
+    reports = [{"name": n} for n in ("both", "euler_int", "gym_int")]
+    side = claims_side_by_side(tmp_path, reports)
+    assert side["columns"] == ["both (semi_implicit)", "both (euler)", "euler_int (euler)", "gym_int (semi_implicit)"]
+    for row in side["rows"]:
+        mine, theirs, euler, semi = row["verdicts"]
+        assert (mine, theirs) == (semi, euler), row
+    # two tables of one integrator in one report: told apart by their sizes
+    pd.concat([claims.assign(group=0), claims.assign(group=1, sizes="S=20 E=10000 N=400")]).to_csv(
+        both / "claims.csv", index=False)
+    side = claims_side_by_side(tmp_path, reports)
+    assert side["columns"][:2] == [f"both (semi_implicit, {claims.sizes.iloc[0]})",
+                                   "both (semi_implicit, S=20 E=10000 N=400)"]
 
 
 def test_tutor_competence_and_effects(mixed, mixed_page):

@@ -139,7 +139,9 @@ def write_index(report_dir: Path) -> Path:
 
 
 def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
-    """Claim x (report, integrator) verdicts, when the index holds claims of more than one integrator."""
+    """Claim x (report, table of claims) verdicts, when the index holds claims of more than one integrator: a
+    column per table of each report (a report of a store with both integrators has a table per integrator), named
+    by the report and the table's integrator, and its sizes where one report has two tables of one integrator."""
     import pandas as pd
     frames = []
     for r in reports:
@@ -150,12 +152,28 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
             except (OSError, ValueError):
                 continue
             if {"id", "claim", "verdict", "integrator"} <= set(t.columns):
-                frames.append(t.assign(column=f"{r['name']} ({'' if t.empty else t.integrator.iloc[0]})"))
+                group = t["group"] if "group" in t.columns else 0
+                frames.append(t.assign(column=[f"{r['name']}\x00{g}" for g in (
+                    group if isinstance(group, pd.Series) else [group] * len(t))]))
     if not frames:
         return None
     df = pd.concat(frames, ignore_index=True)
     if df.integrator.nunique() < 2:
         return None
+    tables = {column: part for column, part in df.groupby("column", sort=False)}
+
+    def named(parts) -> dict:
+        return {c: f"{c.split(chr(0))[0]} ({', '.join(parts(c, t))})" for c, t in tables.items()}
+
+    def alike(names: dict) -> bool:
+        return len(set(names.values())) < len(names)
+
+    shown = named(lambda c, t: [t.integrator.iloc[0]])
+    if alike(shown):  # two tables of one report and integrator: their sizes, else their place on the page
+        shown = named(lambda c, t: [t.integrator.iloc[0], *([t.sizes.iloc[0]] if "sizes" in t else [])])
+    if alike(shown):
+        shown = named(lambda c, t: [t.integrator.iloc[0], f"group {c.split(chr(0))[1]}"])
+    df["column"] = df.column.map(shown)
     columns = list(dict.fromkeys(df.column))
     rows = []
     for cid, part in df.groupby("id", sort=False):
