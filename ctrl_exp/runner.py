@@ -158,8 +158,9 @@ def _versions(deep: bool = False) -> dict:
 
 
 def summary_line(setup_dir: Path, sessions: int, label: str | None = None) -> str:
-    """E_t, J_avg and censored sessions of a stored set-up's first ``sessions`` sessions, read back from the
-    store; label: what to call it (its stored label by default)."""
+    """The set-up's label and reward (a label is the same for both rewards: QL), E_t, J_avg and censored sessions
+    of its first ``sessions`` sessions, read back from the store; label: what to call it (its stored label by
+    default)."""
     meta = store.read_meta(setup_dir, required=("label", "episodes"))
     rows = session_metrics(setup_dir, sessions, meta["episodes"])
     e_t = np.array([r["E_t"] for r in rows])
@@ -171,7 +172,8 @@ def summary_line(setup_dir: Path, sessions: int, label: str | None = None) -> st
         return f" ± {x.std(ddof=1):.{digits}f}" if len(x) > 1 else " (1 session: no spread)"
 
     e_t_text = f"{done.mean():.0f}{spread(done, 0)}" if len(done) else "n/a"
-    return (f"{label:<26} E_t {e_t_text} ({int(np.isnan(e_t).sum())}/{len(rows)} censored), "
+    return (f"{label:<26} {meta.get('reward', ''):<8} E_t {e_t_text} ({int(np.isnan(e_t).sum())}/{len(rows)} "
+            "censored), "
             f"J_avg {j.mean():.1f}{spread(j, 1)}  [{setup_dir}]")
 
 

@@ -2,6 +2,7 @@
 as the work pays for and queued by the preflight; the joblib launcher's bits; Ctrl-C and refusals leave no worker."""
 
 import os
+import re
 
 import pytest
 from hydra import initialize_config_dir
@@ -276,6 +277,8 @@ def test_cores_gives_the_joblib_launchers_store(tmp_path):
     assert store_digest(tmp_path / "joblib") == store_digest(tmp_path / "basic") == store_digest(tmp_path / "cores")
     lines = [line.split("[")[0].split()[1] for line in runs["cores"].stdout.splitlines() if line.startswith("computed")]
     assert lines == ["QL", "CTQL", "pCTQL", "QL", "pCTQL"]
+    rewards = [re.search(r" (\w+) +E_t ", line).group(1) for line in runs["cores"].stdout.splitlines()]
+    assert rewards == ["distance"] * 3 + ["gym"] * 2  # a label is one for both rewards: each line says its reward
     # each job has Hydra's output folder: its config, its overrides, its log
     for num in range(5):
         job = tmp_path / "sweep-cores" / str(num)

@@ -427,7 +427,8 @@ def test_a_tutor_an_option_sets_is_called_by_that_option_in_the_result_lines_pag
             ["agent=ctql", "tutor=energy"], ["agent=ctql", "tutor=energy", "tutor.model.l=1.2"]]
     for extra in runs:
         run_in_process([*extra, *TINY, "metrics.n_minus=10", "baseline=false", f"results_dir={store}"])
-    lines = [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in capsys.readouterr().out.splitlines()]
+    lines = [re.match(r"\S+ +(.*?) +(?:distance|gym) +E_t ", line).group(1)
+             for line in capsys.readouterr().out.splitlines()]
     named = ["CTQL [energy_wrong_model tutor]", "pCTQL [energy_wrong_model tutor] ω=0.05", "CTQL [energy tutor]",
              "CTQL [energy tutor, l=1.2]"]
     assert lines == named
@@ -460,7 +461,7 @@ def test_a_commands_result_lines_tell_its_set_ups_apart_as_the_report_does(tmp_p
     run_in_process(["env=cartpole", "agent=ctql", "grid=[{tutor: cartpole_lqr},{tutor: cartpole_pole_only}]", *TINY,
                     "metrics.n_minus=10", f"results_dir={tmp_path}/s"])
     lines = capsys.readouterr().out.splitlines()
-    assert [re.match(r"\S+ +(.*?) +E_t ", line).group(1) for line in lines] == [
+    assert [re.match(r"\S+ +(.*?) +(?:distance|gym) +E_t ", line).group(1) for line in lines] == [
         "CTQL (tutor=cartpole_lqr)", "CTQL (tutor=cartpole_pole_only)", "QL"], lines
 
 
@@ -473,7 +474,8 @@ def test_result_lines_of_a_multiruns_jobs_tell_their_set_ups_apart_across_jobs(t
     res = cli(["-m", "episodes=20,30", *tiny, "metrics.n_minus=10", f"results_dir={tmp_path}/s",
                f"hydra.sweep.dir={tmp_path}/sw"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
-    shown = sorted(re.match(r"computed +(.*?) +E_t ", line).group(1) for line in res.stdout.splitlines())
+    shown = sorted(re.match(r"computed +(.*?) +(?:distance|gym) +E_t ", line).group(1)
+                   for line in res.stdout.splitlines())
     assert shown == ["QL (E=20)", "QL (E=30)", "pCTQL ω=0.01 (E=20)", "pCTQL ω=0.01 (E=30)"], res.stdout
     stored = sorted(json.loads(p.read_text())["label"] for p in (tmp_path / "s").glob("*/meta.json"))
     assert stored == ["QL", "QL", "pCTQL ω=0.01", "pCTQL ω=0.01"]
