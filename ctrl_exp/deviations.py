@@ -1,5 +1,11 @@
 """Where ctrl-exp departs from the paper's text: the short form of docs/deviations.md (the reasons are there).
-Shown in every report and the README."""
+Shown in every report (those of the plants its store holds: ``for_plants``) and the README."""
+
+PENDULUM_ONLY = ("Integrator:", "Linearised model:", "Reward r^g:", "Angle grid:")  # the paper's pendulum's own
+CARTPOLE = ("The cart-pole (not in the paper; docs/model.md#cart-pole): gymnasium's CartPole-v1 (its dynamics, "
+            "constants and termination), its +1-a-step reward (reward=gym) or a distance reward on the scaled state, "
+            "an LQR tutor (tutor=cartpole_lqr) or a weak pole-only one; the paper's learners and schemes as on the "
+            "pendulum.")
 
 DEVIATIONS = [
     "Integrator: Gym's semi-implicit Euler (new velocity updates the angle), which the paper ran; the paper's "
@@ -15,7 +21,15 @@ DEVIATIONS = [
     "e = 10000; the paper says it starts at about 0.7).",
     "Angle grid: the 8 + 7 + 5 values of each half include -pi and pi, which are one cell: 38 angle cells.",
     "Randomness: one numpy Generator per session from SeedSequence([seed, session]), the same in every "
-    "set-up (common random numbers); a uniform action is floor(u * 25) of one uniform draw.",
+    "set-up (common random numbers); a uniform action is floor(u * n) of one uniform draw, n the number of "
+    "actions (the pendulum's 25).",
     "Robustness: the 1000 Latin-hypercube set-ups (pyDOE2, or pyDOE3 with the same bits) are one fixed design "
     "shared by every set-up and session; theta0 in [-pi, pi], theta_dot0 in [-8, 8], m and l within +-5%.",
 ]
+
+
+def for_plants(plants: set[str]) -> list[str]:
+    """The deviations that apply to a store of these plants: the pendulum's own where it holds the pendulum, the
+    cart-pole's line where it holds the cart-pole, the rest always."""
+    out = [d for d in DEVIATIONS if "pendulum" in plants or not d.startswith(PENDULUM_ONLY)]
+    return out + [CARTPOLE] if "cartpole" in plants else out

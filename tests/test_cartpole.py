@@ -188,6 +188,11 @@ def test_runner_store_and_report_speak_the_cartpoles_state(tmp_path):
     assert pq.read_table(d / "tutor.parquet").num_rows == 6
     page = build(tmp_path / "s", tmp_path / "r").read_text()
     assert "cartpole: cart 1 kg" in page and "grid 4 × 4 × 8 × 5 × 2 (the default)" in page
+    # the deviations that concern the cart-pole: not the paper's pendulum's model, reward and angle grid
+    deviations = page.split("<h2 id=\"deviations\">")[1]
+    assert "The cart-pole (not in the paper" in deviations
+    assert "Linearised model" not in deviations and "Angle grid" not in deviations and "0.001 u^2" not in deviations
+    assert "J_avg,t" in deviations and "masspole" in deviations  # what holds for every plant, its design's box
 
 
 def test_cartpole_preset_composes_every_cell():

@@ -2,7 +2,7 @@
 # The second plant: gymnasium's CartPole-v1 with its +1-per-step reward (docs/model.md#cart-pole). Every learner
 # alone (QL, SARSA, Expected SARSA) and tutored by the LQR tutor (CTQL, pCTQL at two omegas), the weak
 # pole-only tutor (it cannot keep the cart on the track alone), and the distance reward.
-# python -m ctrl_exp -m experiment=cartpole   (16 set-ups, about 3 minutes on 2 cores)
+# python -m ctrl_exp -m experiment=cartpole   (16 set-ups; 5 min 15 s on 2 cores shared with other work, docs/findings.md)
 defaults:
   - override /env: cartpole
 sessions: 5

@@ -18,7 +18,7 @@ import pandas as pd
 
 from .. import CONF_DIR, hydra_compat, stats, store
 from .. import claims as cl
-from ..deviations import DEVIATIONS
+from ..deviations import for_plants
 from ..errors import ConfigError, check
 from ..grid import Grid
 from ..labels import stored_tutor, tutor_name
@@ -105,7 +105,7 @@ def deviations(setups) -> list[str]:
     """The deviations block, its numbers taken from this report's runs."""
     rob = sorted({json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True) for sd in setups})
     out = []
-    for d in DEVIATIONS:
+    for d in for_plants({plant_of(sd).name for sd in setups}):
         if d.startswith("Robustness:"):
             parts = []
             for r in map(json.loads, rob):
