@@ -333,15 +333,17 @@ def _welch_outcome(name: str, x: np.ndarray, y: np.ndarray, expect: str, base: s
     if why:  # nothing to test: n/a, also where a sessions=auto run stopped at its maximum without a test
         return Outcome(NA, text, p, n, f"{name}: {why}", name=name)
     significant = p < stats.ALPHA if decision is None else decision["decision"] == "rejected"
+    x_higher = np.nanmean(x) > np.nanmean(y)
+    right = expect == "par" or (not x_higher if expect == "lower" else x_higher)
     power = ""
     if decision is None and not significant:  # (a sequential design planned its own power: docs/sequential.md)
         need, why_not = stats.welch_power_n(x, y, POWER, stats.ALPHA)
         power = f"{name} {need}" if why_not is None else f"{name} n/a ({why_not})"
-    x_higher = np.nanmean(x) > np.nanmean(y)
+        if not right and why_not is None:  # more sessions would find the difference the claim does not expect
+            power = f"{name} n/a (the observed difference is the other way)"
     if expect == "par":
         verdict, note = (FAILS if significant else HOLDS), ""
     else:
-        right = not x_higher if expect == "lower" else x_higher
         verdict = HOLDS if significant and right else FAILS
         note = f"{name}: significant in the other direction" if significant and not right else ""
     if censored and censored[0] != censored[1]:

@@ -562,10 +562,14 @@ def test_a_welch_comparison_says_its_numbers_its_direction_and_the_sessions_its_
     p = stats.welch(x, y)[0]
     text = f"pCTQL {claims._ms(x)} vs QL {claims._ms(y)}, p {stats.p_text(p)}"
     need = stats.welch_power_n(x, y, claims.POWER, stats.ALPHA)[0]
+    observed = "lower" if x.mean() < y.mean() else "higher"
     for expect, verdict_ in (("par", HOLDS), ("lower", FAILS), ("higher", FAILS)):
         o = claims._welch_outcome("pCTQL", x, y, expect)
         assert (o.verdict, o.text, o.note, o.name, o.n) == (verdict_, text, "", "pCTQL", 8) and o.p == p
-        assert o.power == f"pCTQL {need}" and isinstance(need, int) and need > 8
+        if expect in ("par", observed):
+            assert o.power == f"pCTQL {need}" and isinstance(need, int) and need > 8
+        else:  # more sessions would find the difference the other way: no count of sessions makes it hold
+            assert o.power == "pCTQL n/a (the observed difference is the other way)"
     lower, higher = y - 3, y + 3  # significant either way
     right = claims._welch_outcome("CTQL", lower, y, "lower")
     assert right.verdict == HOLDS and right.note == "" and right.power == ""
