@@ -333,6 +333,9 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
         trials.append({"number": i, "params": values, "key": k, "values": dict(zip(search.objectives, told))})
     best = [study.best_trial] if len(search.objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)
     best_keys = list(dict.fromkeys(trials[t.number]["key"] for t in best))
+    # every trial scored the same (at small sizes: every session censored, E_t counted E + 1 in each): Optuna's
+    # best is then its first trial, not a winner, and nothing says so but this
+    tied = len(trials) > 1 and len({tuple(t["values"].values()) for t in trials}) == 1
     confirmed = {}
     if search.confirm:
         fresh = list(range(n, n + search.confirm))
@@ -348,10 +351,16 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
                 row[o] = {"mean": float(obj[o].mean()), "ci95": [lo, hi], "values": obj[o].tolist()}
             confirmed[k] = row
             seen = next(t for t in trials if t["key"] == k)
+            censored = int((obj["E_t"] > keys[k].episodes).sum()) if "E_t" in obj else 0
+            counted = f" ({censored}/{len(fresh)} censored, counted {keys[k].episodes + 1})" if censored else ""
             what = ", ".join(f"{o} {row[o]['mean']:.4g} [95% CI {row[o]['ci95'][0]:.4g}, {row[o]['ci95'][1]:.4g}]"
-                             for o in search.objectives)
+                             + (counted if o == "E_t" else "") for o in search.objectives)
             saw = ", ".join(f"{o} {v:.4g}" for o, v in seen["values"].items())
-            _say(f"{'best' if len(search.objectives) == 1 else 'on the front'} {_text(seen['params'])}: {what} on "
+            if len(search.objectives) == 1:
+                which = f"every trial tied ({saw}): no best; the first," if tied else "best"
+            else:  # tied, every trial is on the front, none better than another
+                which = f"on the front (every trial tied: {saw})" if tied else "on the front"
+            _say(f"{which} {_text(seen['params'])}: {what} on "
                  f"fresh sessions {store.ranges(fresh)} (the search saw {saw} on sessions "
                  f"{store.ranges(list(range(n)))})  [{p.results_dir / k}]")
     label = p.setups[base_key].label
@@ -359,7 +368,8 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
         label = label.split(" ω=")[0]  # the base set-up's omega is not what was run
     record = {"name": name_of(base_key, search), "base": base_key, "label": label,
               "sessions": n, "episodes": p.setups[base_key].episodes, "settings": search.described(),
-              "directions": search.directions, "trials": trials, "best": best_keys, "confirmed": confirmed,
+              "directions": search.directions, "trials": trials, "best": best_keys, "tied": tied,
+              "confirmed": confirmed,
               "baselines": sorted(baselines)}
     store.write_json(p.results_dir / SEARCH / f"{record['name']}.json", record)
     return [p.results_dir / k for k in keys]

@@ -292,3 +292,22 @@ def test_hydra_sweeper_params_quoted_on_the_command_line_are_the_search_space_ch
     assert res.returncode == 0, res.stderr[-2000:]
     record, _ = _record(tmp_path / "s")
     assert record["settings"]["space"] == {"omega": "interval(0.01, 0.1)"} and len(record["trials"]) == 2
+
+
+def test_a_search_whose_trials_all_tie_names_no_best(tmp_path, capsys):
+    """At sizes where every session is censored each trial's E_t is E + 1: Optuna's best is then its first trial.
+    The line, the record and the page say that every trial tied and name no best; the fresh sessions' E_t says
+    how many were censored (counted E + 1), not a bare mean with an interval."""
+    from ctrl_exp import report
+
+    store = tmp_path / "s"
+    lines = _run(_args("episodes=30", "steps=50", "metrics.n_minus=10", "robustness.setups=2", "search.trials=3",
+                       "search.confirm=2", "sessions=2", f"results_dir={store}"), capsys)
+    (last,) = [line for line in lines if not line.startswith(("trial ", "computed "))]
+    assert last.startswith("every trial tied (E_t 31): no best; the first, omega=") and \
+        "(2/2 censored, counted 31) on fresh sessions 2-3" in last, last
+    record, _ = _record(store)
+    assert record["tied"] is True
+    page = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
+    assert "Every trial scored the same (E_t): no trial is best" in page and "first of the tied trials" in page
+    assert " *</td>" not in page  # no trial starred as the best

@@ -165,7 +165,7 @@ def _searches(results_dir, setups) -> list[dict]:
         record = {**record, "reward": meta.reward, "integrator": meta.meta.get("integrator", "")}
         s = record["settings"]
         objectives = s["objectives"]
-        best = set(record["best"])
+        best = set() if record.get("tied") else set(record["best"])  # tied: Optuna's first trial, not a best
         trials = [{"number": t["number"] + 1,
                    "params": ", ".join(f"{k}={fmt_value(v)}" for k, v in t["params"].items()),
                    "scores": [t["values"][o] for o in objectives], "best": t["key"] in best,
@@ -187,7 +187,7 @@ def _searches(results_dir, setups) -> list[dict]:
                                 f"(seed {s['seed']}{', ' + str(s['sampler_options']) if s['sampler_options'] else ''})",
                     "fresh": f"sessions {n} to {n + conf - 1}" if conf else "",
                     "figure": fg.search(record), "trial_keys": [t["key"] for t in record["trials"]],
-                    "best_keys": list(record["best"])})
+                    "best_keys": list(record["best"]), "tied": bool(record.get("tied"))})
     return out
 
 
