@@ -49,11 +49,21 @@ def warm_up(plans: list[Plan], workers: int, copies: int = 1):
     return functools.partial(load, todo[0].plant, any(s.learner == "dqn" for s in todo))
 
 
+def _distinct(plans: list[Plan]):
+    """(plan, key) of each set-up these plans still need, once: a set-up in several jobs (their shared baseline, CTQL
+    in a sweep of omega, which it does not read) is queued and computed once (pool.SessionPool)."""
+    seen = set()
+    for p in plans:
+        for k in p.todo():
+            if (str(p.results_dir), k) not in seen:
+                seen.add((str(p.results_dir), k))
+                yield p, k
+
+
 def sessions_to_compute(plans: list[Plan]) -> int:
     """The calls these plans' set-ups still need (none for a stored one, unless forced): a session each, a block of
-    sessions for DQN (trained at once)."""
-    return sum(len(blocks(p.need(k))) if p.setups[k].learner == "dqn" else len(p.need(k))
-               for p in plans for k in p.todo())
+    sessions for DQN (trained at once); each set-up once, however many jobs have it."""
+    return sum(len(blocks(p.need(k))) if p.setups[k].learner == "dqn" else len(p.need(k)) for p, k in _distinct(plans))
 
 
 def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
@@ -61,15 +71,14 @@ def estimated_seconds(plans: list[Plan], copies: int = 1) -> float:
     each session's learning steps and greedy rollouts (from the nominal start and every robustness set-up), and a
     tutored set-up's tutor alone, at pool.NS_PER_STEP a step."""
     steps = 0
-    for p in plans:
+    for p, k in _distinct(plans):
         rows = 1 + p.opts.robustness_setups
-        for k in p.todo():
-            s = p.setups[k]
-            tutor = s.steps * rows if s.agent != "ql" and p.needs_tutor(k) else 0
-            learning = len(p.need(k)) * s.steps * s.episodes
-            if s.learner == "dqn":  # in tabular steps' worth
-                learning *= pool.NS_PER_STEP_DQN / pool.NS_PER_STEP
-            steps += learning + len(p.need(k)) * s.steps * rows + tutor
+        s = p.setups[k]
+        tutor = s.steps * rows if s.agent != "ql" and p.needs_tutor(k) else 0
+        learning = len(p.need(k)) * s.steps * s.episodes
+        if s.learner == "dqn":  # in tabular steps' worth
+            learning *= pool.NS_PER_STEP_DQN / pool.NS_PER_STEP
+        steps += learning + len(p.need(k)) * s.steps * rows + tutor
     return copies * steps * pool.NS_PER_STEP * 1e-9
 
 

@@ -68,7 +68,7 @@ def test_workers_are_started_as_the_work_pays_for(tmp_path):
     from hydra import compose
 
     from ctrl_exp import pool
-    from ctrl_exp.runner import draft, estimated_seconds, workers_for
+    from ctrl_exp.runner import draft, estimated_seconds, sessions_to_compute, workers_for
 
     assert pool.worth(2, 13, 0.0001) == 1  # tiny: one worker
     assert pool.worth(2, 130, 36.0) == 2  # the paper grid: every core
@@ -88,6 +88,9 @@ def test_workers_are_started_as_the_work_pays_for(tmp_path):
     both = estimated_seconds([tutored]) + estimated_seconds([alone])
     assert estimated_seconds([tutored, alone]) == pytest.approx(both)
     assert estimated_seconds([with_baseline]) == pytest.approx(both)  # CTQL and its QL baseline
+    # a set-up in two jobs (their shared baseline; CTQL in a sweep of omega) is computed once: counted once
+    assert estimated_seconds([with_baseline, alone]) == pytest.approx(both)
+    assert sessions_to_compute([with_baseline, alone, alone]) == sessions_to_compute([with_baseline]) == 6
     assert workers_for([paper], 2, automatic=True) == 2 and workers_for([alone], 2, automatic=True) == 1
     assert workers_for([alone], 5, automatic=False) == 5  # an integer n_jobs / jobs is kept
 
