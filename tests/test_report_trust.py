@@ -516,6 +516,10 @@ def test_a_metric_of_one_value_says_it_has_no_spread():
     assert str(mean_sd({"n": 4, "n_value": 1, "mean": 8999.0, "sd": float("nan")})) == \
         '<span class="nowrap">8999 (1 session: no spread)</span>'
     assert str(mean_sd({"n": 4, "n_value": 0, "mean": float("nan"), "sd": float("nan")})) == "censored (4/4)"
+    # censoring is the learning times' (E_t, J_avg,t); a control metric the greedy policy never reaches has no value
+    none = {"n": 4, "n_value": 0, "mean": float("nan"), "sd": float("nan")}
+    assert [str(mean_sd({**none, "metric": m})) for m in ("E_t", "J_avg_t", "k_g", "rob_e_g")] == [
+        "censored (4/4)", "censored (4/4)", "no value (4/4)", "no value (4/4)"]
     two = '<span class="nowrap">10 &plusmn; 1.5</span>'
     assert str(mean_sd({"n": 4, "n_value": 2, "mean": 10.0, "sd": 1.5})) == two
 

@@ -29,12 +29,14 @@ def fmt(x, digits=3) -> str:
 
 
 def mean_sd(row) -> Markup:
-    """A table cell's "mean ± sd" on one line; a metric no session has a value of (E_t, all censored) says so, and
-    so does one of a single value (no spread)."""
-    get = row.get if isinstance(row, dict) else lambda k: getattr(row, k)
+    """A table cell's "mean ± sd" on one line; a metric no session has a value of says so: "censored (n/n)" for the
+    learning times (E_t, J_avg,t: no session reached the goal for good), "no value (n/n)" for the control metrics
+    (k_g, e_g, the robustness means: the greedy policy reaches no goal); so does one of a single value (no spread)."""
+    get = row.get if isinstance(row, dict) else lambda k: getattr(row, k, None)
     n, n_value = get("n"), get("n_value")
     if n_value == 0 and n:
-        return Markup(f"censored ({n}/{n})")
+        word = "censored" if get("metric") in (None, "E_t", "J_avg_t") else "no value"
+        return Markup(f"{word} ({n}/{n})")
     if n_value == 1:  # one value has no spread: said, not "± n/a"
         return Markup('<span class="nowrap">{} (1 session: no spread)</span>').format(fmt(get("mean")))
     return Markup('<span class="nowrap">{} &plusmn; {}</span>').format(fmt(get("mean")), fmt(get("sd")))
