@@ -56,6 +56,26 @@ def test_labels_and_colours_tell_set_ups_apart(mixed, mixed_page):
     assert len(set(colours.values())) == len({sd.label for sd in setups})  # one per set-up name (tests/test_figures)
     _, html = mixed_page
     assert "differ in sizes" in html and "CTQL (E=60)" in html
+    assert "learning curves of different lengths share an axis" in html  # E=40 and E=60
+
+
+def test_the_sizes_notice_names_only_what_keeps_set_ups_apart():
+    """E and N are in a configuration (another value is not compared); S is not: set-ups of 2 and 4 sessions are
+    compared, and the notice says each is summarised over its own, not that they are not compared."""
+    from types import SimpleNamespace
+
+    from ctrl_exp.report import _notices
+
+    def sd(sessions, episodes, steps):
+        return SimpleNamespace(reward="distance", meta={"agent": "ql", "sessions": sessions, "episodes": episodes,
+                                                        "steps": steps, "identity": {}})
+
+    summary = pd.DataFrame({"reward": pd.Series([], dtype=str), "comparison": pd.Series([], dtype=str),
+                            "label": pd.Series([], dtype=str)})
+    two_s = " ".join(_notices([sd(2, 200, 100), sd(4, 200, 100)], summary, []))
+    assert "differ in sizes" not in two_s and "have 2, 4 sessions: each is summarised and tested over its own" in two_s
+    two_n = " ".join(_notices([sd(2, 200, 100), sd(2, 200, 50)], summary, []))
+    assert "differ in sizes (E=200 N=50; E=200 N=100)" in two_n and "different lengths" not in two_n
 
 
 def test_no_baseline_said_once_at_the_top(mixed_page):

@@ -212,10 +212,19 @@ def _notices(setups, summary, skipped) -> list[str]:
             who = sorted({r.label for r in summary[(summary.reward == reward) & untested].itertuples()})
             out.append(f"Not tested ({reward}): {', '.join(who)}: no {name} set-up shares their configuration "
                        "(sizes, seed, plant, grid, learning constants).")
-        sizes = sorted({sd.sizes for sd in mine})
+        # E and N are in a set-up's configuration (another value: not compared); S is not (each set-up is
+        # summarised over its own sessions: a search's best has its fresh ones too)
+        sizes = sorted({(sd.meta["episodes"], sd.meta["steps"]) for sd in mine})
         if len(sizes) > 1:
-            out.append(f"Set-ups with the {reward} reward differ in sizes ({'; '.join(sizes)}): only set-ups of "
-                       "identical configuration are compared, and curves of different lengths share an axis.")
+            text = "; ".join(f"E={e} N={n}" for e, n in sizes)
+            lengths = ", and learning curves of different lengths share an axis" if len({e for e, _ in sizes}) > 1 \
+                else ""
+            out.append(f"Set-ups with the {reward} reward differ in sizes ({text}): only set-ups of identical "
+                       f"configuration are compared{lengths}.")
+        counts = sorted({sd.meta["sessions"] for sd in mine})
+        if len(counts) > 1:
+            out.append(f"Set-ups with the {reward} reward have {', '.join(map(str, counts))} sessions: each is "
+                       "summarised and tested over its own (a search's best set-up also has its fresh sessions).")
     return out
 
 
