@@ -740,7 +740,10 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
     inside ``pool.early_closed``); job_name: Hydra's name for the job (the app's, so that a single run's composition
     here is the one Hydra makes: RUN_CONFIG)."""
     global CHECKED, MODE_KNOWN, MODE, RUN_CONFIG
+    from .runner import COMPUTED_BY
+
     COMMAND_SETUPS.clear()
+    COMPUTED_BY.clear()
     try:
         a = Args(args)
         if len(a.modes) > 1:  # Hydra: a ValueError traceback

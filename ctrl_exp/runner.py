@@ -296,8 +296,14 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         from .search import run as run_search
 
         return run_search(p, setup_configs(cfg, overrides), multirun, job)
-    _result_lines(p, _compute(p, multirun, job))
+    _result_lines(p, _compute(p, multirun, job), job)
     return [p.results_dir / k for k in p.setups if k not in p.baselines]
+
+
+# (results folder, key) -> the job of this process's command that computed it (None: a single run); cleared by each
+# command's preflight. A later job of a multirun that has the same set-up (CTQL in a sweep of omega, which it does not
+# read) finds it stored, and its line says by which job
+COMPUTED_BY: dict[tuple[str, str], int | None] = {}
 
 
 def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
@@ -324,6 +330,7 @@ def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
         for k in todo:
             computed[k] = p.need(k)
             _run_setup(p, k, workers, sessions, job)
+            COMPUTED_BY[(str(results_dir), k)] = job
     return computed
 
 
@@ -350,8 +357,9 @@ def _labels(p: Plan) -> dict[str, str]:
     return {s.key: s.label for s in shown if s.key in p.setups}
 
 
-def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:
-    """Each set-up's line: computed, added or stored, with its summary over p.opts.sessions sessions."""
+def _result_lines(p: Plan, computed: dict[str, list[int]], job: int | None = None) -> None:
+    """Each set-up's line: computed, added or stored, with its summary over p.opts.sessions sessions; stored by an
+    earlier job of this command, it says which."""
     opts = p.opts
     labels = _labels(p)
     for k in p.setups:
@@ -360,6 +368,9 @@ def _result_lines(p: Plan, computed: dict[str, list[int]]) -> None:
             continue  # a baseline is the job's news only where this job computed it
         origin = "computed" if len(new) == opts.sessions else "added   " if new else "stored  "
         added = f" (sessions {store.ranges(new)} added to the stored ones)" if origin == "added   " else ""
+        by = COMPUTED_BY.get((str(p.results_dir), k), job)
+        if not new and by is not None and by != job:
+            added += f" (computed by job #{by} of this command: the same set-up)"
         if k in p.baselines:
             added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
         _say(f"{origin} {summary_line(p.results_dir / k, opts.sessions, labels.get(k))}{added}")
@@ -441,7 +452,7 @@ def _run_sequential(p: Plan, multirun: bool, job: int | None) -> list[Path]:
     for k, b in pairs:
         store.write_json(p.results_dir / store.SEQUENTIAL / f"{k}.json", {
             "key": k, "baseline": b, "design": design_text, "metrics": {m: decided[(k, m)] for m in compared}})
-    _result_lines(p, computed)
+    _result_lines(p, computed, job)
     return [p.results_dir / k for k in p.setups if k not in p.baselines]
 
 

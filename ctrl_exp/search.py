@@ -323,7 +323,7 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
         computed = _compute(tp, multirun, job)
         forced.add(k)
         if i == 0:
-            _result_lines(dataclasses.replace(tp, setups=dict(baselines)), computed)
+            _result_lines(dataclasses.replace(tp, setups=dict(baselines)), computed, job)
         obj = per_session(p.results_dir / k, list(range(n)), setup.episodes, p.opts.robustness_setups)
         told = [float(obj[o].mean()) for o in search.objectives]
         study.tell(trial, told)

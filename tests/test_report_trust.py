@@ -501,6 +501,23 @@ def test_result_lines_of_a_multiruns_jobs_tell_their_set_ups_apart_across_jobs(t
     assert stored == ["QL", "QL", "pCTQL ω=0.01", "pCTQL ω=0.01"]
 
 
+def test_a_later_job_with_the_same_set_up_says_which_job_of_the_command_computed_it(tmp_path):
+    """-m agent=ctql,pctql omega=0.001,0.01: CTQL reads no omega, so jobs #0 and #1 have one set-up. Job #1 finds
+    it stored and its line says job #0 computed it; a rerun of the command finds everything stored, without that."""
+    from .helpers import TINY, cli
+
+    tiny = [a for a in TINY if not a.startswith("metrics.n_minus=")]
+    args = ["-m", "agent=ctql,pctql", "omega=0.001,0.01", *tiny, "metrics.n_minus=10", f"results_dir={tmp_path}/s",
+            f"hydra.sweep.dir={tmp_path}/sw"]
+    first = cli(args, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-2000:]
+    ctql = [line for line in first.stdout.splitlines() if " CTQL " in line]
+    assert [line.split()[0] for line in ctql] == ["computed", "stored"], first.stdout
+    assert ctql[1].endswith("(computed by job #0 of this command: the same set-up)"), ctql[1]
+    again = cli(args, cwd=tmp_path)
+    assert again.returncode == 0 and "computed by job" not in again.stdout, again.stdout
+
+
 def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_claims(tmp_path):
     from .helpers import TINY, run_in_process
 
