@@ -304,6 +304,10 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
     c = configs[0]
     n, total = p.opts.sessions, search.trials
     base_key = next(k for k in p.setups if k not in p.baselines)
+    base = p.setups[base_key]
+    # which search a line is of (a preset runs several: experiment=omega_search, per reward and integrator)
+    of = (f"{base.label.split(' ω=')[0] if any(d.key == 'omega' for d in search.space) else base.label} "
+          f"({base.reward.name}, {base.plant.integrator})")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(directions=search.directions, sampler=search.make_sampler())
     distributions = {d.key: d.distribution() for d in search.space}
@@ -328,7 +332,8 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
         told = [float(obj[o].mean()) for o in search.objectives]
         study.tell(trial, told)
         origin = "computed" if computed.get(k) else "stored  "
-        _say(f"trial {i + 1}/{total} {origin} {_text(values)}: {_summary(search.objectives, obj, setup.episodes)}"
+        _say(f"trial {i + 1}/{total} of {of} {origin} {_text(values)}: "
+             f"{_summary(search.objectives, obj, setup.episodes)}"
              f"  [{p.results_dir / k}]")
         trials.append({"number": i, "params": values, "key": k, "values": dict(zip(search.objectives, told))})
     best = [study.best_trial] if len(search.objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)

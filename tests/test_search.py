@@ -63,6 +63,8 @@ def test_each_trial_is_the_set_up_a_plain_run_computes_and_is_told_what_the_stor
     lines = _run([*SMALL, f"results_dir={tmp_path}/s"], capsys)
     trials = [line for line in lines if line.startswith("trial ")]
     assert [t.split()[1] for t in trials] == ["1/4", "2/4", "3/4", "4/4"] and all("computed" in t for t in trials)
+    # each line names its search (a preset runs several), by its set-up without the searched omega
+    assert all(t.split()[2:6] == ["of", "pCTQL", "(distance,", "semi_implicit)"] for t in trials), trials
     record, _ = _record(tmp_path / "s")
     assert [t["number"] for t in record["trials"]] == [0, 1, 2, 3]
     for t in record["trials"]:
