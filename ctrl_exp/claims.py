@@ -220,17 +220,17 @@ class Missing(Exception):
 def _rows(inp: ClaimInputs, agent: str, reward: str, omega: float | None = None) -> pd.DataFrame:
     """The sessions of the one set-up of (agent, reward, omega); a tutored one only where the group has one tutor (the
     paper's claims are about one: a set-up of another tutor is no evidence for them)."""
-    tutors = inp.problems.get("tutor")
-    if agent != "ql" and tutors is not None and tutors.kind == SEVERAL:
-        raise Missing(f"{_label(agent, reward, omega)}: {tutors}", SEVERAL)
     s = inp.sessions
     part = s[(s.agent == agent) & (s.reward == reward)]
     if agent == "pctql":
         om = pd.to_numeric(part.omega, errors="coerce").to_numpy(dtype=float)
         part = part[np.isclose(om, omega, rtol=1e-9, atol=1e-12)]
     keys = sorted(set(part.key))
-    if not keys:
+    if not keys:  # absent first: a set-up the store does not have is not one of several tutors
         raise Missing(f"needs {_label(agent, reward, omega)}")
+    tutors = inp.problems.get("tutor")
+    if agent != "ql" and tutors is not None and tutors.kind == SEVERAL:
+        raise Missing(f"{_label(agent, reward, omega)}: {tutors}", SEVERAL)
     if len(keys) > 1:
         raise Missing(f"several set-ups of {_label(agent, reward, omega)} ({', '.join(keys)}): pass one "
                       "comparable group at a time", SEVERAL)

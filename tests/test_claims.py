@@ -483,6 +483,11 @@ def test_a_group_of_one_gain_and_several_tutors_checks_no_tutored_claim():
     assert v.verdict == NA and v.missing == claims.SEVERAL and v.note.startswith("pCTQL ω=0.05 (distance): the "
                                                                                    "set-ups have 2 different tutors")
     assert verdict("distance.E_t.ctql", inp).missing == claims.SEVERAL
+    # a set-up the store does not have is absent, whatever its tutors would be: "needs", not "different tutors"
+    f_absent = f[f.key != key_of(P("distance", 0.05))]
+    absent = ClaimInputs.from_setups(setups, f_absent)
+    v = verdict("distance.E_t.pctql_0.05", absent)
+    assert v.verdict == NA and v.missing == claims.ABSENT and v.note == "needs pCTQL ω=0.05 (distance)", v
     # one tutor, whatever the order of its stored keys: checked
     same = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor={"k": [5.83, 1.83],
                                                                                                  "eps_c": 0.03}),
