@@ -28,8 +28,10 @@ DEVIATIONS = [
 ]
 
 
-def for_plants(plants: set[str]) -> list[str]:
+def for_plants(plants: set[str], tabular: bool = True) -> list[str]:
     """The deviations that apply to a store of these plants: the pendulum's own where it holds the pendulum, the
-    cart-pole's line where it holds the cart-pole, the rest always."""
-    out = [d for d in DEVIATIONS if "pendulum" in plants or not d.startswith(PENDULUM_ONLY)]
+    cart-pole's line where it holds the cart-pole, the tabular learning rate where it holds a tabular learner (DQN's
+    step size is Adam's), the rest always."""
+    out = [d for d in DEVIATIONS if ("pendulum" in plants or not d.startswith(PENDULUM_ONLY))
+           and (tabular or not d.startswith("Learning rate:"))]
     return out + [CARTPOLE] if "cartpole" in plants else out

@@ -78,10 +78,10 @@ def part_table(setup_dir, name: str):
     return store.read_sessions(setup_dir, name, store.stored_sessions(setup_dir)).to_pandas()
 
 
-def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
+def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None, reached=True):
     """A store written by hand, for tests of the report: each spec is (agent, reward, omega, J, goal)
     with J and goal arrays of shape (sessions, episodes); the control rollouts reach the goal at
-    k_g = 10 + session with e_g / x_max = 0.01 (session + 1)."""
+    k_g = 10 + session with e_g / x_max = 0.01 (session + 1), or (reached=False) never."""
     import time as _time
 
     import numpy as np
@@ -104,7 +104,8 @@ def synthetic_store(results_dir, specs, episodes=40, steps=50, sessions=None):
             traj = np.zeros((steps + 1, 3))
             outs.append(SessionOutput(s, j[s], np.zeros(j.shape[1]), goal[s], np.where(goal[s], 5, -1),
                                       np.zeros(setup.grid.shape),
-                                      (np.array([10 + s]), np.array([0.01 * (s + 1)]), np.array([True])),
+                                      (np.array([10 + s]), np.array([0.01 * (s + 1)]), np.array([True])) if reached
+                                      else (np.array([-1]), np.array([np.nan]), np.array([False])),
                                       traj, 0.0))
         k = identity.key(setup, identity.of(setup, 0, opts.robustness))
         design = np.empty((0, 4))

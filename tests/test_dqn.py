@@ -347,3 +347,4 @@ def test_dqn_sessions_are_stored_one_by_one_and_a_report_tests_ctdqn_against_dqn
     page = build(tmp_path / "whole", tmp_path / "r").read_text()
     assert "pCT-DQN" in page and "against DQN over sessions" in page and "p (Welch vs DQN)" in page
     assert "the paper's claims are about (tabular Q-learning on the pendulum" in page  # not checked on DQN
+    assert "Learning rate: alpha_e" not in page.split('id="deviations"')[1]  # the tabular learners' (DQN: Adam)

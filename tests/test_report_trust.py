@@ -412,6 +412,12 @@ def test_a_fully_censored_metric_says_censored_and_a_mean_sd_cell_does_not_wrap(
     i = html.find("n/a &plusmn; n/a")
     assert "censored (4/4)" in html and i < 0 and "n/a ± n/a" not in html, html[i - 400:i + 40]
     assert "<span class=\"nowrap\">102 &plusmn; 1.29</span>" in html  # CTQL's J_avg (101 ... 104): one line
+    # a control metric the greedy policy never reaches has no value, in the headline table as in the full one
+    store = synthetic_store(tmp_path / "unreached", [("ql", "distance", 0.01, j, never),
+                                                     ("ctql", "distance", 0.01, j + 1, never)], reached=False)
+    _, html = _build(store, tmp_path / "r2", figures=[])
+    tables = html.split('id="tables"')[1].split('id="figures"')[0]
+    assert tables.count("censored (4/4)") == 4 and tables.count("no value (4/4)") >= 2, tables
 
 
 @pytest.mark.parametrize("env, tutors, others", [
@@ -528,6 +534,8 @@ def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_cla
     commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]
     assert "CTQL (distance): the set-ups have 2 different tutors" in mixed
+    # no claim of the group can be checked: one line says so, not a claims table of its header alone
+    assert "No claim can be checked on this group: each is n/a, folded below with why." in mixed
     # every claim n/a for the two tutors is folded under the one line that points to the commands, none left in the
     # table of claims checked
     claims_part = mixed.split('id="claims"')[1].split("<h2")[0]

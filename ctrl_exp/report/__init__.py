@@ -105,7 +105,7 @@ def deviations(setups) -> list[str]:
     """The deviations block, its numbers taken from this report's runs."""
     rob = sorted({json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True) for sd in setups})
     out = []
-    for d in for_plants({plant_of(sd).name for sd in setups}):
+    for d in for_plants({plant_of(sd).name for sd in setups}, any(learner_of(sd) != "dqn" for sd in setups)):
         if d.startswith("Robustness:"):
             parts = []
             for r in map(json.loads, rob):
@@ -365,7 +365,8 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         rows = []
         for sd in (x for x in listed if x.reward == reward):
             cells = part[part.key == sd.key].set_index("metric")
-            rows.append({"label": sd.label, "cells": [cells.loc[m.column].to_dict() for m in metrics_]})
+            rows.append({"label": sd.label, "cells": [{**cells.loc[m.column].to_dict(), "metric": m.column}
+                                                      for m in metrics_]})
         headline.append({"reward": reward, "metrics": metrics_, "rows": rows})
     tables = []
     for reward in fg.rewards(listed):
