@@ -234,6 +234,10 @@ def test_a_store_of_both_plants_states_each_plants_x_max_and_eta(stores, tmp_pat
         stated = f"{plant} (N = {meta['steps']}): x_max = {report.fmt(meta['x_max'], 5)}, &eta; = " \
                  f"{report.fmt(meta['eta'], 4)}"
         assert stated in intro, stated
+    # the deviations state each plant's robustness design (its perturbed constants and its start box)
+    deviations = html.split('<h2 id="deviations">')[1]
+    assert "the pendulum: 5 Latin-hypercube set-ups" in deviations and "theta_dot0 in [-8, 8]" in deviations
+    assert "the cartpole: 5 Latin-hypercube set-ups" in deviations and "masspole" in deviations
 
 
 @pytest.mark.skipif(_chromium() is None, reason="Debian's chromium is not installed (.ci/run installs it)")

@@ -103,21 +103,25 @@ def _setup_rows(setups):
 
 def deviations(setups) -> list[str]:
     """The deviations block, its numbers taken from this report's runs."""
-    rob = sorted({json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True) for sd in setups})
+    # one design per plant and robustness settings (a store of both plants has both designs)
+    plants = {plant_of(sd).name: plant_of(sd) for sd in setups}
+    rob = sorted({(plant_of(sd).name, json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True))
+                  for sd in setups})
     out = []
     for d in for_plants({plant_of(sd).name for sd in setups}, any(learner_of(sd) != "dqn" for sd in setups)):
         if d.startswith("Robustness:"):
             parts = []
-            for r in map(json.loads, rob):
+            for name, r in ((n, json.loads(r)) for n, r in rob):
+                which = f"the {name}: " if len(plants) > 1 else ""
                 if r.get("setups", 0) == 0:
-                    parts.append("no robustness evaluation (robustness.setups = 0)")
+                    parts.append(f"{which}no robustness evaluation (robustness.setups = 0)")
                     continue
-                plant = plant_of(setups[0])
+                plant = plants[name]
                 lo, hi = plant.design_bounds(r["perturbation"])
                 box = [f"{n} in [{a:.4g}, {b:.4g}]" for n, a, b in zip(plant.design_names, lo, hi)]
-                parts.append(f"{r['setups']} Latin-hypercube set-ups (seed {r['seed']}), one fixed design shared by "
-                             f"every set-up and session; {', '.join(box)} ({', '.join(plant.perturbed)} within "
-                             f"±{100 * r['perturbation']:g}% of nominal)")
+                parts.append(f"{which}{r['setups']} Latin-hypercube set-ups (seed {r['seed']}), one fixed design "
+                             f"shared by every set-up and session; {', '.join(box)} ({', '.join(plant.perturbed)} "
+                             f"within ±{100 * r['perturbation']:g}% of nominal)")
             d = "Robustness: " + "; ".join(parts) + "."
         out.append(d)
     if any(learner_of(sd) == "dqn" for sd in setups):
