@@ -28,9 +28,16 @@ def _declared(key: str):
 
 
 def _setting(key: str) -> str:
-    """An identity path by the config key that sets it (dqn.tau -> learner.tau, q_init -> learning.q_init)."""
+    """An identity path by the config key that sets it (dqn.tau -> learner.tau, q_init -> learning.q_init,
+    reward.prize as itself; plant.m -> env.m and grid.angles -> discretization.angles where no one declaration sits
+    there)."""
     s = _declared(key)
-    return s.key if s is not None else key
+    if s is not None:
+        return s.key
+    for path, config in (("plant.", "env."), ("grid.", "discretization.")):
+        if key.startswith(path):
+            return config + key[len(path):]
+    return key
 
 
 def _value(flat: dict, key: str):
@@ -45,9 +52,9 @@ def _value(flat: dict, key: str):
 
 
 def _show(key: str, value, paper_grid: dict) -> str:
-    short = SHORT.get(key, key.split(".", 1)[-1] if key.startswith(("plant.", "reward.")) else _setting(key))
+    short = SHORT.get(key, _setting(key))
     if isinstance(value, list) and len(value) > 4:
-        value = "paper" if paper_grid.get(key) == value else f"{len(value)} values"
+        value = "paper" if paper_grid.get(key) == value else f"another grid of {len(value)} values"
     elif isinstance(value, list) and all(isinstance(v, float) for v in value):
         value = f"[{', '.join(f'{v:.3g}' for v in value)}]"  # a gain K: three digits tell gains apart
     return f"{short}={value}" if short else str(value)

@@ -586,6 +586,14 @@ def test_set_ups_of_one_label_are_told_apart_by_the_config_keys_that_set_what_di
     ctql = ["agent=ctql"]
     assert shown(ctql, [*ctql, "learning.q_init=1.0"], [*ctql, "agent.state_threshold=0.05"]) == [
         "CTQL (common settings)", "CTQL (learning.q_init=1.0)", "CTQL (agent.state_threshold=0.05)"]
+    # a reward weight, a plant constant and a grid by their config keys; another grid of the paper grid's length
+    # is not called by its length alone
+    import numpy as np
+
+    angles = "[" + ",".join(f"{a:.12g}" for a in np.linspace(-np.pi, np.pi, 39)) + "]"
+    assert shown(ctql, [*ctql, "reward.prize=0"], [*ctql, "env.m=1.1"], [*ctql, f"discretization.angles={angles}"]) \
+        == ["CTQL (common settings)", "CTQL (reward.prize=0.0)", "CTQL (env.m=1.1)",
+            "CTQL (discretization.angles=another grid of 39 values)"]
 
 
 def _as_stored(*runs):
