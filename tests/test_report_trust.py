@@ -536,6 +536,16 @@ def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_cla
     assert "CTQL (distance): the set-ups have 2 different tutors" in mixed
     # no claim of the group can be checked: one line says so, not a claims table of its header alone
     assert "No claim can be checked on this group: each is n/a, folded below with why." in mixed
+    # two tutors that one option name calls alike (the paper's, with the nearest and the continuous action): a page
+    # name each, and the comment says how they differ
+    actions = tmp_path / "a"
+    for extra in ([], ["tutor.action=continuous"]):
+        run_in_process(["agent=ctql", *extra, *TINY, f"results_dir={actions}"])
+    alike = report.build(actions, tmp_path / "ra", name="a", figures=[]).read_text()
+    per_action = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", alike)
+    names = [re.search(r"name=(\S+)", c).group(1) for c in per_action]
+    assert len(per_action) == 2 and len(set(names)) == 2, per_action
+    assert sorted(c.split("# ")[1] for c in per_action) == ["tutor=paper", "tutor=paper, tutor.action=continuous"]
     # every claim n/a for the two tutors is folded under the one line that points to the commands, none left in the
     # table of claims checked
     claims_part = mixed.split('id="claims"')[1].split("<h2")[0]

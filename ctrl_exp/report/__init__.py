@@ -264,13 +264,21 @@ def _one_tutor_each(group, results_dir) -> list[str]:
     if len(by) < 2:
         return []
     plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]
-    out = []
+    out, pages = [], []
     for i, mine in enumerate(by.values()):
         tutor = tutor_name(mine[0])
+        # the tutor's action is not the option's (tutor.action=continuous beside the paper's nearest): said, and
+        # part of the page's name
+        action = (mine[0].meta["identity"].get("tutor") or {}).get("action")
+        said = ", ".join(filter(None, [f"tutor={tutor}" if tutor else "", f"tutor.action={action}" if action else ""]))
         # a page name of its own for each tutor of each group (the integrators' groups have the same tutors)
-        page = "-".join([Path(str(results_dir)).name, mine[0].meta["integrator"], tutor or f"tutor{i + 1}"])
+        page = "-".join(filter(None, [Path(str(results_dir)).name, mine[0].meta["integrator"],
+                                      tutor or f"tutor{i + 1}", action]))
+        if page in pages:  # two tutors that no name tells apart: never one page written over the other
+            page += f"-{i + 1}"
+        pages.append(page)
         out.append(f"python -m ctrl_exp.report results_dir={results_dir} name={page} "
-                   f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # tutor={tutor}" if tutor else ""))
+                   f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # {said}" if said else ""))
     return out
 
 
