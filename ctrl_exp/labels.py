@@ -215,10 +215,10 @@ def unique(setups: list) -> None:
             common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
         labels = {}
         for sd in group:
-            f = flat[sd.key]
-            labels[sd.key] = ", ".join(_show(k, _value(f, k), paper_grid) for k in differ
-                                       if json.dumps(_value(f, k), sort_keys=True) != common[k]
-                                       and _value(f, k) is not None) or "common settings"
+            values = {k: _value(flat[sd.key], k) for k in differ}
+            labels[sd.key] = ", ".join(_show(k, v, paper_grid) for k, v in values.items()
+                                       if json.dumps(v, sort_keys=True) != common[k] and v is not None) \
+                or "common settings"
         for sd in group:
             if list(labels.values()).count(labels[sd.key]) > 1:
                 labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]

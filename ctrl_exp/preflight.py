@@ -761,11 +761,12 @@ def preflight(args: list[str], config_name: str, validate="run", early_pool: boo
             where = Path(a.config_path) if Path(a.config_path).is_absolute() else Path(__file__).parent / a.config_path
             check(where.is_dir(), "--config-path", a.config_path, "an existing folder (absolute, or relative to the "
                   "ctrl_exp package); a folder of configs beside conf/ is added with --config-dir")
+        if a.overrides:  # (the engine's config module only for a command that overrides something)
+            from .config import deletion, key_of
         for line in a.overrides:
             if line.startswith(("=", "+=", "++=", "~=")):
                 raise ConfigError("override", line, "key=value", message=f"{line} is not allowed: expected key=value "
                                   "(the key is missing)")
-            from .config import deletion, key_of
             if validate == "run" and (instead := deletion(line)) is not None:
                 raise ConfigError(key_of(line), line, "", message=f"{line} is not allowed: expected {instead}")
         if a.hands_off:

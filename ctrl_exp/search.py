@@ -305,9 +305,9 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
     n, total = p.opts.sessions, search.trials
     base_key = next(k for k in p.setups if k not in p.baselines)
     base = p.setups[base_key]
+    label = base.label.split(" ω=")[0] if any(d.key == "omega" for d in search.space) else base.label  # omega: not run
     # which search a line is of (a preset runs several: experiment=omega_search, per reward and integrator)
-    of = (f"{base.label.split(' ω=')[0] if any(d.key == 'omega' for d in search.space) else base.label} "
-          f"({base.reward.name}, {base.plant.integrator})")
+    of = f"{label} ({base.reward.name}, {base.plant.integrator})"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(directions=search.directions, sampler=search.make_sampler())
     distributions = {d.key: d.distribution() for d in search.space}
@@ -368,9 +368,6 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
             _say(f"{which} {_text(seen['params'])}: {what} on "
                  f"fresh sessions {store.ranges(fresh)} (the search saw {saw} on sessions "
                  f"{store.ranges(list(range(n)))})  [{p.results_dir / k}]")
-    label = p.setups[base_key].label
-    if any(d.key == "omega" for d in search.space):
-        label = label.split(" ω=")[0]  # the base set-up's omega is not what was run
     record = {"name": name_of(base_key, search), "base": base_key, "label": label,
               "sessions": n, "episodes": p.setups[base_key].episodes, "settings": search.described(),
               "directions": search.directions, "trials": trials, "best": best_keys, "tied": tied,
@@ -378,6 +375,12 @@ def run(p, configs: list[dict], multirun: bool, job: int | None) -> list:
               "baselines": sorted(baselines)}
     store.write_json(p.results_dir / SEARCH / f"{record['name']}.json", record)
     return [p.results_dir / k for k in keys]
+
+
+def marked_best(record: dict) -> set[str]:
+    """The keys a search's page and figure mark best (the Pareto front): none where every trial tied, whose "best"
+    is Optuna's first trial, not a winner."""
+    return set() if record.get("tied") else set(record["best"])
 
 
 SEARCH = ".search"  # <results_dir>/.search/<name>.json: a search's trials, best set-ups and their re-measurement

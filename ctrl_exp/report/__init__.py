@@ -104,11 +104,12 @@ def _setup_rows(setups):
 def deviations(setups) -> list[str]:
     """The deviations block, its numbers taken from this report's runs."""
     # one design per plant and robustness settings (a store of both plants has both designs)
-    plants = {plant_of(sd).name: plant_of(sd) for sd in setups}
-    rob = sorted({(plant_of(sd).name, json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True))
+    plant = {sd.key: plant_of(sd) for sd in setups}
+    plants = {p.name: p for p in plant.values()}
+    rob = sorted({(plant[sd.key].name, json.dumps(sd.meta["identity"].get("robustness", {}), sort_keys=True))
                   for sd in setups})
     out = []
-    for d in for_plants({plant_of(sd).name for sd in setups}, any(learner_of(sd) != "dqn" for sd in setups)):
+    for d in for_plants(set(plants), any(learner_of(sd) != "dqn" for sd in setups)):
         if d.startswith("Robustness:"):
             parts = []
             for name, r in ((n, json.loads(r)) for n, r in rob):
@@ -131,8 +132,6 @@ def deviations(setups) -> list[str]:
                    "the tabular learners. A session's first axis is its episodes, each of N step slots (a cart-pole "
                    "episode that terminates idles to its end).")
     return out
-
-
 
 
 def _sequential_rows(results_dir, setups) -> list[dict]:
@@ -158,7 +157,7 @@ def _sequential_rows(results_dir, setups) -> list[dict]:
 def _searches(results_dir, setups) -> list[dict]:
     """The searches (search.trials > 0) recorded in the store whose trials this report shows, each with its trials,
     its best set-ups (the Pareto front with two objectives) re-measured on fresh sessions, and its figure."""
-    from ..search import read_searches
+    from ..search import marked_best, read_searches
 
     keys = {sd.key: sd for sd in setups}
     out = []
@@ -169,7 +168,7 @@ def _searches(results_dir, setups) -> list[dict]:
         record = {**record, "reward": meta.reward, "integrator": meta.meta.get("integrator", "")}
         s = record["settings"]
         objectives = s["objectives"]
-        best = set() if record.get("tied") else set(record["best"])  # tied: Optuna's first trial, not a best
+        best = marked_best(record)
         trials = [{"number": t["number"] + 1,
                    "params": ", ".join(f"{k}={fmt_value(v)}" for k, v in t["params"].items()),
                    "scores": [t["values"][o] for o in objectives], "best": t["key"] in best,

@@ -384,8 +384,9 @@ def search(record: dict) -> str:
     best trial marked; with two, E_t against the goal share, the Pareto front joined and marked."""
     import matplotlib.pyplot as plt
 
-    trials, objectives = record["trials"], list(record["settings"]["objectives"])
-    best = set() if record.get("tied") else set(record["best"])  # every trial tied: none marked best
+    from ..search import marked_best
+
+    trials, objectives, best = record["trials"], list(record["settings"]["objectives"]), marked_best(record)
     on_front = [t["key"] in best for t in trials]
     if len(objectives) == 2:
         fig, ax = plt.subplots(figsize=(5.2, 3.6), layout=LAYOUT)

@@ -154,28 +154,26 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
             except (OSError, ValueError):
                 continue
             if {"id", "claim", "verdict", "integrator"} <= set(t.columns):
-                group = t["group"] if "group" in t.columns else 0
-                frames.append(t.assign(column=[f"{r['name']}\x00{g}" for g in (
-                    group if isinstance(group, pd.Series) else [group] * len(t))]))
+                frames.append(t.assign(report=r["name"], table=t["group"] if "group" in t.columns else 0))
     if not frames:
         return None
     df = pd.concat(frames, ignore_index=True)
     if df.integrator.nunique() < 2:
         return None
-    tables = {column: part for column, part in df.groupby("column", sort=False)}
+    tables = dict(list(df.groupby(["report", "table"], sort=False)))  # (report, its table) -> its rows
 
     def named(parts) -> dict:
-        return {c: f"{c.split(chr(0))[0]} ({', '.join(parts(c, t))})" for c, t in tables.items()}
+        return {(r, g): f"{r} ({', '.join(parts(g, t))})" for (r, g), t in tables.items()}
 
     def alike(names: dict) -> bool:
         return len(set(names.values())) < len(names)
 
-    shown = named(lambda c, t: [t.integrator.iloc[0]])
+    shown = named(lambda g, t: [t.integrator.iloc[0]])
     if alike(shown):  # two tables of one report and integrator: their sizes, else their place on the page
-        shown = named(lambda c, t: [t.integrator.iloc[0], *([t.sizes.iloc[0]] if "sizes" in t else [])])
+        shown = named(lambda g, t: [t.integrator.iloc[0], *([t.sizes.iloc[0]] if "sizes" in t else [])])
     if alike(shown):
-        shown = named(lambda c, t: [t.integrator.iloc[0], f"group {c.split(chr(0))[1]}"])
-    df["column"] = df.column.map(shown)
+        shown = named(lambda g, t: [t.integrator.iloc[0], f"group {g}"])
+    df["column"] = [shown[rt] for rt in zip(df.report, df.table)]
     columns = list(dict.fromkeys(df.column))
     rows = []
     for cid, part in df.groupby("id", sort=False):
