@@ -105,6 +105,9 @@ def _refused(args, capsys, config="config"):
     (["agent=ql", "~tutor.action"], "~tutor.action is not allowed: expected tutor.action=<value>"),
     (["-m", "agent=ql,ctql", "~learner"], "~learner is not allowed: expected learner=<option> (a config group "
                                           "takes exactly one option)"),
+    # Hydra's delete-if-equal form reaches a grid cell's own set too (a plain ~key there is no key=value)
+    (["-m", 'grid=[{agent: ql, set: ["~learning.q_init=0.0"]}]'], "~learning.q_init=0.0 in grid[0].set is not "
+                                                                   "allowed: expected learning.q_init=<value>"),
     (["tutor=energy", "tutor.inner=lqr"], "tutor.q=None is not allowed: expected numbers; a tutor without the key "
                                           "gets it with ++tutor.q=..."),
     (["steps=100"], "metrics.n_minus=300 is not allowed: expected an integer in [0, steps) = [0, 100) (the goal "
