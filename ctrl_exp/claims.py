@@ -10,9 +10,9 @@ sessions with a value) and none fails. Claims about a ranking, a trend or the sa
 conditions state their own test. Only the paper's set-ups are looked at (QL, CTQL, pCTQL with
 omega in PAPER_OMEGAS); a claim whose set-ups are missing is n/a and says which it needs.
 
-Inputs: one comparable group at a time. The set-ups of one group share everything but agent, omega,
-tutor and reward (``comparable_groups`` splits a store so); within a group each of (agent, reward,
-omega) must be one set-up, else the claims that need it are n/a ("several set-ups ...").
+Inputs: one comparable group at a time. The set-ups of one group share everything but agent, omega and reward,
+with one tutor (``comparable_groups`` splits a store so); within a group each of (agent, reward, omega) must be one
+set-up, else the claims that need it are n/a ("several set-ups ...").
 
     inputs = ClaimInputs.from_setups(group, per_session)   # per_session: report.session_metrics rows
     table = check_all(inputs)                              # one row per claim
@@ -102,6 +102,13 @@ class ClaimInputs:
                                         "comparable group", SEVERAL)
         if len(tutors) == 1 and len(stored) == 1:
             k = tutors.pop()
+            tutor = json.loads(stored.pop()) or {}
+            other = ([f"the {tutor['kind']} tutor"] if "kind" in tutor else []) + (
+                [f"tutor.action={tutor['action']}"] if tutor.get("action", "nearest") != "nearest" else [])
+            if other:  # the rollout is the paper's tutor's: another tutor's would need its own
+                k = None
+                problems["tutor"] = Missing(f"needs the paper's kind of tutor (linear, the grid torque nearest to "
+                                            f"-Kx); this group's: {', '.join(other)}")
         elif len(tutors) > 1:
             problems["tutor"] = Missing(f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}", SEVERAL)
         elif len(stored) > 1:
@@ -114,15 +121,67 @@ class ClaimInputs:
                    plant, k, actions, problems, decided)
 
 
+# what a set-up of a comparable group reads beyond what every set-up of the group shares: its agent and omega (the
+# claims' roles), its tutor, CTQL's state rule and its reward (a group has the distance and the gym reward side by side)
+OWN = ("agent", "tutor", "omega", "reward", "state_threshold")
+
+
+def own_settings(sd) -> dict[str, str]:
+    """A set-up's settings beyond its group's shared ones, as the claims compare them (each value as JSON): each of its
+    reward's parameters (not the reward's name), its tutor whole (two tutors are one only where every field is) and
+    CTQL's state threshold, each where the set-up reads it, with the value its identity leaves out filled in (the
+    tutor's nearest action, the threshold 0)."""
+    from .labels import value_at
+    from .spec import dotted
+
+    ident = sd.meta["identity"]
+    flat = dotted(ident)
+    own = {k: json.dumps(v) for k, v in flat.items() if k.startswith("reward.") and k != "reward.name"}
+    if "tutor" in ident:
+        own["tutor"] = json.dumps({**ident["tutor"], "action": value_at(flat, "tutor.action")}, sort_keys=True)
+    if ident.get("agent") == "ctql":
+        own["state_threshold"] = json.dumps(value_at(flat, "state_threshold"))
+    return own
+
+
 def comparable_groups(setups: Iterable) -> list[list]:
-    """Split set-ups (with .meta['identity']) into groups that share everything but agent, omega, tutor
-    and reward: each group is one input of the claims (e.g. the paper's grid with one seed)."""
-    groups: dict[str, list] = {}
+    """Split set-ups (with .meta['identity']) into the groups the claims are checked on, each like the paper's grid:
+    set-ups that share everything but agent, omega, tutor, CTQL's threshold and reward, and agree wherever two of them
+    read one of those (one tutor, one threshold, one prize, ...): the largest such groups. An untutored set-up reads no
+    tutor, so it is in the group of each of its tutored set-ups' tutors (an ablation's QL is the baseline of its CTQL
+    with the paper's tutor and of the one with the continuous action). Each (agent, reward, omega) has at most one
+    set-up in a group (two of one are told apart by a setting both read); the paper's grid is one group per
+    integrator and sizes."""
+    shared: dict[str, list] = {}
     for sd in setups:
-        ident = {k: v for k, v in sd.meta["identity"].items()
-                 if k not in ("agent", "tutor", "omega", "reward", "state_threshold")}
-        groups.setdefault(json.dumps(ident, sort_keys=True), []).append(sd)
-    return list(groups.values())
+        ident = {k: v for k, v in sd.meta["identity"].items() if k not in OWN}
+        shared.setdefault(json.dumps(ident, sort_keys=True), []).append(sd)
+    out = []
+    for members in shared.values():
+        own = [own_settings(sd) for sd in members]
+        agree = [{j for j, b in enumerate(own) if j != i and all(a[k] == b[k] for k in a.keys() & b.keys())}
+                 for i, a in enumerate(own)]
+        out += [[members[i] for i in group] for group in _largest_groups(agree)]
+    return out
+
+
+def _largest_groups(agree: list[set[int]]) -> list[list[int]]:
+    """The largest sets of members that pairwise agree (agree[i]: the members i agrees with), each in the members'
+    order, in the order of their first members: the maximal cliques (Bron and Kerbosch, with a pivot)."""
+    found = []
+
+    def grow(group: set, candidates: set, excluded: set) -> None:
+        if not candidates and not excluded:
+            found.append(sorted(group))
+            return
+        pivot = max(candidates | excluded, key=lambda u: len(agree[u] & candidates))
+        for v in sorted(candidates - agree[pivot]):
+            grow(group | {v}, candidates & agree[v], excluded & agree[v])
+            candidates = candidates - {v}
+            excluded = excluded | {v}
+
+    grow(set(), set(range(len(agree))), set())
+    return sorted(found)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ CARTPOLE = ("The cart-pole (not in the paper; docs/model.md#cart-pole): gymnasiu
 
 DEVIATIONS = [
     "Integrator: Gym's semi-implicit Euler (new velocity updates the angle), which the paper ran; the paper's "
-    "wording (forward Euler) is env.integrator=euler. With forward Euler the tutor alone swings the pendulum up.",
+    "wording (forward Euler) is env.integrator=euler. With forward Euler the paper's tutor alone swings the "
+    "pendulum up from [pi, 0] within the paper's 400 steps (the tutor-alone table above: at this store's N).",
     "Linearised model: A = [[1, T], [3gT/(2l), 1]]; the paper prints A[0,1] = 1 + T and A[0,0] = 0 (a typo). "
     "K = [5.83, 1.83] is pole placement on the poles {0.975, 0.750} of this A.",
     "Reward r^g: -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2) at the new state x_{k+1}; the paper drops the minus "

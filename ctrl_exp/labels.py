@@ -40,7 +40,7 @@ def _setting(key: str) -> str:
     return key
 
 
-def _value(flat: dict, key: str):
+def value_at(flat: dict, key: str):
     """A set-up's value at an identity path; where its identity leaves the path out at the setting's ``omitted``
     value (learner.tau=1.0, added after the paper's keys were fixed), that value."""
     from .spec import ALWAYS
@@ -179,9 +179,6 @@ def unique(setups: list) -> None:
     """Each set-up's label, its tutor by name (``named``); two set-ups with one label (and reward) get what tells them
     apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each setting by its
     config key (``_setting``)."""
-    from .grid import Grid
-    paper = Grid.paper()
-    paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
     groups: dict[tuple, list] = {}
     base = {sd.key: named(sd) for sd in setups}
     for sd in setups:
@@ -191,35 +188,53 @@ def unique(setups: list) -> None:
         if len(group) < 2:
             continue
         flat = {sd.key: dotted(sd.meta["identity"]) for sd in group}
-        keys = sorted({k for f in flat.values() for k in f})
-        differ = [k for k in keys if k != "store_version"
-                  and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
-        own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
-        names = _tutor_names(group) if own else None
-        if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
-            differ = [k for k in differ if k not in own] + ["tutor"]
-            for sd in group:
-                flat[sd.key]["tutor"] = names[sd.key]
-        plants = {sd.key: sd.meta.get("plant", "pendulum") for sd in group}
-        if len(set(plants.values())) > 1:  # set-ups of two plants: the plant's name, not its every parameter
-            differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
-            for sd in group:
-                flat[sd.key]["plant"] = plants[sd.key]
-        # each set-up says where it departs from the group's most common value (a study's reference set-up)
-        common = {}
-        for k in differ:
-            values = [json.dumps(_value(f, k), sort_keys=True) for f in flat.values()]
-            counts = sorted((values.count(v) for v in set(values)), reverse=True)
-            top = max(dict.fromkeys(values), key=values.count)
-            # a common value only where one value clearly is (ties: every set-up says its own)
-            common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
-        labels = {}
+        said = departures(flat, lambda group=group: _tutor_names(group),
+                          {sd.key: sd.meta.get("plant", "pendulum") for sd in group})
         for sd in group:
-            values = {k: _value(flat[sd.key], k) for k in differ}
-            labels[sd.key] = ", ".join(_show(k, v, paper_grid) for k, v in values.items()
-                                       if json.dumps(v, sort_keys=True) != common[k] and v is not None) \
-                or "common settings"
-        for sd in group:
-            if list(labels.values()).count(labels[sd.key]) > 1:
-                labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
-            sd.label = f"{base[sd.key]} ({labels[sd.key]})"
+            if list(said.values()).count(said[sd.key]) > 1:
+                said[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
+            sd.label = f"{base[sd.key]} ({said[sd.key]})"
+
+
+def departures(flat: dict[str, dict], names, plants: dict[str, str],
+               leave_out: tuple = (), paper_on_tie: bool = False) -> dict[str, str]:
+    """What tells entries apart (set-ups of one label, the claims' groups), each by where it departs from the entries'
+    most common values: "tutor.action=continuous", "learning.q_init=1.0", or "common settings". flat: each entry's
+    dotted identity; names: a call giving each entry's tutor option name where each entry's is one (else None: the
+    tutors by their fields; called only where tutors differ); plants: its plant; leave_out: identity paths said
+    elsewhere (not named here); paper_on_tie: a value tied for most common is the common one where it is the paper's
+    (the value its identity leaves out)."""
+    from .grid import Grid
+    paper_grid = {f"grid.{n}": v for n, v in Grid.paper().named().items()}
+    flat = {k: dict(f) for k, f in flat.items()}
+    keys = sorted({k for f in flat.values() for k in f})
+    differ = [k for k in keys if k != "store_version" and k not in leave_out
+              and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+    own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
+    names = names() if own else None
+    if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
+        differ = [k for k in differ if k not in own] + ["tutor"]
+        for k, f in flat.items():
+            f["tutor"] = names[k]
+    if len(set(plants.values())) > 1:  # entries of two plants: the plant's name, not its every parameter
+        differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
+        for k, f in flat.items():
+            f["plant"] = plants[k]
+    # each entry says where it departs from the most common value (a study's reference set-up)
+    common = {}
+    for k in differ:
+        values = [json.dumps(value_at(f, k), sort_keys=True) for f in flat.values()]
+        counts = sorted((values.count(v) for v in set(values)), reverse=True)
+        top = max(dict.fromkeys(values), key=values.count)
+        # a common value only where one value clearly is; on a tie (with paper_on_tie) the value the identity leaves
+        # out, the paper's, where it is one of the tied (tutor.action=nearest beside continuous); else every entry
+        # says its own
+        tied = {v for v in values if values.count(v) == counts[0]}
+        paper = json.dumps(value_at({}, k), sort_keys=True) if paper_on_tie and _declared(k) is not None else None
+        common[k] = top if counts[0] > 1 and counts[0] > counts[1] else (paper if paper in tied else None)
+    said = {}
+    for name, f in flat.items():
+        values = {k: value_at(f, k) for k in differ}
+        said[name] = ", ".join(_show(k, v, paper_grid) for k, v in values.items()
+                               if json.dumps(v, sort_keys=True) != common[k] and v is not None) or "common settings"
+    return said

@@ -645,6 +645,41 @@ def test_a_comparable_group_shares_all_but_agent_tutor_omega_reward_and_threshol
     assert [len(g) for g in groups] == [2, 1, 1] and groups[0] == [other[0], other[3]]
 
 
+def test_a_comparable_group_has_one_configuration_and_the_untutored_baseline_is_in_each_of_its_tutors():
+    """An ablation flips one setting at a time: each CTQL variant is checked against the QL that reads what it
+    reads alike (one QL for the tutor's and the threshold's variants, a QL of its own for the prize's), never two
+    set-ups of one role in a group; the gym reward's set-ups join every configuration they agree with (pCTQL's with
+    the paper's tutor not the one with the continuous action)."""
+    from types import SimpleNamespace
+
+    def sd(agent, reward="distance", prize=5.0, **more):
+        rewards = {"distance": {"name": "distance", "prize": prize, "prize_radius": 0.05, "velocity_weight": 0.1},
+                   "gym": {"name": "gym", "torque_weight": 0.001, "velocity_weight": 0.1}}
+        ident = {"agent": agent, "seed": 0, "episodes": 100, "reward": rewards[reward], **more}
+        if agent != "ql":
+            ident.setdefault("tutor", {"eps_c": 0.03, "k": [5.83, 1.83]})
+        return SimpleNamespace(meta={"identity": ident})
+
+    paper = sd("ctql")
+    ql, ql0, gym_ql, gym_p = sd("ql"), sd("ql", prize=0.0), sd("ql", "gym"), sd("pctql", "gym", omega=0.01)
+    continuous = sd("ctql", tutor={"action": "continuous", "eps_c": 0.03, "k": [5.83, 1.83]})
+    nearest = sd("ctql", tutor={"action": "nearest", "eps_c": 0.03, "k": [5.83, 1.83]})  # the omitted value, written
+    threshold, zero = sd("ctql", state_threshold=0.05), sd("ctql", state_threshold=0.0)
+    prize0, energy = sd("ctql", prize=0.0), sd("pctql", omega=0.01, tutor={"kind": "energy", "k": [5.83, 1.83]})
+    groups = claims.comparable_groups([ql, paper, continuous, threshold, ql0, prize0, gym_ql, gym_p, energy])
+    names = {id(v): k for k, v in locals().items() if isinstance(v, SimpleNamespace)}
+    as_sets = sorted(sorted(names[id(s)] for s in g) for g in groups)
+    expected = [[ql, paper, gym_ql, gym_p], [ql, continuous, gym_ql], [ql, threshold, gym_ql, gym_p],
+                [ql0, prize0, gym_ql, gym_p], [ql, energy, gym_ql]]
+    assert as_sets == sorted(sorted(names[id(s)] for s in g) for g in expected)
+    # a value the identity leaves out is compared as the value itself (the nearest action, the threshold 0)
+    assert claims.own_settings(paper) == claims.own_settings(nearest) == claims.own_settings(zero)
+    # two distance QLs beside the gym reward's set-ups: one group each, never both in one
+    two = claims.comparable_groups([ql, ql0, gym_ql, gym_p])
+    assert sorted(sorted(map(id, g)) for g in two) == sorted([sorted(map(id, [ql, gym_ql, gym_p])),
+                                                             sorted(map(id, [ql0, gym_ql, gym_p]))])
+
+
 def test_a_claim_against_ql_takes_the_sequential_decision_and_says_what_sessions_lack():
     f = frame(centres={(*CTQL_D, "E_t"): 500})
     record = {key_of(CTQL_D): {"baseline": key_of(QL_D), "metrics": {

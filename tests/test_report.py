@@ -293,10 +293,10 @@ def test_report_bad_input_in_its_own_process_is_one_line_and_exit_2(synthetic, t
     assert len(res.stderr.strip().splitlines()) == 1 and res.stdout == "" and not (tmp_path / "r").exists()
 
 
-def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integrator(tmp_path, monkeypatch):
-    """The claims need one tutor: the page gives a command per tutor of each integrator's group, each with a page
-    name of its own (the integrators' groups have the same tutors), selecting that tutor's set-ups and the QL
-    baseline of its group; the command's report then checks the claims without that advice."""
+def test_a_store_of_several_tutors_gets_a_claims_group_per_tutor_and_integrator(tmp_path, monkeypatch):
+    """The claims need one tutor: a group per tutor of each integrator, each with that integrator's QL baseline,
+    checked (no claim n/a for "different tutors"), the first of each integrator open and the others folded, each with
+    the command of a page of its own (a name of its own: the integrators' groups have the same tutors)."""
     import html as html_lib
 
     from .helpers import run_in_process
@@ -306,35 +306,50 @@ def test_a_store_of_several_tutors_gets_one_report_command_per_tutor_and_integra
         run_in_process(["grid=[{agent: ql},{agent: ctql, tutor: paper},{agent: ctql, tutor: energy}]",
                         f"env.integrator={integrator}", *TINY, f"results_dir={store}"])
     text = html_lib.unescape(report.build(store, tmp_path / "reports", name="two", figures=[]).read_text())
-    commands = re.findall(r"python -m ctrl_exp\.report results_dir=\S+ name=(\S+) select=\[([^\]]+)\]"
-                          r"\s+# tutor=(\w+)", text)
-    assert sorted(name for name, _, _ in commands) == ["store-euler-energy", "store-euler-paper",
-                                                       "store-semi_implicit-energy", "store-semi_implicit-paper"]
-    for name, select, tutor in commands:
+    assert "different tutors" not in text and "several set-ups of" not in text
+    commands = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report results_dir=\S+ "
+                          r"name=(\S+) select=\[([^\]]+)\]", text)
+    assert sorted(name for name, _ in commands) == [
+        "store-euler-tutor-energy", "store-euler-tutor-paper", "store-semi_implicit-tutor-energy",
+        "store-semi_implicit-tutor-paper"]
+    for name, select in commands:
         keys = select.split(",")
-        assert len(keys) == 2 and keys[0].startswith("ctql-") and keys[1].startswith("ql-"), (name, keys)
-        assert name.endswith(tutor)
+        assert len(keys) == 2 and keys[0].startswith("ql-") and keys[1].startswith("ctql-"), (name, keys)
+    claims_part = text.split('id="claims"')[1].split('id="tests"')[0]
+    opened = claims_part.split("more groups of set-ups")[0]
+    assert sorted(re.findall(r"integrator <b>(\w+)</b>", opened)) == ["euler", "semi_implicit"]
+    assert len(re.findall(r'<details class="group">', claims_part)) == 2
+    table = pd.read_csv(tmp_path / "reports" / "two" / "claims.csv", keep_default_na=False)
+    assert sorted(set(zip(table.integrator, table.settings))) == [
+        ("euler", "tutor=energy"), ("euler", "tutor=paper"), ("semi_implicit", "tutor=energy"),
+        ("semi_implicit", "tutor=paper")]
+    # the claims are checked per tutor: the paper tutor's rollout alone has a verdict in each integrator's group (with
+    # forward Euler it swings up: the paper's claim does not hold there); the energy tutor is not the claim's kind
+    rollout = {(r.integrator, r.settings): r for r in table[table.id == "tutor.no_swing_up"].itertuples()}
+    assert rollout["semi_implicit", "tutor=paper"].verdict == "holds"
+    assert rollout["euler", "tutor=paper"].verdict == "does not hold"
+    for integrator in ("euler", "semi_implicit"):
+        energy = rollout[integrator, "tutor=energy"]
+        assert energy.verdict == "n/a" and energy.note == ("needs the paper's kind of tutor (linear, the grid torque "
+                                                           "nearest to -Kx); this group's: the energy tutor")
     alone = pd.read_csv(tmp_path / "reports" / "two" / "tutor_competence.csv")  # read tutor by tutor
     assert list(alone.tutor) == sorted(alone.tutor) and len(set(alone.tutor)) == 2
     assert list(alone.integrator) == ["euler", "semi_implicit"] * 2
-    # the claims n/a for the mix are folded apart from those checked, one fold per integrator's group
-    folds = re.findall(r"<summary>(\d+) more claims? n/a here: (?:they need|it needs) one set-up where this store "
-                       r"has one per tutor", text)
-    assert len(folds) == 2 and len(set(folds)) == 1 and int(folds[0]) >= 1
-    tables = [m for m in re.finditer(r"<table.*?</table>", text, re.S) if "different tutors" in m.group()]
-    assert len(tables) >= 2 and all(text[:m.start()].rstrip().endswith("</summary>") for m in tables)
     # a plant line per integrator, its set-ups named (three each); the censored sessions as k of n, set-ups without
     # one left out
     plants = re.findall(r"<li>(pendulum: [^<]*)</li>", text)
     assert len(plants) == 2 and all(p.count(" (distance)") == 3 for p in plants), plants
     assert "<p>." not in text and "<p>Plants:</p>" in text
     line = re.search(r"Censored sessions \(no E_t\): ([^<]*)\.</p>", text).group(1)
-    # 30 episodes: no session closes the 31 goal episodes in a row that E_t needs, so every session is censored
+    # 30 episodes: no session closes the 31 goal episodes in a row that E_t needs, so every session is censored (the
+    # notices say so once, at the top)
+    assert ("E = 30 is below the 31 goal episodes in a row that E_t needs: no session of those 6 set-ups can have an "
+            "E_t or a J_avg,t (each is censored); run episodes=31 or more for them.") in text
     assert re.findall(r"\(distance\): (\d+) of (\d+)", line) == [("2", "2")] * 6, line
     monkeypatch.setattr(report, "LISTED", 2)  # more set-ups than are named: counted
     counted = report.build(store, tmp_path / "reports", name="counted", figures=[]).read_text()
     assert re.findall(r"<li>pendulum: [^<]*integrator (\w+)[^<]* \((\d) set-ups\)</li>", counted) == [
         ("euler", "3"), ("semi_implicit", "3")]
-    name, select, _ = commands[0]
+    name, select = commands[0]
     apart = report.build(store, tmp_path / "reports", name=name, select=select.split(","), figures=[]).read_text()
-    assert "A report per tutor" not in apart and "different tutors" not in apart
+    assert "on a page of its own" not in apart and "different tutors" not in apart

@@ -274,9 +274,18 @@ def test_tutor_competence_and_effects(mixed, mixed_page):
     mine = per[per.key == row.key].J_avg.to_numpy()
     assert np.isclose(row["diff"], mine.mean() - ql.mean(), rtol=1e-12)
     assert row.ci_low <= row["diff"] <= row.ci_high
+    base = next(sd for sd in setups if sd.meta["agent"] == "ql" and sd.reward == "distance")
+    assert (row.baseline, row.baseline_key) == (base.label, base.key)  # which QL each difference is against
+    # a set-up without 2 values is named by its label, not as the bootstrap's "sample 1"
+    short = per.copy()
+    short.loc[short.key == row.key, "J_avg"] = np.nan
+    lacking = report.tutor_effects(setups, short, competence)
+    lacking = lacking[(lacking.key == row.key) & (lacking.metric == "J_avg")].iloc[0]
+    assert lacking.note == "fewer than 2 sessions with a value of J_avg: pCTQL ω=0.05" and "sample" not in lacking.note
     assert "gym" not in set(effects.reward)  # no QL baseline there: no difference invented
     _, html = mixed_page
     assert '<h2 id="tutor">The tutor alone</h2>' in html and "What the tutor changes" in html
+    assert f'<td class="l">J_avg</td><td class="l">{base.label}</td>' in html
 
 
 def test_sharper_statistics_beside_welch(mixed, tmp_path):
@@ -524,44 +533,53 @@ def test_a_later_job_with_the_same_set_up_says_which_job_of_the_command_computed
     assert again.returncode == 0 and "computed by job" not in again.stdout, again.stdout
 
 
-def test_a_store_of_two_tutors_gets_the_exact_select_commands_that_check_the_claims(tmp_path):
+def test_a_store_of_two_tutors_gets_the_claims_checked_per_tutor_each_with_the_select_command_of_its_page(tmp_path):
+    """The claims are about one tutor: a store of two gets a claims group per tutor, each with its QL baseline and
+    checked (never n/a for "different tutors"), named by the tutor's option; each group's exact select command
+    reports it alone with the same verdicts. Two tutors one option name calls alike (the paper's, with the nearest
+    and the continuous action) are named by the setting that differs."""
     from .helpers import TINY, run_in_process
 
     store = tmp_path / "s"
     for tutor in ("paper", "lqr"):
         run_in_process(["agent=ctql", f"tutor={tutor}", *TINY, f"results_dir={store}"])
     mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
-    commands = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
-    assert len(commands) == 2 and sorted(c.split("# ")[1] for c in commands) == ["tutor=lqr", "tutor=paper"]
-    assert "CTQL (distance): the set-ups have 2 different tutors" in mixed
-    # no claim of the group can be checked: one line says so, not a claims table of its header alone
-    assert "No claim can be checked on this group: each is n/a, folded below with why." in mixed
-    # two tutors that one option name calls alike (the paper's, with the nearest and the continuous action): a page
-    # name each, and the comment says how they differ
-    actions = tmp_path / "a"
-    for extra in ([], ["tutor.action=continuous"]):
-        run_in_process(["agent=ctql", *extra, *TINY, f"results_dir={actions}"])
-    alike = report.build(actions, tmp_path / "ra", name="a", figures=[]).read_text()
-    per_action = re.findall(r"<code>(python -m ctrl_exp\.report [^<]+)</code>", alike)
-    names = [re.search(r"name=(\S+)", c).group(1) for c in per_action]
-    assert len(per_action) == 2 and len(set(names)) == 2, per_action
-    assert sorted(c.split("# ")[1] for c in per_action) == ["tutor=paper", "tutor=paper, tutor.action=continuous"]
-    # every claim n/a for the two tutors is folded under the one line that points to the commands, none left in the
-    # table of claims checked
-    claims_part = mixed.split('id="claims"')[1].split("<h2")[0]
-    checked, folded = claims_part.split("</div>", 1)[1].split("where this store has one per tutor")  # below the banner
-    assert "several set-ups of" not in checked and "different tutors" not in checked
-    assert "CTQL (distance): the set-ups have 2 different tutors" in folded
+    assert "different tutors" not in mixed and "several set-ups of" not in mixed
+    claims_part = mixed.split('id="claims"')[1].split('id="tests"')[0]
+    headers = re.findall(r"and S=\S+ E=\S+ N=\S+ \((tutor=\w+)\): (\d+) of the paper's 13 set-ups are in this group",
+                         claims_part)
+    assert sorted(headers) == [("tutor=lqr", "2"), ("tutor=paper", "2")], headers
+    # one open, the other folded with its verdicts counted
+    assert len(re.findall(r'<details class="group"><summary>semi_implicit, S=\S+ E=\S+ N=\S+, <b>tutor=\w+</b>: '
+                          r"\d+ holds?, \d+ do(?:es)? not hold, \d+ n/a</summary>", claims_part)) == 1
+    table = pd.read_csv(tmp_path / "r" / "s" / "claims.csv", keep_default_na=False)
+    assert sorted(table.settings.unique()) == ["tutor=lqr", "tutor=paper"] and list(table.group.unique()) == [0, 1]
+    commands = re.findall(r"This group on a page of its own: <code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
+    assert len(commands) == 2
+    for command in commands:  # each, as written, reports one tutor with its baseline: the same verdicts alone
+        select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
+        name = re.search(r"name=(\S+)", command).group(1)
+        assert str(store) in command and len(select) == 2 and name.endswith(("tutor-lqr", "tutor-paper")), command
+        page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
+        assert "on a page of its own" not in page and "(tutor=" not in page.split('id="claims"')[1].split("<table")[0]
+        alone = pd.read_csv(tmp_path / "r" / name / "claims.csv", keep_default_na=False)
+        mine = table[table.settings == name.rsplit("-", 1)[-1].join(["tutor=", ""])]
+        assert list(alone.verdict) == list(mine.verdict) and list(alone.p) == list(mine.p)
     # what was run: the tutors by option name beside their gains, QL with none
     run_rows = mixed.split('id="setups"')[1].split("</table>")[0]
     assert run_rows.count('<td class="l">none (untutored)</td>') == 1
     assert '<td class="l">paper (K = [' in run_rows and '<td class="l">lqr (K = [' in run_rows
-    for command in commands:  # each, as written, reports one tutor with its baseline: no claim is n/a for two tutors
-        select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
-        name = re.search(r"name=(\S+)", command).group(1)
-        assert str(store) in command and len(select) == 2
-        page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
-        assert "several set-ups of CTQL" not in page and "different tutors" not in page
+    actions = tmp_path / "a"
+    for extra in ([], ["tutor.action=continuous"]):
+        run_in_process(["agent=ctql", *extra, *TINY, f"results_dir={actions}"])
+    alike = report.build(actions, tmp_path / "ra", name="a", figures=[]).read_text()
+    assert re.findall(r"N=\S+ \(([^)]*)\): 2 of the paper's", alike) == ["common settings", "tutor.action=continuous"]
+    names = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report \S+ name=(\S+)", alike)
+    assert names == ["a-semi_implicit-common-settings", "a-semi_implicit-tutor.action-continuous"], names
+    rollout = pd.read_csv(tmp_path / "ra" / "a" / "claims.csv", keep_default_na=False)
+    rollout = rollout[rollout.id == "tutor.no_swing_up"]
+    assert rollout.verdict.tolist() == ["holds", "n/a"]  # the paper's tutor's rollout, not the continuous one's
+    assert rollout.note.iloc[1].endswith("this group's: tutor.action=continuous")
 
 
 def test_a_metric_of_one_value_says_it_has_no_spread():

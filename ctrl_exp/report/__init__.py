@@ -21,8 +21,10 @@ from .. import claims as cl
 from ..deviations import for_plants
 from ..errors import ConfigError, check
 from ..grid import Grid
-from ..labels import stored_tutor, tutor_name
+from ..labels import departures, tutor_name
+from ..metrics import GOAL_WINDOW
 from ..sequential import DECISIONS
+from ..spec import dotted
 from . import exports
 from . import figures as fg
 from .analysis import METRICS, baseline_word, learner_of, session_metrics, summarise, tutor_competence, tutor_effects
@@ -71,8 +73,13 @@ def _plants(setups) -> list[str]:
     for sd in setups:
         plant = plant_of(sd)
         grid = Grid.of(plant, {n: np.asarray(v) for n, v in sd.meta["identity"]["grid"].items()})
-        text = (f"{plant.name}: {plant.describe()}; grid {' × '.join(map(str, grid.shape))}"
-                + (" (the default)" if grid.named() == Grid.of(plant).named() else " (custom)"))
+        if learner_of(sd) == "dqn":  # a network of the continuous state: only the grid's actions are read
+            text = (f"{plant.name}: {plant.describe()}; {len(grid.actions)} actions"
+                    + (" (the default)" if np.array_equal(grid.actions, Grid.of(plant).actions) else " (custom)")
+                    + ", the state unquantised (DQN)")
+        else:
+            text = (f"{plant.name}: {plant.describe()}; grid {' × '.join(map(str, grid.shape))}"
+                    + (" (the default)" if grid.named() == Grid.of(plant).named() else " (custom)"))
         lines.setdefault(text, []).append(f"{sd.label} ({sd.reward})")
     if len(lines) == 1:
         return [next(iter(lines))]
@@ -99,6 +106,13 @@ def _setup_rows(setups):
                      "beta": ("n/a (state rule)" if m["beta"] is None else fmt(m["beta"], 4)) if tutored else "",
                      "robustness": m["robustness_setups"]})
     return rows
+
+
+def _probabilistic(setups) -> str:
+    """The probabilistic scheme by the names of the page's learners: pCTQL, pCT-DQN, "pCTQL and pCT-DQN"."""
+    from ..agents import NAMES
+    names = [NAMES[learner][2] for learner in NAMES if learner in {learner_of(sd) for sd in setups}]
+    return " and ".join(names)
 
 
 def deviations(setups) -> list[str]:
@@ -203,6 +217,12 @@ def _notices(setups, summary, skipped) -> list[str]:
     out = []
     for name, why in skipped:
         out.append(f"Skipped store entry {name}: {why}.")
+    short = [sd for sd in setups if sd.meta["episodes"] < GOAL_WINDOW]
+    if short:  # every session of these is censored by construction, not for what it learned
+        values = ", ".join(map(str, sorted({sd.meta["episodes"] for sd in short})))
+        out.append(f"E = {values} is below the {GOAL_WINDOW} goal episodes in a row that E_t needs: no session of "
+                   f"{'that set-up' if len(short) == 1 else f'those {len(short)} set-ups'} can have an E_t or a "
+                   f"J_avg,t (each is censored); run episodes={GOAL_WINDOW} or more for them.")
     for reward in fg.rewards(setups):
         mine = [sd for sd in setups if sd.reward == reward]
         name = baseline_word(mine)
@@ -247,57 +267,80 @@ def _folded(row: dict) -> dict:
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
             # n/a for set-ups the store does not have: folded together below the claims that were checked
-            "needs": row["missing"] == cl.ABSENT,
-            # n/a because the store holds several set-ups where the claim needs one (several tutors): folded too
-            "mixed": row["missing"] == cl.SEVERAL}
+            "needs": row["missing"] == cl.ABSENT}
 
 
-def _one_tutor_each(group, results_dir) -> list[str]:
-    """For a group of set-ups of several tutors (the claims need one): a report command per tutor, selecting its
-    set-ups and the untutored ones by their folder names (with the tutor's conf/tutor option as a comment, where
-    it is one)."""
-    by = {}  # a tutor as stored -> its set-ups
+def _group_settings(group) -> dict:
+    """A claims group's settings as one dotted identity: what its set-ups share, each reward's parameters, the tutor
+    and CTQL's threshold; not agent, omega and reward name, the claims' roles (the set-ups agree wherever two read
+    one setting: claims.comparable_groups)."""
+    flat = {}
     for sd in group:
-        if sd.meta["agent"] != "ql":
-            by.setdefault(stored_tutor(sd), []).append(sd)
-    if len(by) < 2:
-        return []
-    plain = [sd.key for sd in group if sd.meta["agent"] == "ql"]
-    out, pages = [], []
-    for i, mine in enumerate(by.values()):
-        tutor = tutor_name(mine[0])
-        # the tutor's action is not the option's (tutor.action=continuous beside the paper's nearest): said, and
-        # part of the page's name
-        action = (mine[0].meta["identity"].get("tutor") or {}).get("action")
-        said = ", ".join(filter(None, [f"tutor={tutor}" if tutor else "", f"tutor.action={action}" if action else ""]))
-        # a page name of its own for each tutor of each group (the integrators' groups have the same tutors)
-        page = "-".join(filter(None, [Path(str(results_dir)).name, mine[0].meta["integrator"],
-                                      tutor or f"tutor{i + 1}", action]))
-        if page in pages:  # two tutors that no name tells apart: never one page written over the other
-            page += f"-{i + 1}"
-        pages.append(page)
-        out.append(f"python -m ctrl_exp.report results_dir={results_dir} name={page} "
-                   f"select=[{','.join([sd.key for sd in mine] + plain)}]" + (f"  # {said}" if said else ""))
-    return out
+        flat.update({k: v for k, v in dotted(sd.meta["identity"]).items()
+                     if k not in ("agent", "omega", "reward.name")})
+    return flat
+
+
+def _group_names(groups) -> dict[int, str]:
+    """Each claims group by where its settings depart from the groups' most common ones (the paper's on a tie, so that
+    its group is the one shown open): "common settings", "tutor.action=continuous", "tutor=energy" (the integrator
+    and sizes are said beside it)."""
+    def tutors():
+        names = {}
+        for i, g in enumerate(groups):
+            tutored = [sd for sd in g if sd.meta["agent"] != "ql"]
+            names[str(i)] = tutor_name(tutored[0]) if tutored else None
+            if tutored and names[str(i)] is None:
+                return None  # a tutor of the user's own: every group's tutor by its fields
+        return names
+
+    said = departures({str(i): _group_settings(g) for i, g in enumerate(groups)}, tutors,
+                      {str(i): g[0].meta.get("plant", "pendulum") for i, g in enumerate(groups)},
+                      leave_out=("plant.integrator", "episodes", "steps"), paper_on_tie=True)
+    return {int(i): text for i, text in said.items()}
+
+
+def _alone(group, results_dir, integrator: str, settings: str) -> str:
+    """The report command of one claims group on its own page (its set-ups selected by folder name)."""
+    slug = "".join(ch if ch.isalnum() or ch in "._" else "-" for ch in settings.replace("=", "-"))
+    page = "-".join([Path(str(results_dir)).name or "store", integrator, slug])
+    page = page if len(page) <= 80 else "-".join([Path(str(results_dir)).name or "store", integrator, "group"])
+    return (f"python -m ctrl_exp.report results_dir={results_dir} name={page} "
+            f"select=[{','.join(sd.key for sd in group)}]")
 
 
 def claim_tables(setups, per_session, results_dir=".") -> tuple[list[dict], pd.DataFrame]:
-    """The paper's claims checked on each comparable group of set-ups that holds a QL baseline."""
-    out, frames = [], []
-    for i, group in enumerate(cl.comparable_groups(setups)):
-        if (not any(sd.meta["agent"] == "ql" for sd in group) or plant_of(group[0]).name != "pendulum"
-                or learner_of(group[0]) != "q"):
-            continue  # the paper's claims are about tabular Q-learning on its pendulum
+    """The paper's claims checked on each comparable group of set-ups that holds a QL baseline (claims.
+    comparable_groups: one per integrator and sizes for the paper's grid; an ablation's or a tutor study's one per
+    configuration), each named by its settings (``_group_names``); of each integrator and sizes, the group with the
+    common settings first (the page shows it open, the others folded)."""
+    groups = [g for g in cl.comparable_groups(setups)
+              if any(sd.meta["agent"] == "ql" for sd in g) and plant_of(g[0]).name == "pendulum"
+              and learner_of(g[0]) == "q"]  # the paper's claims are about tabular Q-learning on its pendulum
+    names = _group_names(groups)
+    where = {}  # (integrator, sizes) -> its place on the page, in the store's order
+    for g in groups:
+        where.setdefault((g[0].meta["integrator"], g[0].sizes), len(where))
+    order = sorted(range(len(groups)), key=lambda i: (where[groups[i][0].meta["integrator"], groups[i][0].sizes],
+                                                      names[i] != "common settings", i))
+    out, frames, seen = [], [], set()
+    for i in order:
+        group = groups[i]
         have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
         table = cl.check_all(cl.ClaimInputs.from_setups(group, per_session))
-        integrator = group[0].meta["integrator"]
-        table.insert(0, "group", i)
+        integrator, sizes = group[0].meta["integrator"], group[0].sizes
+        table.insert(0, "group", len(out))
         table.insert(1, "integrator", integrator)
-        table.insert(2, "sizes", group[0].sizes)
+        table.insert(2, "sizes", sizes)
+        table.insert(3, "settings", names[i])
         frames.append(table)
-        out.append({"integrator": integrator, "sizes": group[0].sizes, "present": len(have & PAPER_GRID),
+        verdicts = table.verdict.value_counts()
+        out.append({"integrator": integrator, "sizes": sizes, "settings": names[i], "present": len(have & PAPER_GRID),
                     "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")],
-                    "apart": _one_tutor_each(group, results_dir)})
+                    "open": (integrator, sizes) not in seen,
+                    "counts": {v: int(verdicts.get(v, 0)) for v in (cl.HOLDS, cl.FAILS)},
+                    "alone": _alone(group, results_dir, integrator, names[i]) if len(groups) > 1 else ""})
+        seen.add((integrator, sizes))
     return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
 
 
@@ -397,6 +440,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, claim_tests=cl.TESTS, baseline=baseline_word(setups),
+        probabilistic=_probabilistic(setups),
         sequential=_sequential_rows(results_dir, setups), searches=searches,
         competence=competence.to_dict("records"),
         effects=effects.to_dict("records"), figures=pictures, left_out=left_out, censored=censored, alpha=stats.ALPHA,

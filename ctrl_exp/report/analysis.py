@@ -207,8 +207,8 @@ def tutor_competence(setups: list[SetupData]) -> pd.DataFrame:
 
 def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence: pd.DataFrame,
                   columns=("E_t", "J_avg")) -> pd.DataFrame:
-    """Set-up minus its QL baseline in each metric (mean difference over sessions, 95% stratified bootstrap
-    interval), beside the tutor's competence: the table behind the tutor-study figure."""
+    """Set-up minus its QL baseline (named by its label and key) in each metric (mean difference over sessions, 95%
+    stratified bootstrap interval), beside the tutor's competence: the table behind the tutor-study figure."""
     rows = []
     by_key = {sd.key: sd for sd in setups}
     for c in competence.itertuples():
@@ -223,11 +223,15 @@ def tutor_effects(setups: list[SetupData], per_session: pd.DataFrame, competence
             diff = float(xc.mean() - yc.mean()) if len(xc) and len(yc) else math.nan
             lo, hi, why = stats.bootstrap_interval(lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis),
                                                    x, y, n_resamples=2000, vectorized=True)
+            short = [who for who, values in ((sd.label, xc), (base.label, yc)) if len(values) < 2]
+            if short:  # which set-up lacks the values, by its label (the interval's own words number its samples)
+                why = f"fewer than 2 sessions with a value of {col}: {' and '.join(short)}"
             omega = sd.meta.get("omega")
             names = NAMES[learner_of(sd)]  # CTQL, CT-SARSA, CT-DQN, ...
             scheme = {"ctql": names[1], "pctql": f"{names[2]} ω={omega:g}" if omega is not None else names[2]}.get(
                 sd.meta["agent"], sd.meta["agent"])
-            rows.append({"key": sd.key, "label": sd.label, "agent": sd.meta["agent"], "scheme": scheme,
+            rows.append({"key": sd.key, "label": sd.label, "baseline": base.label, "baseline_key": base.key,
+                         "agent": sd.meta["agent"], "scheme": scheme,
                          "reward": sd.reward, "plant": plant_of(sd).name, "integrator": c.integrator, "tutor": c.tutor,
                          "competence": c.competence,
                          "nominal_goal": c.nominal_goal, "metric": col, "diff": diff, "ci_low": lo, "ci_high": hi,

@@ -143,7 +143,8 @@ def write_index(report_dir: Path) -> Path:
 def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     """Claim x (report, table of claims) verdicts, when the index holds claims of more than one integrator: a
     column per table of each report (a report of a store with both integrators has a table per integrator), named
-    by the report and the table's integrator, and its sizes where one report has two tables of one integrator."""
+    by the report and the table's integrator, with its sizes or its settings where one report has two tables of one
+    integrator."""
     import pandas as pd
     frames = []
     for r in reports:
@@ -168,10 +169,16 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     def alike(names: dict) -> bool:
         return len(set(names.values())) < len(names)
 
-    shown = named(lambda g, t: [t.integrator.iloc[0]])
-    if alike(shown):  # two tables of one report and integrator: their sizes, else their place on the page
-        shown = named(lambda g, t: [t.integrator.iloc[0], *([t.sizes.iloc[0]] if "sizes" in t else [])])
-    if alike(shown):
+    def value_of(t, column: str) -> list:
+        return [t[column].iloc[0]] if column in t else []
+
+    # each table by its integrator, then as much more as tells them apart: its sizes, its settings (an ablation's
+    # several groups of one integrator), both, its place on the page
+    for parts in ((), ("sizes",), ("settings",), ("sizes", "settings")):
+        shown = named(lambda g, t, parts=parts: [t.integrator.iloc[0], *(v for c in parts for v in value_of(t, c))])
+        if not alike(shown):
+            break
+    else:
         shown = named(lambda g, t: [t.integrator.iloc[0], f"group {g}"])
     df["column"] = [shown[rt] for rt in zip(df.report, df.table)]
     columns = list(dict.fromkeys(df.column))
