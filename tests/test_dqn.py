@@ -348,3 +348,7 @@ def test_dqn_sessions_are_stored_one_by_one_and_a_report_tests_ctdqn_against_dqn
     assert "pCT-DQN" in page and "against DQN over sessions" in page and "p (Welch vs DQN)" in page
     assert "the paper's claims are about (tabular Q-learning on the pendulum" in page  # not checked on DQN
     assert "Learning rate: alpha_e" not in page.split('id="deviations"')[1]  # the tabular learners' (DQN: Adam)
+    # the network reads the state as it is: the plant line names the actions, never a state grid; the glossary names
+    # the page's own probabilistic scheme
+    assert "25 actions (the default), the state unquantised (DQN)" in page and "grid 4" not in page
+    assert "<dd>pCT-DQN follows the RL policy with probability &beta;" in page and "pCTQL follows" not in page
