@@ -121,6 +121,19 @@ def build_setup_of(plant: str, path):
     return build_setup(setup_configs(option_config(plant, path), overrides)[0])
 
 
+@functools.cache
+def default_tutor(plant: str) -> str | None:
+    """The conf/tutor option a set-up of this plant gets when none is chosen (the pendulum's paper, the cart-pole's
+    cartpole_lqr), or None where no one option sets it."""
+    from .config import build_setup, composer, setup_configs, thawed
+
+    with composer() as compose:
+        cfg = thawed(_plant_config(plant, compose))
+    s = build_setup(setup_configs(cfg, [f"env={plant}", "agent=ctql"])[0])
+    tutor = identity.of(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]
+    return _tutor_options(plant).get(_tutor_key(tutor))
+
+
 def stored_tutor(sd) -> str:
     """A set-up's tutor as its identity stores it, as one string: set-ups with one tutor have the same."""
     return json.dumps(sd.meta["identity"].get("tutor"), sort_keys=True)
@@ -176,11 +189,19 @@ def _by_plant(key: str, flat: dict, plants: dict) -> bool:
 
 
 def unique(setups: list) -> None:
-    """Each set-up's label, its tutor by name (``named``); two set-ups with one label (and reward) get what tells them
+    """Each set-up's label, its tutor by name (``named``; in a store of several tutors the paper's linear one too, which
+    its stored label leaves unsaid: "CTQL [paper tutor]"); two set-ups with one label (and reward) get what tells them
     apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each setting by its
     config key (``_setting``)."""
     groups: dict[tuple, list] = {}
     base = {sd.key: named(sd) for sd in setups}
+    tutored = [sd for sd in setups if sd.meta["identity"].get("tutor")]
+    if len({stored_tutor(sd) for sd in tutored}) > 1:  # several tutors: each named, the paper's linear one too
+        for sd in tutored:
+            name = None if with_tutor_part(base[sd.key]) else tutor_name(sd)
+            if name is not None:  # "CTQL [paper tutor]", "pCTQL [paper tutor] ω=0.05" beside "CTQL [energy tutor]"
+                scheme, *rest = base[sd.key].split(" ", 1)
+                base[sd.key] = " ".join([scheme, f"[{name} tutor]", *rest])
     for sd in setups:
         sd.label = base[sd.key]
         groups.setdefault((base[sd.key], sd.reward), []).append(sd)
@@ -231,6 +252,8 @@ def departures(flat: dict[str, dict], names, plants: dict[str, str],
         # says its own
         tied = {v for v in values if values.count(v) == counts[0]}
         paper = json.dumps(value_at({}, k), sort_keys=True) if paper_on_tie and _declared(k) is not None else None
+        if paper_on_tie and k == "tutor" and len(set(plants.values())) == 1:  # the plant's own tutor option
+            paper = json.dumps(default_tutor(next(iter(plants.values()))))
         common[k] = top if counts[0] > 1 and counts[0] > counts[1] else (paper if paper in tied else None)
     said = {}
     for name, f in flat.items():

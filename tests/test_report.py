@@ -307,27 +307,32 @@ def test_a_store_of_several_tutors_gets_a_claims_group_per_tutor_and_integrator(
                         f"env.integrator={integrator}", *TINY, f"results_dir={store}"])
     text = html_lib.unescape(report.build(store, tmp_path / "reports", name="two", figures=[]).read_text())
     assert "different tutors" not in text and "several set-ups of" not in text
+    # each tutor named, the paper's linear one too (its stored label says no tutor)
+    assert {"CTQL [paper tutor] (euler)", "CTQL [energy tutor] (semi_implicit)"} <= set(
+        re.findall(r'<td class="l">(CTQL [^<]*)</td>', text))
     commands = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report results_dir=\S+ "
                           r"name=(\S+) select=\[([^\]]+)\]", text)
+    # the paper's tutor is the common setting on a tie (its group shown open), the other named by its option
     assert sorted(name for name, _ in commands) == [
-        "store-euler-tutor-energy", "store-euler-tutor-paper", "store-semi_implicit-tutor-energy",
-        "store-semi_implicit-tutor-paper"]
+        "store-euler-common-settings", "store-euler-tutor-energy", "store-semi_implicit-common-settings",
+        "store-semi_implicit-tutor-energy"]
     for name, select in commands:
         keys = select.split(",")
         assert len(keys) == 2 and keys[0].startswith("ql-") and keys[1].startswith("ctql-"), (name, keys)
     claims_part = text.split('id="claims"')[1].split('id="tests"')[0]
     opened = claims_part.split("more groups of set-ups")[0]
-    assert sorted(re.findall(r"integrator <b>(\w+)</b>", opened)) == ["euler", "semi_implicit"]
+    assert sorted(re.findall(r"integrator <b>(\w+)</b> and \S+ \S+ \S+ \(common settings\)", opened)) == [
+        "euler", "semi_implicit"]
     assert len(re.findall(r'<details class="group">', claims_part)) == 2
     table = pd.read_csv(tmp_path / "reports" / "two" / "claims.csv", keep_default_na=False)
     assert sorted(set(zip(table.integrator, table.settings))) == [
-        ("euler", "tutor=energy"), ("euler", "tutor=paper"), ("semi_implicit", "tutor=energy"),
-        ("semi_implicit", "tutor=paper")]
+        ("euler", "common settings"), ("euler", "tutor=energy"), ("semi_implicit", "common settings"),
+        ("semi_implicit", "tutor=energy")]
     # the claims are checked per tutor: the paper tutor's rollout alone has a verdict in each integrator's group (with
     # forward Euler it swings up: the paper's claim does not hold there); the energy tutor is not the claim's kind
     rollout = {(r.integrator, r.settings): r for r in table[table.id == "tutor.no_swing_up"].itertuples()}
-    assert rollout["semi_implicit", "tutor=paper"].verdict == "holds"
-    assert rollout["euler", "tutor=paper"].verdict == "does not hold"
+    assert rollout["semi_implicit", "common settings"].verdict == "holds"
+    assert rollout["euler", "common settings"].verdict == "does not hold"
     for integrator in ("euler", "semi_implicit"):
         energy = rollout[integrator, "tutor=energy"]
         assert energy.verdict == "n/a" and energy.note == ("needs the paper's kind of tutor (linear, the grid torque "

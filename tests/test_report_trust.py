@@ -546,24 +546,25 @@ def test_a_store_of_two_tutors_gets_the_claims_checked_per_tutor_each_with_the_s
     mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
     assert "different tutors" not in mixed and "several set-ups of" not in mixed
     claims_part = mixed.split('id="claims"')[1].split('id="tests"')[0]
-    headers = re.findall(r"and S=\S+ E=\S+ N=\S+ \((tutor=\w+)\): (\d+) of the paper's 13 set-ups are in this group",
+    headers = re.findall(r"and S=\S+ E=\S+ N=\S+ \(([^)]+)\): (\d+) of the paper's 13 set-ups are in this group",
                          claims_part)
-    assert sorted(headers) == [("tutor=lqr", "2"), ("tutor=paper", "2")], headers
+    # the paper's tutor, tied with lqr, is the common setting (its group open), the other named by its option
+    assert sorted(headers) == [("common settings", "2"), ("tutor=lqr", "2")], headers
     # one open, the other folded with its verdicts counted
-    assert len(re.findall(r'<details class="group"><summary>semi_implicit, S=\S+ E=\S+ N=\S+, <b>tutor=\w+</b>: '
+    assert len(re.findall(r'<details class="group"><summary>semi_implicit, S=\S+ E=\S+ N=\S+, <b>tutor=lqr</b>: '
                           r"\d+ holds?, \d+ do(?:es)? not hold, \d+ n/a</summary>", claims_part)) == 1
     table = pd.read_csv(tmp_path / "r" / "s" / "claims.csv", keep_default_na=False)
-    assert sorted(table.settings.unique()) == ["tutor=lqr", "tutor=paper"] and list(table.group.unique()) == [0, 1]
+    assert list(table.settings.unique()) == ["common settings", "tutor=lqr"] and list(table.group.unique()) == [0, 1]
     commands = re.findall(r"This group on a page of its own: <code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2
     for command in commands:  # each, as written, reports one tutor with its baseline: the same verdicts alone
         select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
         name = re.search(r"name=(\S+)", command).group(1)
-        assert str(store) in command and len(select) == 2 and name.endswith(("tutor-lqr", "tutor-paper")), command
+        assert str(store) in command and len(select) == 2 and name.endswith(("tutor-lqr", "common-settings")), command
         page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
         assert "on a page of its own" not in page and "(tutor=" not in page.split('id="claims"')[1].split("<table")[0]
         alone = pd.read_csv(tmp_path / "r" / name / "claims.csv", keep_default_na=False)
-        mine = table[table.settings == name.rsplit("-", 1)[-1].join(["tutor=", ""])]
+        mine = table[table.settings == ("tutor=lqr" if name.endswith("tutor-lqr") else "common settings")]
         assert list(alone.verdict) == list(mine.verdict) and list(alone.p) == list(mine.p)
     # what was run: the tutors by option name beside their gains, QL with none
     run_rows = mixed.split('id="setups"')[1].split("</table>")[0]
