@@ -293,6 +293,9 @@ def deletion(line: str) -> str | None:
         return f"{key}=<option> (a config group takes exactly one option)"
     declared = part[0] in TOP_LEVEL - {"hydra"} and (len(part) == 1 or part[0] not in SECTIONS
                                                       or part[1] in SECTIONS[part[0]][0])
+    if not declared and len(part) == 2 and part[0] in SECTIONS:  # ~learning.nope: no such setting to delete
+        keys = ", ".join(sorted(SECTIONS[part[0]][0]))
+        return f"a setting of {part[0]} ({keys}) as {part[0]}.<key>=<value>: {key} is none of them"
     if not declared:
         return None
     return f"{key}=<value> (every setting has a value, its option's by default: --cfg job shows it)"

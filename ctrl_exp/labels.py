@@ -189,14 +189,15 @@ def _by_plant(key: str, flat: dict, plants: dict) -> bool:
 
 
 def unique(setups: list) -> None:
-    """Each set-up's label, its tutor by name (``named``; in a store of several tutors the paper's linear one too, which
-    its stored label leaves unsaid: "CTQL [paper tutor]"); two set-ups with one label (and reward) get what tells them
-    apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each setting by its
-    config key (``_setting``)."""
+    """Each set-up's label, its tutor by name (``named``; beside a shaped tutor's "CTQL [energy tutor]" a linear one's
+    too, which its stored label leaves unsaid: "CTQL [paper tutor]"); two set-ups with one label (and reward) get what
+    tells them apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each
+    setting by its config key (``_setting``)."""
     groups: dict[tuple, list] = {}
     base = {sd.key: named(sd) for sd in setups}
     tutored = [sd for sd in setups if sd.meta["identity"].get("tutor")]
-    if len({stored_tutor(sd) for sd in tutored}) > 1:  # several tutors: each named, the paper's linear one too
+    if any(with_tutor_part(base[sd.key]) for sd in tutored) and len({stored_tutor(sd) for sd in tutored}) > 1:
+        # beside a shaped tutor's "[energy tutor]" a linear one is named too, which its stored label leaves unsaid
         for sd in tutored:
             name = None if with_tutor_part(base[sd.key]) else tutor_name(sd)
             if name is not None:  # "CTQL [paper tutor]", "pCTQL [paper tutor] ω=0.05" beside "CTQL [energy tutor]"

@@ -296,17 +296,17 @@ def run(cfg, overrides: list[str] | None = None, multirun: bool = False, job: in
         from .search import run as run_search
 
         return run_search(p, setup_configs(cfg, overrides), multirun, job)
-    _result_lines(p, _compute(p, multirun, job), job)
+    _result_lines(p, _compute(p, multirun, job, overrides), job, overrides)
     return [p.results_dir / k for k in p.setups if k not in p.baselines]
 
 
-# (results folder, key) -> the job of this process's command that computed it (None: a single run); cleared by each
-# command's preflight. A later job of a multirun that has the same set-up (CTQL in a sweep of omega, which it does not
-# read) finds it stored, and its line says by which job
-COMPUTED_BY: dict[tuple[str, str], int | None] = {}
+# (results folder, key) -> the job of this process's command that computed it (None: a single run) and that job's
+# overrides; cleared by each command's preflight. A later job of a multirun that has the same set-up (CTQL in a sweep
+# of omega, which it does not read) finds it stored, and its line says by which job, with the overrides it had
+COMPUTED_BY: dict[tuple[str, str], tuple[int | None, tuple[str, ...]]] = {}
 
 
-def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
+def _compute(p: Plan, multirun: bool, job: int | None, overrides=None) -> dict[str, list[int]]:
     """Compute and store what the plan's set-ups lack (p.opts.sessions each); returns the sessions computed per
     set-up."""
     results_dir = p.results_dir
@@ -330,7 +330,7 @@ def _compute(p: Plan, multirun: bool, job: int | None) -> dict[str, list[int]]:
         for k in todo:
             computed[k] = p.need(k)
             _run_setup(p, k, workers, sessions, job)
-            COMPUTED_BY[(str(results_dir), k)] = job
+            COMPUTED_BY[(str(results_dir), k)] = (job, tuple(overrides or ()))
     return computed
 
 
@@ -357,9 +357,10 @@ def _labels(p: Plan) -> dict[str, str]:
     return {s.key: s.label for s in shown if s.key in p.setups}
 
 
-def _result_lines(p: Plan, computed: dict[str, list[int]], job: int | None = None) -> None:
+def _result_lines(p: Plan, computed: dict[str, list[int]], job: int | None = None, overrides=None) -> None:
     """Each set-up's line: computed, added or stored, with its summary over p.opts.sessions sessions; stored by an
-    earlier job of this command, it says which."""
+    earlier job of this command, it says which, and that job's overrides that differ from this one's (the settings
+    the set-up does not read: "whose omega=0.001 gives the same set-up")."""
     opts = p.opts
     labels = _labels(p)
     for k in p.setups:
@@ -368,9 +369,11 @@ def _result_lines(p: Plan, computed: dict[str, list[int]], job: int | None = Non
             continue  # a baseline is the job's news only where this job computed it
         origin = "computed" if len(new) == opts.sessions else "added   " if new else "stored  "
         added = f" (sessions {store.ranges(new)} added to the stored ones)" if origin == "added   " else ""
-        by = COMPUTED_BY.get((str(p.results_dir), k), job)
+        by, theirs = COMPUTED_BY.get((str(p.results_dir), k), (job, ()))
         if not new and by is not None and by != job:
-            added += f" (computed by job #{by} of this command: the same set-up)"
+            differ = [o for o in theirs if o not in (overrides or ())]
+            added += f" (computed by job #{by} of this command" + (
+                f", whose {' '.join(differ)} gives the same set-up)" if differ else ": the same set-up)")
         if k in p.baselines:
             added += " (the untutored baseline of this command's set-ups; baseline=false leaves it out)"
         _say(f"{origin} {summary_line(p.results_dir / k, opts.sessions, labels.get(k))}{added}")

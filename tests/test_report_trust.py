@@ -518,7 +518,8 @@ def test_result_lines_of_a_multiruns_jobs_tell_their_set_ups_apart_across_jobs(t
 
 def test_a_later_job_with_the_same_set_up_says_which_job_of_the_command_computed_it(tmp_path):
     """-m agent=ctql,pctql omega=0.001,0.01: CTQL reads no omega, so jobs #0 and #1 have one set-up. Job #1 finds
-    it stored and its line says job #0 computed it; a rerun of the command finds everything stored, without that."""
+    it stored and its line says job #0 computed it, with the override that differs; a rerun of the command finds
+    everything stored, without that."""
     from .helpers import TINY, cli
 
     tiny = [a for a in TINY if not a.startswith("metrics.n_minus=")]
@@ -528,7 +529,8 @@ def test_a_later_job_with_the_same_set_up_says_which_job_of_the_command_computed
     assert first.returncode == 0, first.stderr[-2000:]
     ctql = [line for line in first.stdout.splitlines() if " CTQL " in line]
     assert [line.split()[0] for line in ctql] == ["computed", "stored"], first.stdout
-    assert ctql[1].endswith("(computed by job #0 of this command: the same set-up)"), ctql[1]
+    # and why it is one: job #0's omega, which CTQL does not read
+    assert ctql[1].endswith("(computed by job #0 of this command, whose omega=0.001 gives the same set-up)"), ctql[1]
     again = cli(args, cwd=tmp_path)
     assert again.returncode == 0 and "computed by job" not in again.stdout, again.stdout
 

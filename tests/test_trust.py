@@ -93,6 +93,9 @@ def _refused(args, capsys, config="config"):
     (["learner=dqn", "~learner.tau"], "~learner.tau is not allowed: expected learner.tau=<value>"),
     (["~env.m"], "~env.m is not allowed: expected env.m=<value>"),
     (["env=cartpole", "~env.name"], "~env.name is not allowed: expected env.name=<value>"),  # not 'pendulum'
+    # a key no option of the section has: the section's settings, not Hydra's "Could not delete from config"
+    (["~learning.nope"], "~learning.nope is not allowed: expected a setting of learning (alpha_scale, gamma, q_init) "
+                         "as learning.<key>=<value>: learning.nope is none of them\n"),
     # the keys of the option a grid cell chooses, not only the base config's (learner=q: ['name'])
     (["-m", "grid=[{agent: ql, learner: dqn}]", "learner.tau=0.5"], "expected a key of learner: ['batch', 'buffer', "),
     (["-m", "grid=[{agent: ql, learner: dqn}]", "learner.tau=0.5"], "(another option of the grid's cells has it: "
