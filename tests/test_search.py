@@ -120,9 +120,12 @@ def test_a_choice_asked_twice_is_one_set_up_computed_once(tmp_path, capsys):
 
 
 def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows_it(tmp_path, capsys):
+    """With forward Euler the paper's tutor swings the pendulum up alone, so the greedy policies' goal shares differ
+    from trial to trial (at these sizes from 0.15 to 0.75): a front that leaves trials out, not every trial tied."""
     from ctrl_exp.report import build
 
-    _run(_args("search.trials=5", "search.confirm=2", "search.objectives=[E_t,goal_share]",
+    _run(_args("search.trials=5", "search.confirm=2", "search.objectives=[E_t,goal_share]", "env.integrator=euler",
+               "episodes=100", "steps=200", "metrics.n_minus=150", "+search.space.omega='interval(0.05, 0.95)'",
                f"results_dir={tmp_path}/s"), capsys)
     record, _ = _record(tmp_path / "s")
     points = {t["key"]: (t["values"]["E_t"], -t["values"]["goal_share"]) for t in record["trials"]}
@@ -130,7 +133,9 @@ def test_two_objectives_give_the_pareto_front_of_the_trials_and_the_report_shows
     def dominated(p):
         return any(q[0] <= p[0] and q[1] <= p[1] and q != p for q in points.values())
 
-    assert sorted(record["best"]) == sorted(k for k, p in points.items() if not dominated(p))
+    front = sorted(k for k, p in points.items() if not dominated(p))
+    assert 0 < len(front) < len(points) and not record.get("tied"), points  # the test is not a degenerate front
+    assert sorted(record["best"]) == front
     assert set(record["confirmed"]) == set(record["best"])
     page = build(tmp_path / "s", tmp_path / "r").read_text()
     assert "Searches (search.trials)" in page and "on the Pareto front" in page

@@ -434,10 +434,10 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
     counts = per_session.groupby("key").censored.agg(["sum", "size"])
     # the set-ups with a censored session: (censored, sessions); the page says "none" without one
     censored = {f"{sd.label} ({sd.reward})": (int(counts.at[sd.key, "sum"]), int(counts.at[sd.key, "size"]))
-                for sd in setups if counts.at[sd.key, "sum"]}
+                for sd in listed if counts.at[sd.key, "sum"]}  # the searches' other trials: in their own section
     html = env().get_template("report.html").render(
         title=title or f"ctrl-exp report: {name}", name=name, results_dir=str(results_dir),
-        setups=_setup_rows(listed), plants=_plants(setups), versions=versions, mixed_versions=mixed,
+        setups=_setup_rows(listed), plants=_plants(listed), versions=versions, mixed_versions=mixed,
         deviations=deviations(setups), notices=_notices(setups, summary, skipped),
         headline=headline, tables=tables, claims=claims, claim_tests=cl.TESTS, baseline=baseline_word(setups),
         probabilistic=_probabilistic(setups),
