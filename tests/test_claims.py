@@ -496,6 +496,31 @@ def test_a_group_of_one_gain_and_several_tutors_checks_no_tutored_claim():
     assert same.problems == {} and verdict("distance.E_t.ctql", same).verdict != NA
 
 
+@pytest.mark.parametrize("tutor, said", [
+    ({"kind": "energy", "switch_angle": 0.5}, "the energy tutor"),
+    ({"action": "continuous"}, "tutor.action=continuous"),
+    ({"kind": "near_top", "action": "continuous"}, "the near_top tutor, tutor.action=continuous"),
+])
+def test_the_tutor_alone_claim_is_n_a_for_a_group_of_another_kind_of_tutor_than_the_papers(tutor, said):
+    """The rollout is the paper's tutor's (linear, the grid torque nearest to -Kx): a group of one tutor of another kind
+    or action gets no gain K for it, and the claim says which tutor it is, as absent (not several tutors); the
+    paper's tutor, its action written or left out, is checked."""
+    f = frame()
+    stored = {"k": [5.83, 1.83], "eps_c": 0.03, **tutor}
+    setups = [_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor=stored)]
+    inp = ClaimInputs.from_setups(setups, f)
+    assert inp.tutor_k is None and inp.problems["tutor"].kind == claims.ABSENT
+    note = f"needs the paper's kind of tutor (linear, the grid torque nearest to -Kx); this group's: {said}"
+    assert str(inp.problems["tutor"]) == note
+    v = verdict("tutor.no_swing_up", inp)
+    assert v.verdict == NA and v.missing == claims.ABSENT and v.note == note
+    assert verdict("distance.E_t.ctql", inp).verdict != NA  # the learning claims do not need the paper's tutor
+    for paper in ({"k": [5.83, 1.83], "eps_c": 0.03}, {"k": [5.83, 1.83], "eps_c": 0.03, "action": "nearest"}):
+        plain = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor=paper)], f)
+        assert plain.tutor_k == (5.83, 1.83) and plain.problems == {}
+        assert verdict("tutor.no_swing_up", plain).verdict != NA
+
+
 def test_claim_inputs_from_set_ups_name_what_makes_a_group_not_one():
     rows = pd.DataFrame({"key": ["a", "b", "c", "zz"], "E_t": [1.0, 2.0, 3.0, 4.0]})
     record = {"baseline": "a", "metrics": {}}
