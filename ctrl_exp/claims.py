@@ -37,7 +37,8 @@ from .sequential import DECISIONS
 
 HOLDS, FAILS, NA = "holds", "does not hold", "n/a"
 # why a claim is n/a for what its inputs hold: a set-up (or its table) they lack, or several set-ups where it needs one
-ABSENT, SEVERAL = "absent", "several"
+# ... or a set-up of another kind than the claim is about (a group whose tutor is not the paper's kind, for the rollout)
+ABSENT, SEVERAL, OTHER = "absent", "several", "other"
 PAPER_OMEGAS = (0.001, 0.005, 0.01, 0.05, 0.1)
 POWER = 0.8
 MIN_SIGNED_RANK = 6  # two-sided exact signed-rank p >= 2 / 2^n: below 6 pairs it never reaches 0.05
@@ -108,7 +109,7 @@ class ClaimInputs:
             if other:  # the rollout is the paper's tutor's: another tutor's would need its own
                 k = None
                 problems["tutor"] = Missing(f"needs the paper's kind of tutor (linear, the grid torque nearest to "
-                                            f"-Kx); this group's: {', '.join(other)}")
+                                            f"-Kx); this group's: {', '.join(other)}", OTHER)
         elif len(tutors) > 1:
             problems["tutor"] = Missing(f"the set-ups have {len(tutors)} different tutors {sorted(tutors)}", SEVERAL)
         elif len(stored) > 1:
@@ -190,7 +191,7 @@ class Verdict:
     deciding comparison (the first that fails, else the weakest that holds; NaN when the claim has
     none); n: the fewest sessions with a value in any group compared; note: why n/a, censored or
     missing values, power; p_of: for a claim over several comparisons, the one whose p is shown; missing: for a
-    claim n/a for what its inputs hold, ABSENT or SEVERAL (Missing.kind), else ""."""
+    claim n/a for what its inputs hold, ABSENT, SEVERAL or OTHER (Missing.kind), else ""."""
 
     verdict: str
     statistic: str = ""
@@ -268,10 +269,11 @@ def _short(agent: str, omega: float | None = None) -> str:
 
 class Missing(Exception):
     """A set-up a claim needs is not (uniquely) in the inputs: the claim is n/a with this reason. kind: ABSENT (the
-    inputs lack the set-up, or a table of it) or SEVERAL (they hold several where the claim needs one)."""
+    inputs lack the set-up, or a table of it), SEVERAL (they hold several where the claim needs one) or OTHER (theirs
+    is of another kind than the claim is about)."""
 
     def __init__(self, note: str, kind: str = ABSENT):
-        assert kind in (ABSENT, SEVERAL), kind
+        assert kind in (ABSENT, SEVERAL, OTHER), kind
         super().__init__(note)
         self.kind = kind
 
@@ -581,7 +583,10 @@ def distance_tutor_share_ctql(inp: ClaimInputs) -> Verdict:
             f"{_num(r.median_diff)}, p {stats.p_text(r.p)}")
     if r.reason:
         if r.reason.startswith("no difference"):
-            return Verdict(FAILS, text, r.p, r.n, "the share is the same at the start and at the end of every session")
+            never = not np.any(ep.tutor_fraction.to_numpy(dtype=float) > 0)
+            return Verdict(FAILS, text, r.p, r.n, "the tutor never acted in any episode: CTQL's rule chose the RL "
+                           "policy at every step, so CTQL learned as QL" if never
+                           else "the share is the same at the start and at the end of every session")
         return Verdict(NA, text, r.p, r.n, r.reason)
     if r.n < MIN_SIGNED_RANK:
         return Verdict(NA, text, r.p, r.n, f"only {r.n} sessions with a change: the signed-rank test cannot reach "
@@ -860,7 +865,8 @@ def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
     if inp.plant is None or inp.tutor_k is None:
         why = [inp.problems[p] for p in ("plant", "tutor") if p in inp.problems] or [
             Missing("needs the plant and the tutor gain K of the set-ups")]
-        kind = ABSENT if any(w.kind == ABSENT for w in why) else SEVERAL  # as _need: running one is the first step
+        # as _need: running one is the first step; a tutor of another kind is no set-up to add
+        kind = next((k for k in (ABSENT, OTHER) if any(w.kind == k for w in why)), SEVERAL)
         return Verdict(NA, note="; ".join(map(str, why)), missing=kind)
     r = tutor_rollout(inp.plant, inp.tutor_k, inp.actions)
     tail = float(r.norms[ROLLOUT_N_MINUS:].min())

@@ -11,6 +11,8 @@ import functools
 import json
 import re
 
+import numpy as np
+
 from . import identity
 from .spec import dotted
 
@@ -51,10 +53,13 @@ def value_at(flat: dict, key: str):
     return flat.get(key)
 
 
-def _show(key: str, value, paper_grid: dict) -> str:
-    short = SHORT.get(key, _setting(key))
+def _show(key: str, value, paper_grid: dict, brief: bool = True) -> str:
+    short = SHORT.get(key, _setting(key)) if brief else _setting(key)
     if isinstance(value, list) and len(value) > 4:
-        value = "paper" if paper_grid.get(key) == value else f"another grid of {len(value)} values"
+        steps = np.diff(np.asarray(value, dtype=float))
+        value = "paper" if paper_grid.get(key) == value else (
+            f"a uniform grid of {len(value)} values from {value[0]:.3g} to {value[-1]:.3g}"
+            if np.allclose(steps, steps[0], rtol=1e-6, atol=1e-9) else f"another grid of {len(value)} values")
     elif isinstance(value, list) and all(isinstance(v, float) for v in value):
         value = f"[{', '.join(f'{v:.3g}' for v in value)}]"  # a gain K: three digits tell gains apart
     return f"{short}={value}" if short else str(value)
@@ -121,17 +126,48 @@ def build_setup_of(plant: str, path):
     return build_setup(setup_configs(option_config(plant, path), overrides)[0])
 
 
-@functools.cache
-def default_tutor(plant: str) -> str | None:
-    """The conf/tutor option a set-up of this plant gets when none is chosen (the pendulum's paper, the cart-pole's
-    cartpole_lqr), or None where no one option sets it."""
-    from .config import build_setup, composer, setup_configs, thawed
+# what a claims group's name leaves out: the sizes and the robustness design (the page's header says the sizes; a
+# small run's are not a departure worth naming in every group), the seed
+_SIZES = ("episodes", "steps", "n_minus", "seed", "store_version")
 
+
+@functools.cache
+def _paper_settings(plant: str) -> dict:
+    """The plant's default set-ups' dotted identities merged (CTQL with the distance reward, QL with the gym reward):
+    what a claims group departs from (the pendulum's are the paper's)."""
+    from .config import build_setup, composer, setup_configs
+
+    out = {}
     with composer() as compose:
-        cfg = thawed(_plant_config(plant, compose))
-    s = build_setup(setup_configs(cfg, [f"env={plant}", "agent=ctql"])[0])
-    tutor = identity.of(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})["tutor"]
-    return _tutor_options(plant).get(_tutor_key(tutor))
+        for overrides in ([f"env={plant}", "agent=ctql"], [f"env={plant}", "agent=ql", "reward=gym"]):
+            s = build_setup(setup_configs(compose(overrides), overrides)[0])
+            out.update(dotted(identity.of(s, 0, {"setups": 0, "seed": 0, "perturbation": 0.0})))
+    return out
+
+
+def from_paper(flat: dict, plant: str, tutor: str | None) -> list[str]:
+    """Where a claims group's settings (its dotted identity: claims' report._group_settings) depart from the plant's
+    defaults, the paper's for the pendulum: ["env.integrator=euler", "reward.prize=0.0", "tutor=energy"], each by its
+    config key; the tutor by its option's name (``tutor``) where it has one, else by the fields that differ."""
+    from .grid import Grid
+    paper = _paper_settings(plant)
+    paper_grid = {f"grid.{n}": v for n, v in Grid.paper().named().items()}
+    out = []
+    own = [k for k in sorted(set(flat) | set(paper)) if k.startswith("tutor.") and k.split(".", 1)[1] in _TUTOR_OWN]
+    if any(k in flat for k in own) and any(value_at(flat, k) != value_at(paper, k) for k in own):
+        if tutor is not None:  # another tutor: by its option's name, not its every field
+            out.append(f"tutor={tutor}")
+            own = []
+    else:
+        own = []
+    for k in sorted(set(flat) | set(paper)):
+        if k not in flat or k.startswith(("robustness.", *_SIZES)):
+            continue  # what the group's set-ups do not read (its gym reward's weight without a gym set-up)
+        if k.startswith("tutor.") and k.split(".", 1)[1] in _TUTOR_OWN and k not in own:
+            continue  # the same tutor's fields, or a named tutor's
+        if json.dumps(value_at(flat, k), sort_keys=True) != json.dumps(value_at(paper, k), sort_keys=True):
+            out.append(_show(k, value_at(flat, k), paper_grid, brief=False))
+    return out
 
 
 def stored_tutor(sd) -> str:
@@ -218,19 +254,16 @@ def unique(setups: list) -> None:
             sd.label = f"{base[sd.key]} ({said[sd.key]})"
 
 
-def departures(flat: dict[str, dict], names, plants: dict[str, str],
-               leave_out: tuple = (), paper_on_tie: bool = False) -> dict[str, str]:
-    """What tells entries apart (set-ups of one label, the claims' groups), each by where it departs from the entries'
-    most common values: "tutor.action=continuous", "learning.q_init=1.0", or "common settings". flat: each entry's
-    dotted identity; names: a call giving each entry's tutor option name where each entry's is one (else None: the
-    tutors by their fields; called only where tutors differ); plants: its plant; leave_out: identity paths said
-    elsewhere (not named here); paper_on_tie: a value tied for most common is the common one where it is the paper's
-    (the value its identity leaves out)."""
+def departures(flat: dict[str, dict], names, plants: dict[str, str]) -> dict[str, str]:
+    """What tells entries apart (set-ups of one label), each by where it departs from the entries' most common values:
+    "tutor.action=continuous", "learning.q_init=1.0", or "common settings". flat: each entry's dotted identity;
+    names: a call giving each entry's tutor option name where each entry's is one (else None: the
+    tutors by their fields; called only where tutors differ); plants: its plant."""
     from .grid import Grid
     paper_grid = {f"grid.{n}": v for n, v in Grid.paper().named().items()}
     flat = {k: dict(f) for k, f in flat.items()}
     keys = sorted({k for f in flat.values() for k in f})
-    differ = [k for k in keys if k != "store_version" and k not in leave_out
+    differ = [k for k in keys if k != "store_version"
               and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
     own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
     names = names() if own else None
@@ -248,14 +281,8 @@ def departures(flat: dict[str, dict], names, plants: dict[str, str],
         values = [json.dumps(value_at(f, k), sort_keys=True) for f in flat.values()]
         counts = sorted((values.count(v) for v in set(values)), reverse=True)
         top = max(dict.fromkeys(values), key=values.count)
-        # a common value only where one value clearly is; on a tie (with paper_on_tie) the value the identity leaves
-        # out, the paper's, where it is one of the tied (tutor.action=nearest beside continuous); else every entry
-        # says its own
-        tied = {v for v in values if values.count(v) == counts[0]}
-        paper = json.dumps(value_at({}, k), sort_keys=True) if paper_on_tie and _declared(k) is not None else None
-        if paper_on_tie and k == "tutor" and len(set(plants.values())) == 1:  # the plant's own tutor option
-            paper = json.dumps(default_tutor(next(iter(plants.values()))))
-        common[k] = top if counts[0] > 1 and counts[0] > counts[1] else (paper if paper in tied else None)
+        # a common value only where one value clearly is (ties: every entry says its own)
+        common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
     said = {}
     for name, f in flat.items():
         values = {k: value_at(f, k) for k in differ}

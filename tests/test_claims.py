@@ -257,7 +257,12 @@ def test_tutor_share_falls():
     v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(rising)))
     assert v.verdict == FAILS and "rises" in v.note
     flat = [lambda t: 0.3] * S
-    assert verdict("distance.tutor_share.ctql", _with_episodes(_episodes(flat))).verdict == FAILS
+    v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(flat)))
+    assert v.verdict == FAILS and v.note == "the share is the same at the start and at the end of every session"
+    # a tutor that never acted (max Q > 0 everywhere: learning.q_init=1.0) says so: CTQL is QL there
+    never = verdict("distance.tutor_share.ctql", _with_episodes(_episodes([lambda t: 0.0] * S)))
+    assert never.verdict == FAILS and never.note == ("the tutor never acted in any episode: CTQL's rule chose the RL "
+                                                     "policy at every step, so CTQL learned as QL")
     # mixed: first-minus-last differences of both signs; the p is scipy's signed-rank p of them
     mixed = [lambda t, s=s: 0.5 + (0.1 * s - 0.45) * (t - 0.5) for s in range(S)]
     v = verdict("distance.tutor_share.ctql", _with_episodes(_episodes(mixed)))
@@ -503,17 +508,17 @@ def test_a_group_of_one_gain_and_several_tutors_checks_no_tutored_claim():
 ])
 def test_the_tutor_alone_claim_is_n_a_for_a_group_of_another_kind_of_tutor_than_the_papers(tutor, said):
     """The rollout is the paper's tutor's (linear, the grid torque nearest to -Kx): a group of one tutor of another kind
-    or action gets no gain K for it, and the claim says which tutor it is, as absent (not several tutors); the
-    paper's tutor, its action written or left out, is checked."""
+    or action gets no gain K for it, and the claim says which tutor it is, as another kind (neither a set-up to add
+    nor several tutors); the paper's tutor, its action written or left out, is checked."""
     f = frame()
     stored = {"k": [5.83, 1.83], "eps_c": 0.03, **tutor}
     setups = [_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor=stored)]
     inp = ClaimInputs.from_setups(setups, f)
-    assert inp.tutor_k is None and inp.problems["tutor"].kind == claims.ABSENT
+    assert inp.tutor_k is None and inp.problems["tutor"].kind == claims.OTHER
     note = f"needs the paper's kind of tutor (linear, the grid torque nearest to -Kx); this group's: {said}"
     assert str(inp.problems["tutor"]) == note
     v = verdict("tutor.no_swing_up", inp)
-    assert v.verdict == NA and v.missing == claims.ABSENT and v.note == note
+    assert v.verdict == NA and v.missing == claims.OTHER and v.note == note
     assert verdict("distance.E_t.ctql", inp).verdict != NA  # the learning claims do not need the paper's tutor
     for paper in ({"k": [5.83, 1.83], "eps_c": 0.03}, {"k": [5.83, 1.83], "eps_c": 0.03, "action": "nearest"}):
         plain = ClaimInputs.from_setups([_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor=paper)], f)

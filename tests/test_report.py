@@ -311,30 +311,30 @@ def test_a_store_of_several_tutors_gets_a_claims_group_per_tutor_and_integrator(
     assert {"CTQL [paper tutor] (euler)", "CTQL [energy tutor] (semi_implicit)"} <= set(
         re.findall(r'<td class="l">(CTQL [^<]*)</td>', text))
     commands = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report results_dir=\S+ "
-                          r"name=(\S+) select=\[([^\]]+)\]", text)
-    # the paper's tutor is the common setting on a tie (its group shown open), the other named by its option
+                          r"report_dir=\S+ name=(\S+) select=\[([^\]]+)\]", text)
+    # each group by where it departs from the paper's settings: the integrator, the tutor by its option
     assert sorted(name for name, _ in commands) == [
-        "store-euler-common-settings", "store-euler-tutor-energy", "store-semi_implicit-common-settings",
-        "store-semi_implicit-tutor-energy"]
+        "store-euler-env.integrator-euler", "store-euler-tutor-energy--env.integrator-euler",
+        "store-semi_implicit-paper-settings", "store-semi_implicit-tutor-energy"]
     for name, select in commands:
         keys = select.split(",")
         assert len(keys) == 2 and keys[0].startswith("ql-") and keys[1].startswith("ctql-"), (name, keys)
     claims_part = text.split('id="claims"')[1].split('id="tests"')[0]
     opened = claims_part.split("more groups of set-ups")[0]
-    assert sorted(re.findall(r"integrator <b>(\w+)</b> and \S+ \S+ \S+ \(common settings\)", opened)) == [
-        "euler", "semi_implicit"]
+    assert re.findall(r"integrator <b>(\w+)</b> and \S+ \S+ \S+ \(([^)]+)\)", opened) == [
+        ("semi_implicit", "the paper's settings"), ("euler", "env.integrator=euler")]
     assert len(re.findall(r'<details class="group">', claims_part)) == 2
     table = pd.read_csv(tmp_path / "reports" / "two" / "claims.csv", keep_default_na=False)
     assert sorted(set(zip(table.integrator, table.settings))) == [
-        ("euler", "common settings"), ("euler", "tutor=energy"), ("semi_implicit", "common settings"),
-        ("semi_implicit", "tutor=energy")]
+        ("euler", "env.integrator=euler"), ("euler", "tutor=energy, env.integrator=euler"),
+        ("semi_implicit", "the paper's settings"), ("semi_implicit", "tutor=energy")]
     # the claims are checked per tutor: the paper tutor's rollout alone has a verdict in each integrator's group (with
     # forward Euler it swings up: the paper's claim does not hold there); the energy tutor is not the claim's kind
     rollout = {(r.integrator, r.settings): r for r in table[table.id == "tutor.no_swing_up"].itertuples()}
-    assert rollout["semi_implicit", "common settings"].verdict == "holds"
-    assert rollout["euler", "common settings"].verdict == "does not hold"
-    for integrator in ("euler", "semi_implicit"):
-        energy = rollout[integrator, "tutor=energy"]
+    assert rollout["semi_implicit", "the paper's settings"].verdict == "holds"
+    assert rollout["euler", "env.integrator=euler"].verdict == "does not hold"
+    for where in (("euler", "tutor=energy, env.integrator=euler"), ("semi_implicit", "tutor=energy")):
+        energy = rollout[where]
         assert energy.verdict == "n/a" and energy.note == ("needs the paper's kind of tutor (linear, the grid torque "
                                                            "nearest to -Kx); this group's: the energy tutor")
     alone = pd.read_csv(tmp_path / "reports" / "two" / "tutor_competence.csv")  # read tutor by tutor

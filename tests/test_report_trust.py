@@ -548,25 +548,31 @@ def test_a_store_of_two_tutors_gets_the_claims_checked_per_tutor_each_with_the_s
     mixed = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
     assert "different tutors" not in mixed and "several set-ups of" not in mixed
     claims_part = mixed.split('id="claims"')[1].split('id="tests"')[0]
-    headers = re.findall(r"and S=\S+ E=\S+ N=\S+ \(([^)]+)\): (\d+) of the paper's 13 set-ups are in this group",
+    headers = re.findall(r"and S=\S+ E=\S+ N=\S+ \(([^)]+)\): (\d+) of the paper grid's 13 agent, reward and &omega; "
+                         r"combinations are in this group",
                          claims_part)
-    # the paper's tutor, tied with lqr, is the common setting (its group open), the other named by its option
-    assert sorted(headers) == [("common settings", "2"), ("tutor=lqr", "2")], headers
+    # the paper's tutor's group is the paper's settings (shown open), the other named by its option
+    assert sorted(headers) == [("the paper&#39;s settings", "2"), ("tutor=lqr", "2")], headers
     # one open, the other folded with its verdicts counted
     assert len(re.findall(r'<details class="group"><summary>semi_implicit, S=\S+ E=\S+ N=\S+, <b>tutor=lqr</b>: '
                           r"\d+ holds?, \d+ do(?:es)? not hold, \d+ n/a</summary>", claims_part)) == 1
     table = pd.read_csv(tmp_path / "r" / "s" / "claims.csv", keep_default_na=False)
-    assert list(table.settings.unique()) == ["common settings", "tutor=lqr"] and list(table.group.unique()) == [0, 1]
+    assert list(table.settings.unique()) == ["the paper's settings", "tutor=lqr"]
+    assert list(table.group.unique()) == [0, 1]
     commands = re.findall(r"This group on a page of its own: <code>(python -m ctrl_exp\.report [^<]+)</code>", mixed)
     assert len(commands) == 2
     for command in commands:  # each, as written, reports one tutor with its baseline: the same verdicts alone
         select = re.search(r"select=\[([^\]]+)\]", command).group(1).split(",")
         name = re.search(r"name=(\S+)", command).group(1)
-        assert str(store) in command and len(select) == 2 and name.endswith(("tutor-lqr", "common-settings")), command
+        assert str(store) in command and len(select) == 2 and name.endswith(("tutor-lqr", "paper-settings")), command
+        assert f"report_dir={tmp_path / 'r'} " in command  # beside the page that prints it, as its index lists it
         page = report.build(store, tmp_path / "r", name=name, select=select, figures=[]).read_text()
-        assert "on a page of its own" not in page and "(tutor=" not in page.split('id="claims"')[1].split("<table")[0]
+        assert "on a page of its own" not in page
+        # the group's page says its settings, as the group did (not "the paper's settings" of a page of one group)
+        said = "tutor=lqr" if name.endswith("tutor-lqr") else "the paper&#39;s settings"
+        assert f"N=50 ({said}): 2 of the paper grid" in page.split('id="claims"')[1].split("<table")[0], name
         alone = pd.read_csv(tmp_path / "r" / name / "claims.csv", keep_default_na=False)
-        mine = table[table.settings == ("tutor=lqr" if name.endswith("tutor-lqr") else "common settings")]
+        mine = table[table.settings == ("tutor=lqr" if name.endswith("tutor-lqr") else "the paper's settings")]
         assert list(alone.verdict) == list(mine.verdict) and list(alone.p) == list(mine.p)
     # what was run: the tutors by option name beside their gains, QL with none
     run_rows = mixed.split('id="setups"')[1].split("</table>")[0]
@@ -576,9 +582,10 @@ def test_a_store_of_two_tutors_gets_the_claims_checked_per_tutor_each_with_the_s
     for extra in ([], ["tutor.action=continuous"]):
         run_in_process(["agent=ctql", *extra, *TINY, f"results_dir={actions}"])
     alike = report.build(actions, tmp_path / "ra", name="a", figures=[]).read_text()
-    assert re.findall(r"N=\S+ \(([^)]*)\): 2 of the paper's", alike) == ["common settings", "tutor.action=continuous"]
-    names = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report \S+ name=(\S+)", alike)
-    assert names == ["a-semi_implicit-common-settings", "a-semi_implicit-tutor.action-continuous"], names
+    assert re.findall(r"N=\S+ \(([^)]*)\): 2 of the paper grid", alike) == ["the paper&#39;s settings",
+                                                                          "tutor.action=continuous"]
+    names = re.findall(r"This group on a page of its own: <code>python -m ctrl_exp\.report \S+ \S+ name=(\S+)", alike)
+    assert names == ["a-semi_implicit-paper-settings", "a-semi_implicit-tutor.action-continuous"], names
     rollout = pd.read_csv(tmp_path / "ra" / "a" / "claims.csv", keep_default_na=False)
     rollout = rollout[rollout.id == "tutor.no_swing_up"]
     assert rollout.verdict.tolist() == ["holds", "n/a"]  # the paper's tutor's rollout, not the continuous one's
@@ -624,7 +631,10 @@ def test_set_ups_of_one_label_are_told_apart_by_the_config_keys_that_set_what_di
     angles = "[" + ",".join(f"{a:.12g}" for a in np.linspace(-np.pi, np.pi, 39)) + "]"
     assert shown(ctql, [*ctql, "reward.prize=0"], [*ctql, "env.m=1.1"], [*ctql, f"discretization.angles={angles}"]) \
         == ["CTQL (common settings)", "CTQL (reward.prize=0.0)", "CTQL (env.m=1.1)",
-            "CTQL (discretization.angles=another grid of 39 values)"]
+            "CTQL (discretization.angles=a uniform grid of 39 values from -3.14 to 3.14)"]
+    uneven = "[" + ",".join(f"{a:.12g}" for a in np.linspace(-np.pi, np.pi, 39) ** 3 / np.pi ** 2) + "]"
+    assert shown(ctql, [*ctql, f"discretization.angles={uneven}"]) == [  # two: each says its own
+        "CTQL (discretization.angles=paper)", "CTQL (discretization.angles=another grid of 39 values)"]
 
 
 def _as_stored(*runs):

@@ -21,7 +21,7 @@ from .. import claims as cl
 from ..deviations import for_plants
 from ..errors import ConfigError, check
 from ..grid import Grid
-from ..labels import departures, tutor_name
+from ..labels import from_paper, tutor_name
 from ..metrics import GOAL_WINDOW
 from ..sequential import DECISIONS
 from ..spec import dotted
@@ -281,48 +281,43 @@ def _group_settings(group) -> dict:
     return flat
 
 
-def _group_names(groups) -> dict[int, str]:
-    """Each claims group by where its settings depart from the groups' most common ones (the paper's on a tie, so that
-    its group is the one shown open): "common settings", "tutor.action=continuous", "tutor=energy" (the integrator
-    and sizes are said beside it)."""
-    def tutors():
-        names = {}
-        for i, g in enumerate(groups):
-            tutored = [sd for sd in g if sd.meta["agent"] != "ql"]
-            names[str(i)] = tutor_name(tutored[0]) if tutored else None
-            if tutored and names[str(i)] is None:
-                return None  # a tutor of the user's own: every group's tutor by its fields
-        return names
-
-    said = departures({str(i): _group_settings(g) for i, g in enumerate(groups)}, tutors,
-                      {str(i): g[0].meta.get("plant", "pendulum") for i, g in enumerate(groups)},
-                      leave_out=("plant.integrator", "episodes", "steps"), paper_on_tie=True)
-    return {int(i): text for i, text in said.items()}
+def _group_names(groups) -> dict[int, list[str]]:
+    """Each claims group by where its settings depart from the paper's (labels.from_paper): ["reward.prize=0.0"],
+    ["env.integrator=euler", "tutor.action=continuous"], ["tutor=energy"], [] for the paper's own."""
+    out = {}
+    for i, g in enumerate(groups):
+        tutored = [sd for sd in g if sd.meta["agent"] != "ql"]
+        out[i] = from_paper(_group_settings(g), g[0].meta.get("plant", "pendulum"),
+                            tutor_name(tutored[0]) if tutored else None)
+    return out
 
 
-def _alone(group, results_dir, integrator: str, settings: str) -> str:
-    """The report command of one claims group on its own page (its set-ups selected by folder name)."""
-    slug = "".join(ch if ch.isalnum() or ch in "._" else "-" for ch in settings.replace("=", "-"))
+PAPERS = "the paper's settings"
+
+
+def _alone(group, results_dir, report_dir, integrator: str, settings: str) -> str:
+    """The report command of one claims group on its own page beside this one (its set-ups selected by folder
+    name)."""
+    slug = "paper-settings" if settings == PAPERS else "".join(ch if ch.isalnum() or ch in "._" else "-"
+                                                               for ch in settings.replace("=", "-"))
     page = "-".join([Path(str(results_dir)).name or "store", integrator, slug])
     page = page if len(page) <= 80 else "-".join([Path(str(results_dir)).name or "store", integrator, "group"])
-    return (f"python -m ctrl_exp.report results_dir={results_dir} name={page} "
+    return (f"python -m ctrl_exp.report results_dir={results_dir} report_dir={report_dir} name={page} "
             f"select=[{','.join(sd.key for sd in group)}]")
 
 
-def claim_tables(setups, per_session, results_dir=".") -> tuple[list[dict], pd.DataFrame]:
+def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> tuple[list[dict], pd.DataFrame]:
     """The paper's claims checked on each comparable group of set-ups that holds a QL baseline (claims.
     comparable_groups: one per integrator and sizes for the paper's grid; an ablation's or a tutor study's one per
-    configuration), each named by its settings (``_group_names``); of each integrator and sizes, the group with the
-    common settings first (the page shows it open, the others folded)."""
+    configuration), each named by where its settings depart from the paper's (``_group_names``), the fewest first; of
+    each integrator and sizes the first is shown open, the others folded."""
     groups = [g for g in cl.comparable_groups(setups)
               if any(sd.meta["agent"] == "ql" for sd in g) and plant_of(g[0]).name == "pendulum"
               and learner_of(g[0]) == "q"]  # the paper's claims are about tabular Q-learning on its pendulum
-    names = _group_names(groups)
-    where = {}  # (integrator, sizes) -> its place on the page, in the store's order
-    for g in groups:
-        where.setdefault((g[0].meta["integrator"], g[0].sizes), len(where))
-    order = sorted(range(len(groups)), key=lambda i: (where[groups[i][0].meta["integrator"], groups[i][0].sizes],
-                                                      names[i] != "common settings", i))
+    departs = _group_names(groups)
+    names = {i: ", ".join(d) or PAPERS for i, d in departs.items()}
+    # the paper's settings first, then the fewest departures; of each integrator and sizes the first is shown open
+    order = sorted(range(len(groups)), key=lambda i: (len(departs[i]), i))
     out, frames, seen = [], [], set()
     for i in order:
         group = groups[i]
@@ -339,7 +334,8 @@ def claim_tables(setups, per_session, results_dir=".") -> tuple[list[dict], pd.D
                     "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")],
                     "open": (integrator, sizes) not in seen,
                     "counts": {v: int(verdicts.get(v, 0)) for v in (cl.HOLDS, cl.FAILS)},
-                    "alone": _alone(group, results_dir, integrator, names[i]) if len(groups) > 1 else ""})
+                    "alone": _alone(group, results_dir, report_dir, integrator, names[i]) if len(groups) > 1
+                    else ""})
         seen.add((integrator, sizes))
     return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
 
@@ -387,7 +383,7 @@ def build(results_dir, report_dir, name: str | None = None, select=None, title: 
         check(bool(shown), "curves", patterns(curves), "patterns matching at least one selected set-up folder")
     elif trial_keys:  # dozens of trials in one axes say nothing: their own figure is the search's
         shown = [sd for sd in setups if sd.key not in trial_keys]
-    claims, claims_frame = claim_tables(setups, per_session, results_dir)
+    claims, claims_frame = claim_tables(setups, per_session, results_dir, report_dir)
     competence = tutor_competence(setups)
     effects = tutor_effects(setups, per_session, competence) if len(competence) else pd.DataFrame()
     pictures, inapplicable = [], []
