@@ -75,6 +75,8 @@ class ClaimInputs:
     actions: np.ndarray | None = None
     problems: dict[str, Missing] = field(default_factory=dict)  # "plant" / "tutor" -> why it is not known
     sequential: dict[str, dict] = field(default_factory=dict)  # key -> its sessions=auto decisions (see _decided)
+    tutored: tuple[str, ...] = ()  # the keys of the tutored set-ups (whose tutor the rollout is)
+    read: set[str] = field(default_factory=set)  # the set-ups a claim has read (check_all: each claim's own)
 
     @classmethod
     def from_setups(cls, setups: Iterable, sessions: pd.DataFrame) -> ClaimInputs:
@@ -119,7 +121,8 @@ class ClaimInputs:
             problems["tutor"] = Missing("no CTQL or pCTQL set-up, so no tutor gain K")
         decided = {sd.key: sd.sequential for sd in setups if getattr(sd, "sequential", None)}
         return cls(rows, {sd.key: sd.episodes for sd in setups}, {sd.key: sd.control for sd in setups},
-                   plant, k, actions, problems, decided)
+                   plant, k, actions, problems, decided,
+                   tuple(sorted(sd.key for sd in setups if sd.meta["agent"] != "ql")))
 
 
 # what a set-up of a comparable group reads beyond what every set-up of the group shares: its agent and omega (the
@@ -229,7 +232,7 @@ class Claim:
 
 CLAIMS: list[Claim] = []
 COLUMNS = ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind", "rule", "note",
-           "missing"]
+           "missing", "setups"]
 
 
 def claim(id: str, where: str, text: str, statistic: str, kind: str, rule: str):
@@ -244,13 +247,16 @@ def claim(id: str, where: str, text: str, statistic: str, kind: str, rule: str):
 
 def check_all(inputs: ClaimInputs, claims: Iterable[Claim] | None = None) -> pd.DataFrame:
     """One row per claim: id, where, claim, verdict, statistic, p, p_of (which comparison's p, for a claim over
-    several), n, test (the whole description), test_kind (a key of TESTS), rule, note, missing (Verdict.missing)."""
+    several), n, test (the whole description), test_kind (a key of TESTS), rule, note, missing (Verdict.missing),
+    setups (the keys of the set-ups it read, comma-separated: two groups that share them give it the same verdict)."""
     rows = []
     for c in (CLAIMS if claims is None else claims):
+        inputs.read.clear()
         v = c.check(inputs)
         rows.append({"id": c.id, "where": c.where, "claim": c.claim, "verdict": v.verdict,
                      "statistic": v.statistic, "p": v.p, "p_of": v.p_of, "n": v.n, "test": c.test,
-                     "test_kind": c.kind, "rule": c.rule, "note": v.note, "missing": v.missing})
+                     "test_kind": c.kind, "rule": c.rule, "note": v.note, "missing": v.missing,
+                     "setups": ",".join(sorted(inputs.read))})
     out = pd.DataFrame(rows, columns=COLUMNS)
     out["p"] = out["p"].astype(float)
     out["n"] = out["n"].astype("Int64")
@@ -295,6 +301,7 @@ def _rows(inp: ClaimInputs, agent: str, reward: str, omega: float | None = None)
     if len(keys) > 1:
         raise Missing(f"several set-ups of {_label(agent, reward, omega)} ({', '.join(keys)}): pass one "
                       "comparable group at a time", SEVERAL)
+    inp.read.add(keys[0])
     return part.sort_values("session")
 
 
@@ -868,6 +875,7 @@ def tutor_no_swing_up(inp: ClaimInputs) -> Verdict:
         # as _need: running one is the first step; a tutor of another kind is no set-up to add
         kind = next((k for k in (ABSENT, OTHER) if any(w.kind == k for w in why)), SEVERAL)
         return Verdict(NA, note="; ".join(map(str, why)), missing=kind)
+    inp.read.update(inp.tutored)  # their tutor, on their plant
     r = tutor_rollout(inp.plant, inp.tutor_k, inp.actions)
     tail = float(r.norms[ROLLOUT_N_MINUS:].min())
     # the paper's horizon, whatever the store's N and n_minus (the page's "tutor alone" table uses the store's)

@@ -310,7 +310,14 @@ def test_tutor_rollout_follows_the_plant_by_hand():
 def test_check_all_one_row_per_claim():
     t = check_all(ClaimInputs(frame(), plant=Pendulum(), tutor_k=(5.83, 1.83)))
     assert list(t.columns) == ["id", "where", "claim", "verdict", "statistic", "p", "p_of", "n", "test", "test_kind",
-                               "rule", "note", "missing"]
+                               "rule", "note", "missing", "setups"]
+    # each claim names the set-ups it read, its own only (the inputs' record is each claim's)
+    by = t.set_index("id").setups
+    assert by["distance.E_t.ctql"] == ",".join(sorted([key_of(CTQL_D), key_of(QL_D)]))
+    assert by["gym.E_t.pctql_0.01"] == ",".join(sorted([key_of(P("gym", 0.01)), key_of(QL_G)]))
+    assert by["tutor.no_swing_up"] == ""  # no tutored set-up given: the rollout of the gain alone
+    rolled = check_all(ClaimInputs(frame(), plant=Pendulum(), tutor_k=(5.83, 1.83), tutored=("a", "b")))
+    assert rolled.set_index("id").setups["tutor.no_swing_up"] == "a,b"
     # a claim checked (held, failed, or n/a for its statistics) is missing nothing
     assert set(t.missing) <= {"", claims.ABSENT} and (t.missing[t.verdict != NA] == "").all()
     # each row's test is its kind's description (said once, in the report's glossary) and the claim's rule

@@ -592,6 +592,34 @@ def test_a_store_of_two_tutors_gets_the_claims_checked_per_tutor_each_with_the_s
     assert rollout.note.iloc[1].endswith("this group's: tutor.action=continuous")
 
 
+def test_a_claim_a_groups_departure_does_not_reach_is_the_earlier_groups_verdict_said_once(tmp_path):
+    """reward.prize=0 beside the paper's settings: the gym reward reads no prize, so the gym claims of the prize
+    group read the very set-ups of the paper's group; they are folded as its verdicts (the same rows, pointed to),
+    not counted again, while the distance claims are the prize group's own."""
+    from .helpers import TINY, run_in_process
+
+    store = tmp_path / "s"
+    for extra in (["agent=ql"], ["agent=ctql"], ["agent=pctql", "reward=gym"], ["agent=ql", "reward=gym"],
+                  ["agent=ctql", "reward.prize=0"]):
+        run_in_process([*extra, *TINY, "metrics.n_minus=10", f"results_dir={store}"])
+    page = report.build(store, tmp_path / "r", name="s", figures=[]).read_text()
+    table = pd.read_csv(tmp_path / "r" / "s" / "claims.csv", keep_default_na=False)
+    assert list(table.settings.unique()) == ["the paper's settings", "reward.prize=0.0"]
+    paper, prize = (table[table.settings == s].set_index("id") for s in table.settings.unique())
+    gym = [c for c in prize.index if c.startswith("gym.") and prize.at[c, "missing"] == ""]
+    assert gym and (prize.loc[gym, "same_as"] == "the paper's settings").all()
+    for c in gym:  # the same set-ups, the same verdict and p
+        assert (prize.at[c, "setups"], prize.at[c, "verdict"], str(prize.at[c, "p"])) == (
+            paper.at[c, "setups"], paper.at[c, "verdict"], str(paper.at[c, "p"]))
+    own = prize.loc["distance.J_avg.ctql"]
+    assert own.same_as == "" and own.setups != paper.at["distance.J_avg.ctql", "setups"]
+    assert (paper.same_as == "").all()
+    summary = re.search(r"<summary>semi_implicit, S=\S+ E=\S+ N=\S+, <b>reward\.prize=0\.0</b>: ([^<]*)</summary>",
+                        page).group(1)
+    assert summary.endswith(f", {len(gym)} as in another group"), summary
+    assert f"{len(gym)} more claim{'s' if len(gym) > 1 else ''} read" in page
+
+
 def test_a_metric_of_one_value_says_it_has_no_spread():
     """E_t where one session of four holds the goal: its mean and "1 session: no spread", never "± n/a"."""
     from ctrl_exp.report.html import mean_sd

@@ -267,7 +267,7 @@ def _folded(row: dict) -> dict:
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
             # n/a for set-ups the store does not have: folded together below the claims that were checked
-            "needs": row["missing"] == cl.ABSENT}
+            "needs": row["missing"] == cl.ABSENT and not row.get("same_as")}
 
 
 def _group_settings(group) -> dict:
@@ -319,6 +319,7 @@ def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> 
     # the paper's settings first, then the fewest departures; of each integrator and sizes the first is shown open
     order = sorted(range(len(groups)), key=lambda i: (len(departs[i]), i))
     out, frames, seen = [], [], set()
+    first = {}  # (claim, the set-ups it read) -> the group that checked it first: a later group's is the same verdict
     for i in order:
         group = groups[i]
         have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
@@ -328,12 +329,19 @@ def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> 
         table.insert(1, "integrator", integrator)
         table.insert(2, "sizes", sizes)
         table.insert(3, "settings", names[i])
+        # a claim checked on only set-ups an earlier group's was (the gym reward's, which read no prize, in a
+        # reward.prize group): that group's verdict, said once there and pointed to here (not a claim n/a for a
+        # set-up it lacks: what it lacks is this group's own)
+        table["same_as"] = [first.setdefault((c, r), names[i]) if r and not m else names[i]
+                            for c, r, m in zip(table.id, table.setups, table.missing)]
+        table.loc[table.same_as == names[i], "same_as"] = ""
         frames.append(table)
-        verdicts = table.verdict.value_counts()
+        verdicts = table[table.same_as == ""].verdict.value_counts()
         out.append({"integrator": integrator, "sizes": sizes, "settings": names[i], "present": len(have & PAPER_GRID),
                     "total": len(PAPER_GRID), "rows": [_folded(r) for r in table.to_dict("records")],
                     "open": (integrator, sizes) not in seen,
-                    "counts": {v: int(verdicts.get(v, 0)) for v in (cl.HOLDS, cl.FAILS)},
+                    "counts": {**{v: int(verdicts.get(v, 0)) for v in (cl.HOLDS, cl.FAILS)},
+                               "same": int((table.same_as != "").sum())},
                     "alone": _alone(group, results_dir, report_dir, integrator, names[i]) if len(groups) > 1
                     else ""})
         seen.add((integrator, sizes))
