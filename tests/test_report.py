@@ -337,6 +337,10 @@ def test_a_store_of_several_tutors_gets_a_claims_group_per_tutor_and_integrator(
         energy = rollout[where]
         assert energy.verdict == "n/a" and energy.note == ("needs the paper's kind of tutor (linear, the grid torque "
                                                            "nearest to -Kx); this group's: the energy tutor")
+    # the index sets side by side the group of each integrator the page shows open, and counts the folded ones
+    index = (tmp_path / "reports" / "index.html").read_text().split("side by side")[1]
+    assert re.findall(r"<th>([^<]*)</th>", index) == ["claim", "two (semi_implicit)", "two (euler)"]
+    assert "2 more groups (other configurations) are on the reports' pages" in index
     alone = pd.read_csv(tmp_path / "reports" / "two" / "tutor_competence.csv")  # read tutor by tutor
     assert list(alone.tutor) == sorted(alone.tutor) and len(set(alone.tutor)) == 2
     assert list(alone.integrator) == ["euler", "semi_implicit"] * 2

@@ -142,9 +142,9 @@ def write_index(report_dir: Path) -> Path:
 
 def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     """Claim x (report, table of claims) verdicts, when the index holds claims of more than one integrator: a
-    column per table of each report (a report of a store with both integrators has a table per integrator), named
-    by the report and the table's integrator, with its sizes or its settings where one report has two tables of one
-    integrator."""
+    column per table of each report that its page shows open (a report of a store with both integrators has one per
+    integrator; an ablation's other groups are folded on its page, counted here), named by the report and the table's
+    integrator, with its sizes or its settings where one report has two such tables of one integrator."""
     import pandas as pd
     frames = []
     for r in reports:
@@ -161,6 +161,12 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     df = pd.concat(frames, ignore_index=True)
     if df.integrator.nunique() < 2:
         return None
+    # of each report, integrator and sizes the group its page shows open (the first): an ablation's or a tutor
+    # study's other groups are on its page, folded there
+    every = df.drop_duplicates(["report", "table"]).shape[0]
+    if "sizes" in df:
+        df = df[df.table == df.groupby(["report", "integrator", "sizes"]).table.transform("min")]
+    folded = every - df.drop_duplicates(["report", "table"]).shape[0]
     tables = dict(list(df.groupby(["report", "table"], sort=False)))  # (report, its table) -> its rows
 
     def named(parts) -> dict:
@@ -186,4 +192,4 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     for cid, part in df.groupby("id", sort=False):
         by = dict(zip(part.column, part.verdict))
         rows.append({"id": cid, "claim": part.claim.iloc[0], "verdicts": [by.get(c, "") for c in columns]})
-    return {"columns": columns, "rows": rows}
+    return {"columns": columns, "rows": rows, "folded": folded}
