@@ -521,6 +521,7 @@ def test_the_tutor_alone_claim_is_n_a_for_a_group_of_another_kind_of_tutor_than_
     stored = {"k": [5.83, 1.83], "eps_c": 0.03, **tutor}
     setups = [_sd(key_of(QL_D), "ql"), _sd(key_of(CTQL_D), "ctql", tutor=stored)]
     inp = ClaimInputs.from_setups(setups, f)
+    assert inp.tutored == (key_of(CTQL_D),)  # whose tutor the rollout would be: the claim reads it
     assert inp.tutor_k is None and inp.problems["tutor"].kind == claims.OTHER
     note = f"needs the paper's kind of tutor (linear, the grid torque nearest to -Kx); this group's: {said}"
     assert str(inp.problems["tutor"]) == note
