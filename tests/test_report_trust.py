@@ -620,6 +620,22 @@ def test_a_claim_a_groups_departure_does_not_reach_is_the_earlier_groups_verdict
     assert f"{len(gym)} more claim{'s' if len(gym) > 1 else ''} read" in page
 
 
+def test_each_claims_groups_own_page_has_a_name_of_its_own():
+    """The command of a group's own page names it by its settings, or by its number where they are long: the ablation's
+    long-named groups of one integrator never share a page (the second would overwrite the first)."""
+    from types import SimpleNamespace
+
+    group = [SimpleNamespace(key="ql-distance-1"), SimpleNamespace(key="ctql-distance-2")]
+    long_a = "env.integrator=euler, agent.state_threshold=0.05, tutor.action=continuous"
+    long_b = "discretization.angles=a uniform grid of 39 values from -3.14 to 3.14, learning.q_init=1.0"
+    names = [re.search(r"name=(\S+)", report._alone(group, "/x/abl", "/x/r", "euler", s, n)).group(1)
+             for n, s in enumerate([report.PAPERS, "reward.prize=0.0", long_a, long_b])]
+    assert names == ["abl-euler-paper-settings", "abl-euler-reward.prize-0.0", "abl-euler-group2", "abl-euler-group3"]
+    command = report._alone(group, "/x/abl", "/x/r", "euler", "reward.prize=0.0", 1)
+    assert command == ("python -m ctrl_exp.report results_dir=/x/abl report_dir=/x/r name=abl-euler-reward.prize-0.0 "
+                       "select=[ql-distance-1,ctql-distance-2]")
+
+
 def test_a_metric_of_one_value_says_it_has_no_spread():
     """E_t where one session of four holds the goal: its mean and "1 session: no spread", never "± n/a"."""
     from ctrl_exp.report.html import mean_sd

@@ -295,13 +295,15 @@ def _group_names(groups) -> dict[int, list[str]]:
 PAPERS = "the paper's settings"
 
 
-def _alone(group, results_dir, report_dir, integrator: str, settings: str) -> str:
+def _alone(group, results_dir, report_dir, integrator: str, settings: str, number: int) -> str:
     """The report command of one claims group on its own page beside this one (its set-ups selected by folder
-    name)."""
+    name), named by its settings, or by its number on the page where they are long (a name of its own either way:
+    two groups' pages never overwrite each other)."""
     slug = "paper-settings" if settings == PAPERS else "".join(ch if ch.isalnum() or ch in "._" else "-"
                                                                for ch in settings.replace("=", "-"))
     page = "-".join([Path(str(results_dir)).name or "store", integrator, slug])
-    page = page if len(page) <= 80 else "-".join([Path(str(results_dir)).name or "store", integrator, "group"])
+    page = page if len(page) <= 80 else "-".join([Path(str(results_dir)).name or "store", integrator,
+                                                  f"group{number}"])
     return (f"python -m ctrl_exp.report results_dir={results_dir} report_dir={report_dir} name={page} "
             f"select=[{','.join(sd.key for sd in group)}]")
 
@@ -342,7 +344,7 @@ def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> 
                     "open": (integrator, sizes) not in seen,
                     "counts": {**{v: int(verdicts.get(v, 0)) for v in (cl.HOLDS, cl.FAILS)},
                                "same": int((table.same_as != "").sum())},
-                    "alone": _alone(group, results_dir, report_dir, integrator, names[i]) if len(groups) > 1
+                    "alone": _alone(group, results_dir, report_dir, integrator, names[i], len(out)) if len(groups) > 1
                     else ""})
         seen.add((integrator, sizes))
     return out, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame())
