@@ -152,19 +152,14 @@ def from_paper(flat: dict, plant: str, tutor: str | None) -> list[str]:
     from .grid import Grid
     paper = _paper_settings(plant)
     paper_grid = {f"grid.{n}": v for n, v in Grid.paper().named().items()}
+    fields = {k for k in set(flat) | set(paper) if k.startswith("tutor.") and k.split(".", 1)[1] in _TUTOR_OWN}
     out = []
-    own = [k for k in sorted(set(flat) | set(paper)) if k.startswith("tutor.") and k.split(".", 1)[1] in _TUTOR_OWN]
-    if any(k in flat for k in own) and any(value_at(flat, k) != value_at(paper, k) for k in own):
-        if tutor is not None:  # another tutor: by its option's name, not its every field
-            out.append(f"tutor={tutor}")
-            own = []
-    else:
-        own = []
-    for k in sorted(set(flat) | set(paper)):
-        if k not in flat or k.startswith(("robustness.", *_SIZES)):
-            continue  # what the group's set-ups do not read (its gym reward's weight without a gym set-up)
-        if k.startswith("tutor.") and k.split(".", 1)[1] in _TUTOR_OWN and k not in own:
-            continue  # the same tutor's fields, or a named tutor's
+    if tutor is not None and any(k in flat for k in fields) and any(value_at(flat, k) != value_at(paper, k)
+                                                                      for k in fields):
+        out.append(f"tutor={tutor}")  # another tutor: by its option's name, not its every field
+    for k in sorted(flat):
+        if k.startswith(("robustness.", *_SIZES)) or (tutor is not None and k in fields):
+            continue  # said apart, or a named tutor's fields (by its name above where it is not the paper's)
         if json.dumps(value_at(flat, k), sort_keys=True) != json.dumps(value_at(paper, k), sort_keys=True):
             out.append(_show(k, value_at(flat, k), paper_grid, brief=False))
     return out
@@ -229,6 +224,9 @@ def unique(setups: list) -> None:
     too, which its stored label leaves unsaid: "CTQL [paper tutor]"); two set-ups with one label (and reward) get what
     tells them apart, read off their identities: "CTQL (E=2000)", "CTQL (euler, tutor.action=continuous)", each
     setting by its config key (``_setting``)."""
+    from .grid import Grid
+    paper = Grid.paper()
+    paper_grid = {f"grid.{n}": v for n, v in paper.named().items()}
     groups: dict[tuple, list] = {}
     base = {sd.key: named(sd) for sd in setups}
     tutored = [sd for sd in setups if sd.meta["identity"].get("tutor")]
@@ -246,46 +244,35 @@ def unique(setups: list) -> None:
         if len(group) < 2:
             continue
         flat = {sd.key: dotted(sd.meta["identity"]) for sd in group}
-        said = departures(flat, lambda group=group: _tutor_names(group),
-                          {sd.key: sd.meta.get("plant", "pendulum") for sd in group})
+        keys = sorted({k for f in flat.values() for k in f})
+        differ = [k for k in keys if k != "store_version"
+                  and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
+        own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
+        names = _tutor_names(group) if own else None
+        if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
+            differ = [k for k in differ if k not in own] + ["tutor"]
+            for sd in group:
+                flat[sd.key]["tutor"] = names[sd.key]
+        plants = {sd.key: sd.meta.get("plant", "pendulum") for sd in group}
+        if len(set(plants.values())) > 1:  # set-ups of two plants: the plant's name, not its every parameter
+            differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
+            for sd in group:
+                flat[sd.key]["plant"] = plants[sd.key]
+        # each set-up says where it departs from the group's most common value (a study's reference set-up)
+        common = {}
+        for k in differ:
+            values = [json.dumps(value_at(f, k), sort_keys=True) for f in flat.values()]
+            counts = sorted((values.count(v) for v in set(values)), reverse=True)
+            top = max(dict.fromkeys(values), key=values.count)
+            # a common value only where one value clearly is (ties: every set-up says its own)
+            common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
+        labels = {}
         for sd in group:
-            if list(said.values()).count(said[sd.key]) > 1:
-                said[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
-            sd.label = f"{base[sd.key]} ({said[sd.key]})"
-
-
-def departures(flat: dict[str, dict], names, plants: dict[str, str]) -> dict[str, str]:
-    """What tells entries apart (set-ups of one label), each by where it departs from the entries' most common values:
-    "tutor.action=continuous", "learning.q_init=1.0", or "common settings". flat: each entry's dotted identity;
-    names: a call giving each entry's tutor option name where each entry's is one (else None: the
-    tutors by their fields; called only where tutors differ); plants: its plant."""
-    from .grid import Grid
-    paper_grid = {f"grid.{n}": v for n, v in Grid.paper().named().items()}
-    flat = {k: dict(f) for k, f in flat.items()}
-    keys = sorted({k for f in flat.values() for k in f})
-    differ = [k for k in keys if k != "store_version"
-              and len({json.dumps(f.get(k), sort_keys=True) for f in flat.values()}) > 1]
-    own = [k for k in differ if k.split(".")[0] == "tutor" and k.split(".", 1)[-1] in _TUTOR_OWN]
-    names = names() if own else None
-    if names is not None:  # the tutors by their option names (tutor=cartpole_lqr), not by their gains
-        differ = [k for k in differ if k not in own] + ["tutor"]
-        for k, f in flat.items():
-            f["tutor"] = names[k]
-    if len(set(plants.values())) > 1:  # entries of two plants: the plant's name, not its every parameter
-        differ = ["plant"] + [k for k in differ if not k.startswith("plant.") and not _by_plant(k, flat, plants)]
-        for k, f in flat.items():
-            f["plant"] = plants[k]
-    # each entry says where it departs from the most common value (a study's reference set-up)
-    common = {}
-    for k in differ:
-        values = [json.dumps(value_at(f, k), sort_keys=True) for f in flat.values()]
-        counts = sorted((values.count(v) for v in set(values)), reverse=True)
-        top = max(dict.fromkeys(values), key=values.count)
-        # a common value only where one value clearly is (ties: every entry says its own)
-        common[k] = top if counts[0] > 1 and counts[0] > counts[1] else None
-    said = {}
-    for name, f in flat.items():
-        values = {k: value_at(f, k) for k in differ}
-        said[name] = ", ".join(_show(k, v, paper_grid) for k, v in values.items()
-                               if json.dumps(v, sort_keys=True) != common[k] and v is not None) or "common settings"
-    return said
+            f = flat[sd.key]
+            labels[sd.key] = ", ".join(_show(k, value_at(f, k), paper_grid) for k in differ
+                                       if json.dumps(value_at(f, k), sort_keys=True) != common[k]
+                                       and value_at(f, k) is not None) or "common settings"
+        for sd in group:
+            if list(labels.values()).count(labels[sd.key]) > 1:
+                labels[sd.key] += ", " + sd.key.rsplit("-", 1)[-1]
+            sd.label = f"{base[sd.key]} ({labels[sd.key]})"

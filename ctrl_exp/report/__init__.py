@@ -267,7 +267,7 @@ def _folded(row: dict) -> dict:
     return {**row, "statistic_short": first if len(row["statistic"]) > FOLD else "",
             "more_statistics": len(parts) - 1, "note_short": notes[0] if len(row["note"]) > FOLD else "",
             # n/a for set-ups the store does not have: folded together below the claims that were checked
-            "needs": row["missing"] == cl.ABSENT and not row.get("same_as")}
+            "needs": row["missing"] == cl.ABSENT}
 
 
 def _group_settings(group) -> dict:
@@ -301,9 +301,9 @@ def _alone(group, results_dir, report_dir, integrator: str, settings: str, numbe
     two groups' pages never overwrite each other)."""
     slug = "paper-settings" if settings == PAPERS else "".join(ch if ch.isalnum() or ch in "._" else "-"
                                                                for ch in settings.replace("=", "-"))
-    page = "-".join([Path(str(results_dir)).name or "store", integrator, slug])
-    page = page if len(page) <= 80 else "-".join([Path(str(results_dir)).name or "store", integrator,
-                                                  f"group{number}"])
+    store_name = Path(str(results_dir)).name or "store"
+    page = "-".join([store_name, integrator, slug])
+    page = page if len(page) <= 80 else "-".join([store_name, integrator, f"group{number}"])
     return (f"python -m ctrl_exp.report results_dir={results_dir} report_dir={report_dir} name={page} "
             f"select=[{','.join(sd.key for sd in group)}]")
 
@@ -321,7 +321,7 @@ def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> 
     # the paper's settings first, then the fewest departures; of each integrator and sizes the first is shown open
     order = sorted(range(len(groups)), key=lambda i: (len(departs[i]), i))
     out, frames, seen = [], [], set()
-    first = {}  # (claim, the set-ups it read) -> the group that checked it first: a later group's is the same verdict
+    first = {}  # (claim, the set-ups it read) -> the page's group that checked it first: a later one's is that verdict
     for i in order:
         group = groups[i]
         have = {(sd.meta["agent"], sd.reward, sd.meta.get("omega")) for sd in group}
@@ -334,9 +334,9 @@ def claim_tables(setups, per_session, results_dir=".", report_dir="reports") -> 
         # a claim checked on only set-ups an earlier group's was (the gym reward's, which read no prize, in a
         # reward.prize group): that group's verdict, said once there and pointed to here (not a claim n/a for a
         # set-up it lacks: what it lacks is this group's own)
-        table["same_as"] = [first.setdefault((c, r), names[i]) if r and not m else names[i]
-                            for c, r, m in zip(table.id, table.setups, table.missing)]
-        table.loc[table.same_as == names[i], "same_as"] = ""
+        earlier = [first.setdefault((c, r), len(out)) if r and not m else len(out)
+                   for c, r, m in zip(table.id, table.setups, table.missing)]
+        table["same_as"] = [out[e]["settings"] if e < len(out) else "" for e in earlier]
         frames.append(table)
         verdicts = table[table.same_as == ""].verdict.value_counts()
         out.append({"integrator": integrator, "sizes": sizes, "settings": names[i], "present": len(have & PAPER_GRID),

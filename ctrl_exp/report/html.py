@@ -144,7 +144,7 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     """Claim x (report, table of claims) verdicts, when the index holds claims of more than one integrator: a
     column per table of each report that its page shows open (a report of a store with both integrators has one per
     integrator; an ablation's other groups are folded on its page, counted here), named by the report and the table's
-    integrator, with its sizes or its settings where one report has two such tables of one integrator."""
+    integrator, with its sizes where one report has two such tables of one integrator."""
     import pandas as pd
     frames = []
     for r in reports:
@@ -178,9 +178,9 @@ def claims_side_by_side(report_dir: Path, reports: list[dict]) -> dict | None:
     def value_of(t, column: str) -> list:
         return [t[column].iloc[0]] if column in t else []
 
-    # each table by its integrator, then as much more as tells them apart: its sizes, its settings (an ablation's
-    # several groups of one integrator), both, its place on the page
-    for parts in ((), ("sizes",), ("settings",), ("sizes", "settings")):
+    # each table by its integrator, then its sizes where one report has two of one integrator (its place on the page
+    # in a claims.csv without sizes)
+    for parts in ((), ("sizes",)):
         shown = named(lambda g, t, parts=parts: [t.integrator.iloc[0], *(v for c in parts for v in value_of(t, c))])
         if not alike(shown):
             break
